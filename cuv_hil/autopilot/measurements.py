@@ -1,0 +1,48 @@
+"""What the autopilot learns from the HIL link, decoded from MAVLink, in SI units.
+
+The autopilot never sees the plant's types: these are built by the autopilot's
+HIL decoder from HIL_SENSOR, VISION_SPEED_ESTIMATE and HIL_GPS, so the same
+estimator runs behind a real vehicle's sensors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ImuMeasurement:
+    t_ns: int
+    accel_mps2: Vec3  # specific force, body FRD
+    gyro_rads: Vec3  # body rates
+
+
+@dataclass(frozen=True, slots=True)
+class HeadingMeasurement:
+    t_ns: int
+    heading_rad: float  # from the magnetometer, wrapped to (-pi, pi]
+
+
+@dataclass(frozen=True, slots=True)
+class DepthMeasurement:
+    t_ns: int
+    depth_m: float  # from absolute pressure, positive down
+
+
+@dataclass(frozen=True, slots=True)
+class VelocityMeasurement:
+    t_ns: int
+    velocity_body_mps: Vec3  # DVL, body FRD
+
+
+@dataclass(frozen=True, slots=True)
+class PositionFix:
+    t_ns: int
+    north_m: float  # local NED relative to the configured origin
+    east_m: float
+    sigma_m: float
+
+
+Measurement = ImuMeasurement | HeadingMeasurement | DepthMeasurement | VelocityMeasurement | PositionFix

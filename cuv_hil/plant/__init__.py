@@ -1,0 +1,1 @@
+"""cuv_hil.plant"""
