@@ -1,0 +1,37 @@
+"""White noise drawn from a Generator a block at a time.
+
+One ``Generator.standard_normal`` call costs about as much as a whole IMU sample,
+so each sensor draws thousands of normals at once and hands them out as plain
+Python floats. The stream is a pure function of the Generator's seed: a block
+holds a whole number of draws, so nothing is wasted or reordered at a refill.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DRAWS_PER_BLOCK = 1024
+
+
+class NormalBlocks:
+    """``take()`` returns ``per_draw`` fresh standard normals (a list of floats)."""
+
+    __slots__ = ("_rng", "_per_draw", "_size", "_buffer", "_next")
+
+    def __init__(self, rng: np.random.Generator, per_draw: int) -> None:
+        if per_draw < 1:
+            raise ValueError(f"per_draw = {per_draw}: must be >= 1")
+        self._rng = rng
+        self._per_draw = per_draw
+        self._size = per_draw * DRAWS_PER_BLOCK
+        self._buffer: list[float] = []
+        self._next = self._size  # the first take() draws the first block
+
+    def take(self) -> list[float]:
+        start = self._next
+        if start >= self._size:
+            self._buffer = self._rng.standard_normal(self._size).tolist()
+            start = 0
+        end = start + self._per_draw
+        self._next = end
+        return self._buffer[start:end]
