@@ -1,0 +1,55 @@
+# ESC node firmware prototype, built and tested on the host.
+#   make          warning-clean objects as C99 and C11, and build/libescfw.so for ctypes
+#   make test     unit tests, shared vectors and a bounded fuzz run, under ASan + UBSan
+#   make clean
+CC      ?= gcc
+PYTHON  ?= python3
+BUILD   := build
+WARN    := -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wstrict-prototypes
+OPT     := -O2 -g
+SAN     := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+INC     := -Iinclude
+SRCS    := src/f16.c src/dronecan_frame.c src/esc_messages.c src/esc_node.c
+HDRS    := $(wildcard include/*.h)
+VECTORS := $(wildcard ../tests/vectors/*.json)
+FUZZ_FRAMES ?= 100000
+FUZZ_SEED   ?= 20261214
+
+STDS      := c99 c11
+OBJS      := $(foreach s,$(STDS),$(patsubst src/%.c,$(BUILD)/$(s)/%.o,$(SRCS)))
+LIB       := $(BUILD)/libescfw.so
+TESTS     := $(foreach s,$(STDS),$(BUILD)/test_$(s))
+FUZZ      := $(BUILD)/fuzz_frames
+
+.PHONY: all test clean
+all: $(OBJS) $(LIB)
+
+# One object set per language standard: the code must compile warning-free under both.
+$(BUILD)/c99/%.o: src/%.c $(HDRS) | $(BUILD)/c99
+	$(CC) -std=c99 $(WARN) $(OPT) $(INC) -c $< -o $@
+$(BUILD)/c11/%.o: src/%.c $(HDRS) | $(BUILD)/c11
+	$(CC) -std=c11 $(WARN) $(OPT) $(INC) -c $< -o $@
+
+# No sanitizers here: the library is loaded into a Python process that has no ASan runtime.
+$(LIB): $(SRCS) src/codec_api.c $(HDRS) | $(BUILD)
+	$(CC) -std=c99 $(WARN) $(OPT) $(INC) -fPIC -shared $(SRCS) src/codec_api.c -o $@
+
+# The vectors as a C include, regenerated when any vector file changes.
+$(BUILD)/vectors.inc: tools/vectors_to_c.py $(VECTORS) | $(BUILD)
+	$(PYTHON) tools/vectors_to_c.py ../tests/vectors $@
+
+$(BUILD)/test_%: tests/test_main.c tests/check.h $(BUILD)/vectors.inc $(SRCS) $(HDRS)
+	$(CC) -std=$* $(WARN) -O1 -g $(SAN) $(INC) -I$(BUILD) tests/test_main.c $(SRCS) -o $@
+
+$(FUZZ): tests/fuzz_frames.c $(SRCS) $(HDRS) | $(BUILD)
+	$(CC) -std=c99 $(WARN) -O1 -g $(SAN) $(INC) tests/fuzz_frames.c $(SRCS) -o $@
+
+test: all $(TESTS) $(FUZZ)
+	@for t in $(TESTS); do ./$$t || exit 1; done
+	./$(FUZZ) $(FUZZ_FRAMES) $(FUZZ_SEED)
+
+$(BUILD) $(BUILD)/c99 $(BUILD)/c11:
+	mkdir -p $@
+
+clean:
+	rm -rf $(BUILD)
