@@ -1,0 +1,168 @@
+"""A MAVLink 2 link over a pymavlink connection string, with counters.
+
+pymavlink's ``mavutil.mavlink_connection`` opens the transport (``udpin:``,
+``udpout:``, ``tcp:``, ``tcpin:``, a serial device); this module packs and
+parses with its own parser of the v2 ``common`` dialect, so the link speaks
+MAVLink 2 whatever dialect mavutil picked, and it counts everything a peer
+sends that it cannot use:
+
+- ``bad``: bytes that are no MAVLink frame (garbage, CRC errors, unknown ids,
+  a datagram cut short);
+- ``unexpected_source``: frames from a system/component other than the peer's.
+
+Both are dropped; receiving never raises because of a peer's bytes.
+"""
+
+from __future__ import annotations
+
+import select
+from dataclasses import asdict, dataclass
+from typing import Iterable
+
+import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before mavutil is imported)
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from cuv_hil.errors import UserError
+
+MAVLinkMessage = mavlink2.MAVLink_message
+UDP_MAX_DATAGRAM = 65535
+_STREAM_READ = 65536
+
+
+@dataclass
+class LinkCounters:
+    sent: int = 0  # messages written
+    received: int = 0  # messages parsed and accepted
+    bad: int = 0  # garbage, CRC errors, unknown ids, truncated datagrams (one per bad stretch)
+    unexpected_source: int = 0  # well-formed, but from another system/component than the peer
+    send_errors: int = 0  # writes the transport refused (peer not listening yet, buffer full)
+
+    def as_dict(self) -> dict[str, int]:
+        return asdict(self)
+
+
+class Link:
+    """One MAVLink 2 connection: ``send``/``send_many``, non-blocking ``receive``, ``wait``.
+
+    ``peer`` is the (system id, component id) whose messages are accepted; ``None``
+    accepts every source (a GCS link, where clients are many).
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        name: str,
+        source_system: int,
+        source_component: int,
+        peer: tuple[int, int] | None = None,
+    ) -> None:
+        self.name = name
+        self.url = url
+        self.peer = peer
+        self.counters = LinkCounters()
+        try:
+            self._conn = mavutil.mavlink_connection(
+                url, source_system=source_system, source_component=source_component, retries=0
+            )
+        except (OSError, ValueError) as exc:
+            raise UserError(f"link {name}: cannot open {url!r}: {exc}") from None
+        self._datagrams = isinstance(self._conn, mavutil.mavudp)
+        self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self._mav.robust_parsing = True
+
+    # ------------------------------------------------------------------ sending
+
+    def send(self, msg: MAVLinkMessage) -> None:
+        self.send_many((msg,))
+
+    def send_many(self, msgs: Iterable[MAVLinkMessage]) -> None:
+        """Write the messages as one write (one datagram on UDP: a tick's messages travel together)."""
+        frames = []
+        for msg in msgs:
+            frames.append(msg.pack(self._mav))
+            self._mav.seq = (self._mav.seq + 1) & 0xFF
+        if not frames:
+            return
+        if self.write_bytes(b"".join(frames)):
+            self.counters.sent += len(frames)
+
+    def write_bytes(self, data: bytes) -> bool:
+        """Raw bytes on the transport (also how tests inject garbage); False if refused."""
+        try:
+            self._conn.write(data)
+        except OSError:
+            self.counters.send_errors += 1
+            return False
+        return True
+
+    # ---------------------------------------------------------------- receiving
+
+    def receive(self) -> list[MAVLinkMessage]:
+        """Every message pending now, in arrival order; never blocks."""
+        out: list[MAVLinkMessage] = []
+        while True:
+            try:
+                data = self._conn.recv(_STREAM_READ) if not self._datagrams else self._conn.recv()
+            except OSError:
+                break  # a stream peer went away: nothing more to read now
+            if not data:
+                break
+            self._parse(data, out)
+        return out
+
+    def wait(self, timeout_s: float) -> bool:
+        """Block until bytes are readable or ``timeout_s`` (wall time: this is I/O) has passed."""
+        fd = self._conn.fd
+        if fd is None:
+            return True
+        try:
+            readable, _, _ = select.select([fd], [], [], timeout_s)
+        except (OSError, ValueError):
+            return False
+        return bool(readable)
+
+    def _parse(self, data: bytes, out: list[MAVLinkMessage]) -> None:
+        try:
+            msgs = self._mav.parse_buffer(data) or ()
+        except Exception:  # pymavlink raises on some malformed headers even when robust
+            msgs = ()
+            self.counters.bad += 1
+            self._reset_parser()
+        if self._datagrams and self._mav.buf_len() > 0:
+            # A datagram is complete or lost: a frame cut short never gets its tail,
+            # and keeping it would corrupt the next datagram's first frame.
+            self.counters.bad += 1
+            self._reset_parser()
+        peer = self.peer
+        for msg in msgs:
+            if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
+                self.counters.bad += 1
+            elif peer is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != peer:
+                self.counters.unexpected_source += 1
+            else:
+                self.counters.received += 1
+                out.append(msg)
+
+    def _reset_parser(self) -> None:
+        self._mav.buf = bytearray()
+        self._mav.buf_index = 0
+        self._mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
+    def close(self) -> None:
+        try:
+            self._conn.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> "Link":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def message_factory() -> mavlink2.MAVLink:
+    """A packer-less MAVLink object whose ``*_encode`` methods build messages (no I/O)."""
+    return mavlink2.MAVLink(None)

@@ -1,0 +1,290 @@
+"""The plant process loop: vehicle, sensors and ESCs on one side, the HIL link on the other.
+
+Lockstep (the plant is the clock): for each tick at simulated ``t`` the bridge sends
+the tick's sensor messages stamped ``t``, waits for the actuator message answering
+``t``, hands it to the PWM→DroneCAN gateway, then advances ESCs and vehicle by one
+tick (``physics_substeps`` RK4 steps). Nothing here reads the wall clock except the
+I/O timeout on the blocking receive (``io_clock``).
+
+Start-up handshake: until the first answer arrives, tick 0 is re-sent every
+``handshake_resend_s`` (a UDP peer may not be listening yet). PX4's rule is to
+send without waiting before the first actuator message; free-running until the
+autopilot happens to be up would let its start-up time (wall time) decide the
+trajectory, so tick 0 waits, the way a TCP simulator waits for PX4 to connect.
+
+Real time: the same steps paced by a :class:`~cuv_hil.clock.MonotonicClock`; the
+latest actuator message received before a tick applies to it (one tick of
+latency, as on a real vehicle), and :class:`~cuv_hil.plant.timing.TickTiming`
+records jitter and missed deadlines.
+
+Failsafe: no usable actuator command for ``failsafe_timeout_s`` of simulated time
+→ the gateway commands zero thrust; counted and logged; the next usable command
+ends it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+from dataclasses import asdict, dataclass
+from typing import Callable, Protocol, Sequence
+
+from cuv_hil.clock import Clock, MonotonicClock
+from cuv_hil.errors import PeerError
+from cuv_hil.geo import GeoOrigin
+from cuv_hil.mavlink import hil
+from cuv_hil.mavlink.connection import Link
+from cuv_hil.plant.bridge_params import BridgeParams
+from cuv_hil.plant.hil_encoder import tick_messages
+from cuv_hil.plant.state import Truth
+from cuv_hil.plant.timing import TickTiming
+
+_TRUTH_RECORD = struct.Struct("<q12d")
+_ZERO6 = (0.0,) * 6
+
+
+class _Vehicle(Protocol):
+    def step(self, thrust_demand_n: Sequence[float], dt_ns: int) -> object: ...
+    def truth(self) -> Truth: ...
+
+
+class _Sensors(Protocol):
+    def sample(self, truth: Truth) -> list: ...
+
+
+class _Gateway(Protocol):
+    def send_pwm(self, pwm_us: Sequence[int], now_ns: int) -> object: ...
+    def send_normalized(self, values: Sequence[float], now_ns: int) -> object: ...
+    def poll(self, now_ns: int) -> object: ...
+
+
+class _Escs(Protocol):
+    thrust_n: Sequence[float]
+
+    def poll(self, now_ns: int) -> object: ...
+
+
+class _Recorder(Protocol):
+    def write(self, topic: str, t_ns: int, data: dict) -> object: ...
+
+
+@dataclass
+class ActuatorCounters:
+    answered: int = 0  # actuator messages applied
+    stale: int = 0  # answers to a tick already answered (duplicates, late ones)
+    other: int = 0  # accepted messages that are no actuator message (heartbeats, ...)
+    clamped_channels: int = 0  # PWM outside [min, max] (or 0) / controls outside −1…1
+    rejected: int = 0  # non-finite controls: the whole message dropped
+    failsafe_entries: int = 0
+    failsafe_ticks: int = 0
+
+
+class PlantBridge:
+    def __init__(
+        self,
+        params: BridgeParams,
+        *,
+        link: Link,
+        vehicle: _Vehicle,
+        sensors: _Sensors,
+        gateway: _Gateway,
+        escs: _Escs,
+        origin: GeoOrigin,
+        dvl_variance_m2ps2: float,
+        recorder: _Recorder | None = None,
+        io_clock: Clock | None = None,
+    ) -> None:
+        self.params = params
+        self.link = link
+        self.vehicle = vehicle
+        self.sensors = sensors
+        self.gateway = gateway
+        self.escs = escs
+        self.origin = origin
+        self.dvl_variance_m2ps2 = dvl_variance_m2ps2
+        self.recorder = recorder
+        self.io_clock = io_clock or MonotonicClock()
+        self.counters = ActuatorCounters()
+        self.timing: TickTiming | None = None
+        self.ticks = 0
+        self._tick_ns = params.tick_ns
+        self._substep_ns = self._tick_ns // params.physics_substeps
+        self._channels = params.esc_channels
+        self._command: tuple[bool, tuple] | None = None  # (is PWM, sanitized values) of the last usable one
+        self._command_t_ns: int | None = None
+        self._in_failsafe = False
+        self._last_msgs: list = []
+        self._hash = hashlib.sha256()
+        self._wall_start_ns = 0
+        self._wall_end_ns = 0
+        if self._substep_ns * params.physics_substeps != self._tick_ns:
+            raise ValueError(f"tick of {self._tick_ns} ns does not split into {params.physics_substeps} whole-ns steps")
+
+    # ------------------------------------------------------------------ loops
+
+    def run_lockstep(self, duration_ns: int, should_stop: Callable[[], bool] = lambda: False) -> dict:
+        self._wall_start_ns = self.io_clock.now_ns()
+        t_ns = 0
+        while t_ns < duration_ns and not should_stop():
+            time_usec = self._emit(t_ns)
+            self._await_answer(time_usec, t_ns, first=self.counters.answered == 0)
+            self._advance(t_ns)
+            t_ns += self._tick_ns
+        self._wall_end_ns = self.io_clock.now_ns()
+        return self.summary(t_ns)
+
+    def run_realtime(
+        self, duration_ns: int, clock: MonotonicClock, should_stop: Callable[[], bool] = lambda: False
+    ) -> dict:
+        self.timing = TickTiming(round(self._tick_ns / clock.speed))
+        self._wall_start_ns = self.io_clock.now_ns()
+        t_ns = 0
+        while t_ns < duration_ns and not should_stop():
+            clock.sleep_until_ns(t_ns)
+            start_ns = clock.now_ns()
+            self._take_latest(self.link.receive(), t_ns)
+            self._emit(t_ns)
+            self._advance(t_ns)
+            end_ns = clock.now_ns()
+            self.timing.record(
+                round(start_ns / clock.speed), round(end_ns / clock.speed), round(t_ns / clock.speed)
+            )
+            t_ns += self._tick_ns
+        self._wall_end_ns = self.io_clock.now_ns()
+        return self.summary(t_ns)
+
+    # ------------------------------------------------------------ tick steps
+
+    def _emit(self, t_ns: int) -> int:
+        truth = self.vehicle.truth()
+        self._hash.update(_TRUTH_RECORD.pack(truth.t_ns, *truth.eta, *truth.nu))
+        msgs = tick_messages(
+            truth,
+            self.sensors.sample(truth),
+            self.origin,
+            dvl_variance_m2ps2=self.dvl_variance_m2ps2,
+            send_truth=self.params.send_truth,
+        )
+        self.link.send_many(msgs)
+        self._last_msgs = msgs
+        if self.recorder is not None:
+            self.recorder.write("plant/truth", t_ns, _truth_record(truth))
+        return hil.t_ns_to_usec(t_ns)
+
+    def _await_answer(self, time_usec: int, t_ns: int, *, first: bool) -> None:
+        p = self.params
+        timeout_ns = int((p.startup_timeout_s if first else p.peer_timeout_s) * 1e9)
+        deadline_ns = self.io_clock.now_ns() + timeout_ns
+        while True:
+            if self._take_answer(self.link.receive(), time_usec, t_ns):
+                return
+            remaining_s = (deadline_ns - self.io_clock.now_ns()) / 1e9
+            if remaining_s <= 0:
+                what = "the first answer" if first else f"the answer to HIL_SENSOR t={t_ns / 1e9:.3f} s"
+                raise PeerError(
+                    f"autopilot silent on HIL link {self.link.url}: no actuator message "
+                    f"({what}) within {timeout_ns / 1e9:g} s (lockstep)"
+                )
+            if first:
+                if not self.link.wait(min(p.handshake_resend_s, remaining_s)):
+                    self.link.send_many(self._last_msgs)
+            else:
+                self.link.wait(remaining_s)
+
+    def _take_answer(self, msgs: list, time_usec: int, t_ns: int) -> bool:
+        answered = False
+        for msg in msgs:
+            cmd = hil.parse_actuators(msg, self._channels)
+            if cmd is None:
+                self.counters.other += 1
+            elif answered or not cmd.answers(time_usec):
+                self.counters.stale += 1
+            else:
+                answered = True
+                self._apply(cmd, t_ns)
+        return answered
+
+    def _take_latest(self, msgs: list, t_ns: int) -> None:
+        latest = None
+        for msg in msgs:
+            cmd = hil.parse_actuators(msg, self._channels)
+            if cmd is None:
+                self.counters.other += 1
+                continue
+            if latest is not None:
+                self.counters.stale += 1
+            latest = cmd
+        if latest is not None:
+            self._apply(latest, t_ns)
+
+    def _apply(self, cmd: hil.ActuatorCommand, t_ns: int) -> None:
+        p = self.params
+        if cmd.pwm_us is not None:
+            clean = hil.sanitize_pwm(cmd.pwm_us, min_us=p.pwm_min_us, max_us=p.pwm_max_us, neutral_us=p.pwm_neutral_us)
+        else:
+            clean = hil.sanitize_normalized(cmd.normalized if cmd.armed else _ZERO6)
+        self.counters.answered += 1
+        self.counters.clamped_channels += clean.clamped
+        if clean.rejected:
+            self.counters.rejected += 1
+            return
+        self._command = (cmd.pwm_us is not None, clean.values)
+        self._command_t_ns = t_ns
+        if self._in_failsafe:
+            self._in_failsafe = False
+            self._event(t_ns, "failsafe_end")
+
+    def _advance(self, t_ns: int) -> None:
+        self._send_command(t_ns)
+        dt = self._substep_ns
+        for k in range(self.params.physics_substeps):
+            self.escs.poll(t_ns + k * dt)
+            self.vehicle.step(tuple(self.escs.thrust_n), dt)
+        self.gateway.poll(t_ns + self._tick_ns)
+        self.ticks += 1
+
+    def _send_command(self, t_ns: int) -> None:
+        timeout_ns = int(self.params.failsafe_timeout_s * 1e9)
+        last_ns = 0 if self._command_t_ns is None else self._command_t_ns  # the run's start counts as a command
+        if t_ns - last_ns >= timeout_ns:
+            if not self._in_failsafe:
+                self._in_failsafe = True
+                self.counters.failsafe_entries += 1
+                self._event(t_ns, "failsafe_start")
+            self.counters.failsafe_ticks += 1
+        if self._command is None or self._in_failsafe:
+            self.gateway.send_normalized(_ZERO6, t_ns)
+        elif self._command[0]:
+            self.gateway.send_pwm(self._command[1], t_ns)
+        else:
+            self.gateway.send_normalized(self._command[1], t_ns)
+
+    def _event(self, t_ns: int, kind: str) -> None:
+        if self.recorder is not None:
+            self.recorder.write("plant/events", t_ns, {"event": kind})
+
+    # --------------------------------------------------------------- summary
+
+    def summary(self, t_ns: int) -> dict:
+        wall_s = (self._wall_end_ns - self._wall_start_ns) / 1e9
+        sim_s = t_ns / 1e9
+        out = {
+            "ticks": self.ticks,
+            "sim_time_s": sim_s,
+            "wall_time_s": wall_s,
+            "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
+            "link": self.link.counters.as_dict(),
+            "actuators": asdict(self.counters),
+            "truth_sha256": self._hash.hexdigest(),
+        }
+        if self.timing is not None:
+            out["timing"] = self.timing.summary()
+        return out
+
+
+def _truth_record(truth: Truth) -> dict:
+    return {
+        "eta": list(truth.eta),
+        "nu": list(truth.nu),
+        "thrust_n": list(truth.thrust_n),
+    }
