@@ -1,0 +1,311 @@
+"""DroneCAN (UAVCAN v0) transport on classic CAN: identifiers, tail bytes, transfer CRC,
+multi-frame transmission and reassembly.
+
+Frames are ``(can_id, data)`` with ``can_id`` in the SocketCAN convention: the 29-bit
+identifier plus ``CAN_EFF_FLAG`` (bit 31) for an extended frame; ``CAN_RTR_FLAG`` and
+``CAN_ERR_FLAG`` mark remote and error frames. The C firmware sees the same integers.
+
+The reassembly rules (what is dropped, and which counter it lands in) are written down in
+``tests/vectors/README.md`` and checked by the shared vectors in both languages.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Iterable, Mapping
+
+CAN_EFF_FLAG = 0x8000_0000
+CAN_RTR_FLAG = 0x4000_0000
+CAN_ERR_FLAG = 0x2000_0000
+CAN_EFF_MASK = 0x1FFF_FFFF
+
+FRAME_PAYLOAD_BYTES = 7  # 8 data bytes minus the tail byte
+TRANSFER_TIMEOUT_US = 2_000_000  # as libcanard's CANARD_RECOVERY / transfer timeout
+DEFAULT_PRIORITY = 16  # mid priority; libcanard's CANARD_TRANSFER_PRIORITY_MEDIUM
+
+TAIL_START = 0x80
+TAIL_END = 0x40
+TAIL_TOGGLE = 0x20
+TAIL_TID_MASK = 0x1F
+
+COUNTER_NAMES = (
+    "transfers",  # transfers delivered (not an error)
+    "not_extended",  # standard 11-bit, remote or error frame
+    "empty_frame",  # DLC 0: no tail byte
+    "service",  # service frame: counted and ignored (not an error)
+    "anonymous",  # anonymous message frame (source 0): counted and ignored
+    "own_node",  # frame from our own node ID (e.g. udp_multicast echo)
+    "unknown_type",  # message data type ID this codec does not know
+    "not_subscribed",  # known data type this receiver does not listen to (not an error)
+    "missing_start",  # a non-start frame with no transfer in progress for it
+    "unexpected_start",  # a start frame while a transfer was in progress (the old one is dropped)
+    "bad_toggle",  # toggle bit not as expected (missing, repeated or out-of-order frame)
+    "bad_length",  # non-last frame shorter than 8 bytes, or payload length invalid for the type
+    "oversize",  # payload longer than the type's maximum
+    "bad_crc",  # transfer CRC mismatch
+    "timeout",  # transfer not completed within TRANSFER_TIMEOUT_US of its start frame
+)
+ERROR_COUNTERS = frozenset(COUNTER_NAMES) - {"transfers", "service", "anonymous", "not_subscribed"}
+
+
+# --------------------------------------------------------------------------- CRC
+
+
+def _crc_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
+        table.append(crc & 0xFFFF)
+    return tuple(table)
+
+
+_CRC_TABLE = _crc_table()
+
+
+def crc16_ccitt(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16-CCITT (poly 0x1021, no reflection, no final xor); check '123456789' → 0x29B1."""
+    table = _CRC_TABLE
+    for byte in data:
+        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ byte]
+    return crc
+
+
+def signature_crc(data_type_signature: int) -> int:
+    """The transfer CRC's seed: CRC-16 from 0xFFFF over the 64-bit signature, little-endian."""
+    return crc16_ccitt(data_type_signature.to_bytes(8, "little"))
+
+
+# --------------------------------------------------------------------------- data types
+
+
+@dataclass(frozen=True)
+class DataType:
+    """What the transport needs to know of a message type."""
+
+    data_type_id: int
+    full_name: str
+    signature: int
+    max_payload_bytes: int
+    length_ok: Callable[[int], bool]  # is a payload of this many bytes decodable?
+
+    @property
+    def crc_seed(self) -> int:
+        return signature_crc(self.signature)
+
+
+# --------------------------------------------------------------------------- identifiers
+
+
+@dataclass(frozen=True)
+class FrameId:
+    """The fields of a 29-bit DroneCAN identifier."""
+
+    priority: int
+    source_node_id: int
+    service: bool
+    data_type_id: int  # message type ID; service type ID for service frames; 2 bits for anonymous
+    request: bool = False  # service frames only
+    dest_node_id: int = 0  # service frames only
+
+
+def message_can_id(priority: int, data_type_id: int, source_node_id: int) -> int:
+    """Extended CAN ID (with CAN_EFF_FLAG) of a message frame from a node with an ID."""
+    if not (0 <= priority <= 31 and 0 <= data_type_id <= 0xFFFF and 1 <= source_node_id <= 127):
+        raise ValueError(f"bad message frame fields: priority {priority}, type {data_type_id}, node {source_node_id}")
+    return CAN_EFF_FLAG | (priority << 24) | (data_type_id << 8) | source_node_id
+
+
+def parse_can_id(can_id: int) -> FrameId:
+    ident = can_id & CAN_EFF_MASK
+    priority = (ident >> 24) & 0x1F
+    source = ident & 0x7F
+    if ident & 0x80:
+        return FrameId(priority, source, True, (ident >> 16) & 0xFF, bool(ident & 0x8000), (ident >> 8) & 0x7F)
+    if source == 0:
+        return FrameId(priority, 0, False, (ident >> 8) & 0x3)
+    return FrameId(priority, source, False, (ident >> 8) & 0xFFFF)
+
+
+# --------------------------------------------------------------------------- transmission
+
+
+def transfer_frames(payload: bytes, crc_seed: int, transfer_id: int) -> list[bytes]:
+    """The data fields of the frames of one transfer (classic CAN, as libcanard sends them).
+
+    A payload of up to 7 bytes goes in one frame; longer ones get the transfer CRC
+    (little-endian) in front and are cut into 7-byte pieces, each with a tail byte.
+    """
+    tid = transfer_id & TAIL_TID_MASK
+    if len(payload) <= FRAME_PAYLOAD_BYTES:
+        return [bytes(payload) + bytes((TAIL_START | TAIL_END | tid,))]
+    crc = crc16_ccitt(payload, crc_seed)
+    stream = bytes((crc & 0xFF, crc >> 8)) + bytes(payload)
+    frames = []
+    toggle = 0
+    for offset in range(0, len(stream), FRAME_PAYLOAD_BYTES):
+        tail = tid | toggle
+        if offset == 0:
+            tail |= TAIL_START
+        if offset + FRAME_PAYLOAD_BYTES >= len(stream):
+            tail |= TAIL_END
+        frames.append(stream[offset : offset + FRAME_PAYLOAD_BYTES] + bytes((tail,)))
+        toggle ^= TAIL_TOGGLE
+    return frames
+
+
+class Transmitter:
+    """Message frames from one node; transfer IDs count per data type, modulo 32, from 0."""
+
+    def __init__(self, node_id: int, priority: int = DEFAULT_PRIORITY) -> None:
+        message_can_id(priority, 0, node_id)  # validates the node ID and priority
+        self.node_id = node_id
+        self.priority = priority
+        self._next_tid: dict[int, int] = {}
+
+    def frames(self, data_type: DataType, payload: bytes) -> list[tuple[int, bytes]]:
+        tid = self._next_tid.get(data_type.data_type_id, 0)
+        self._next_tid[data_type.data_type_id] = (tid + 1) & TAIL_TID_MASK
+        can_id = message_can_id(self.priority, data_type.data_type_id, self.node_id)
+        return [(can_id, data) for data in transfer_frames(payload, data_type.crc_seed, tid)]
+
+
+# --------------------------------------------------------------------------- reception
+
+
+@dataclass(frozen=True)
+class Transfer:
+    """One reassembled message transfer."""
+
+    t_us: int  # time of its first frame
+    priority: int
+    source_node_id: int
+    data_type_id: int
+    transfer_id: int
+    payload: bytes
+
+
+class _RxState:
+    __slots__ = ("transfer_id", "toggle", "start_us", "crc", "buffer", "priority")
+
+    def __init__(self, transfer_id: int, start_us: int, crc: int, first: bytes, priority: int) -> None:
+        self.transfer_id = transfer_id
+        self.toggle = TAIL_TOGGLE  # the toggle the next frame must carry
+        self.start_us = start_us
+        self.crc = crc
+        self.buffer = bytearray(first)
+        self.priority = priority
+
+
+class Receiver:
+    """Reassembles message transfers of the subscribed types; counts and drops the rest.
+
+    One transfer in progress per (source node, data type). Never raises on wire input.
+    """
+
+    def __init__(
+        self,
+        subscribed: Iterable[DataType],
+        *,
+        own_node_id: int | None = None,
+        known_type_ids: Iterable[int] = (),
+    ) -> None:
+        self._types: Mapping[int, DataType] = {t.data_type_id: t for t in subscribed}
+        self._known = frozenset(known_type_ids) | frozenset(self._types)
+        self._own = own_node_id
+        self._rx: dict[tuple[int, int], _RxState] = {}
+        self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
+
+    def accept(self, t_us: int, can_id: int, data: bytes) -> Transfer | None:
+        """Take one frame; return the transfer it completes, if any."""
+        counters = self.counters
+        if can_id & (CAN_RTR_FLAG | CAN_ERR_FLAG) or not can_id & CAN_EFF_FLAG:
+            counters["not_extended"] += 1
+            return None
+        if not data:
+            counters["empty_frame"] += 1
+            return None
+        ident = can_id & CAN_EFF_MASK
+        source = ident & 0x7F
+        if ident & 0x80:
+            counters["service"] += 1
+            return None
+        if source == 0:
+            counters["anonymous"] += 1
+            return None
+        if source == self._own:
+            counters["own_node"] += 1
+            return None
+        dtid = (ident >> 8) & 0xFFFF
+        data_type = self._types.get(dtid)
+        if data_type is None:
+            counters["not_subscribed" if dtid in self._known else "unknown_type"] += 1
+            return None
+
+        tail = data[-1]
+        tid = tail & TAIL_TID_MASK
+        key = (source, dtid)
+        state = self._rx.get(key)
+        if state is not None and t_us - state.start_us > TRANSFER_TIMEOUT_US:
+            counters["timeout"] += 1
+            del self._rx[key]
+            state = None
+
+        if tail & TAIL_START:
+            if state is not None:
+                counters["unexpected_start"] += 1
+                del self._rx[key]
+            if tail & TAIL_TOGGLE:
+                counters["bad_toggle"] += 1
+                return None
+            if tail & TAIL_END:
+                return self._deliver(data_type, t_us, ident, source, tid, bytes(data[:-1]))
+            if len(data) != 8:
+                counters["bad_length"] += 1
+                return None
+            self._rx[key] = _RxState(tid, t_us, data[0] | (data[1] << 8), data[2:7], (ident >> 24) & 0x1F)
+            return None
+
+        if state is None or state.transfer_id != tid:
+            counters["missing_start"] += 1
+            return None
+        if (tail & TAIL_TOGGLE) != state.toggle:
+            counters["bad_toggle"] += 1
+            del self._rx[key]
+            return None
+        if not tail & TAIL_END and len(data) != 8:
+            counters["bad_length"] += 1
+            del self._rx[key]
+            return None
+        state.buffer += data[:-1]
+        if len(state.buffer) > data_type.max_payload_bytes:
+            counters["oversize"] += 1
+            del self._rx[key]
+            return None
+        if not tail & TAIL_END:
+            state.toggle ^= TAIL_TOGGLE
+            return None
+        del self._rx[key]
+        payload = bytes(state.buffer)
+        if crc16_ccitt(payload, data_type.crc_seed) != state.crc:
+            counters["bad_crc"] += 1
+            return None
+        return self._deliver(data_type, state.start_us, ident, source, tid, payload)
+
+    def expire(self, now_us: int) -> None:
+        """Drop transfers whose start frame is older than the transfer timeout."""
+        stale = [key for key, state in self._rx.items() if now_us - state.start_us > TRANSFER_TIMEOUT_US]
+        for key in stale:
+            del self._rx[key]
+        self.counters["timeout"] += len(stale)
+
+    def _deliver(self, data_type: DataType, t_us: int, ident: int, source: int, tid: int, payload: bytes) -> Transfer | None:
+        if len(payload) > data_type.max_payload_bytes:
+            self.counters["oversize"] += 1
+            return None
+        if not data_type.length_ok(len(payload)):
+            self.counters["bad_length"] += 1
+            return None
+        self.counters["transfers"] += 1
+        return Transfer(t_us, (ident >> 24) & 0x1F, source, data_type.data_type_id, tid, payload)

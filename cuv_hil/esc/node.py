@@ -1,0 +1,169 @@
+"""One ESC node's firmware behaviour in Python, exactly as ``docs/esc_node.md`` defines it.
+
+The C firmware (``cuv_hil.esc.firmware.FirmwareEscNode``) keeps the same interface,
+:class:`EscNodeBackend`, and must give the same frames and duties for the same inputs.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol
+
+from cuv_hil.esc.dronecan import Receiver, Transmitter
+from cuv_hil.esc.messages import (
+    DATA_TYPES,
+    ESC_STATUS,
+    HEALTH_OK,
+    HEALTH_WARNING,
+    INT18_MAX,
+    INT18_MIN,
+    MODE_OPERATIONAL,
+    NODE_STATUS,
+    RAW_COMMAND,
+    EscStatus,
+    NodeStatus,
+    decode_raw_command,
+    encode_esc_status,
+    encode_node_status,
+)
+from cuv_hil.esc.params import EscNodeParams
+
+DUTY_RAW_MAX = 8191
+FRAME_PRIORITY = 16
+NODE_COUNTERS = ("commands", "unexpected_source", "short_command", "out_of_range", "timeouts")
+
+# read_telemetry(duty_raw) -> (voltage_v, current_a, temperature_k, rpm)
+ReadTelemetry = Callable[[int], tuple[float, float, float, int]]
+Frame = tuple[int, bytes]  # (can_id with CAN_EFF_FLAG, data)
+
+
+class EscNodeBackend(Protocol):
+    """What the ESC bank needs of a node, Python or C."""
+
+    @property
+    def duty_raw(self) -> int: ...
+
+    @property
+    def counters(self) -> dict[str, int]: ...
+
+    def on_frame(self, now_us: int, can_id: int, data: bytes) -> None: ...
+
+    def poll(self, now_us: int) -> list[Frame]: ...
+
+
+class EscNodeFactory(Protocol):
+    """The constructor both backends share."""
+
+    def __call__(
+        self, config: EscNodeParams, esc_index: int, node_id: int, read_telemetry: ReadTelemetry, start_us: int
+    ) -> EscNodeBackend: ...
+
+
+class EscNode:
+    """The Python backend."""
+
+    def __init__(
+        self, config: EscNodeParams, esc_index: int, node_id: int, read_telemetry: ReadTelemetry, start_us: int
+    ) -> None:
+        self._config = config
+        self._esc_index = esc_index
+        self._sources = frozenset(config.command_source_node_ids)
+        self._read_telemetry = read_telemetry
+        self._start_us = start_us
+        self._rx = Receiver([RAW_COMMAND], own_node_id=node_id, known_type_ids=DATA_TYPES)
+        self._tx = Transmitter(node_id, FRAME_PRIORITY)
+        self._counts = dict.fromkeys(NODE_COUNTERS, 0)
+        self._duty_raw = 0
+        self._target_raw = 0
+        self._armed = False
+        self._warning = False  # disarmed by a timeout and not armed since
+        self._acc = 0
+        self._last_poll_us: int | None = None
+        self._last_command_us = start_us
+        self._next_status_us = start_us
+        self._next_node_status_us = start_us
+
+    @property
+    def duty_raw(self) -> int:
+        return self._duty_raw
+
+    @property
+    def armed(self) -> bool:
+        return self._armed
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return {**self._rx.counters, **self._counts}
+
+    def on_frame(self, now_us: int, can_id: int, data: bytes) -> None:
+        transfer = self._rx.accept(now_us, can_id, data)
+        if transfer is None:
+            return
+        if self._sources and transfer.source_node_id not in self._sources:
+            self._counts["unexpected_source"] += 1
+            return
+        cmd = decode_raw_command(transfer.payload).cmd  # the receiver checked the length
+        if len(cmd) <= self._esc_index:
+            self._counts["short_command"] += 1
+            return
+        value = cmd[self._esc_index]
+        if value < -DUTY_RAW_MAX:
+            self._counts["out_of_range"] += 1
+            value = -DUTY_RAW_MAX
+        self._counts["commands"] += 1
+        self._last_command_us = now_us
+        if not self._armed:
+            if value == 0:
+                return
+            self._armed = True
+            self._warning = False
+        self._target_raw = value
+
+    def poll(self, now_us: int) -> list[Frame]:
+        self._rx.expire(now_us)
+        if self._armed and now_us - self._last_command_us >= self._config.command_timeout_us:
+            self._armed = False
+            self._warning = True
+            self._target_raw = self._duty_raw = self._acc = 0
+            self._counts["timeouts"] += 1
+        self._ramp(now_us)
+        return self._publish(now_us)
+
+    def _ramp(self, now_us: int) -> None:
+        dt_us = 0 if self._last_poll_us is None else max(0, now_us - self._last_poll_us)
+        self._last_poll_us = now_us
+        self._acc += self._config.ramp_rate_raw_per_s * dt_us
+        step, self._acc = divmod(self._acc, 1_000_000)
+        delta = self._target_raw - self._duty_raw
+        if abs(delta) <= step:
+            self._duty_raw = self._target_raw
+        else:
+            self._duty_raw += step if delta > 0 else -step
+        if self._duty_raw == self._target_raw:
+            self._acc = 0
+
+    def _publish(self, now_us: int) -> list[Frame]:
+        frames: list[Frame] = []
+        if now_us >= self._next_status_us:
+            self._next_status_us += self._config.status_period_us
+            voltage_v, current_a, temperature_k, rpm = self._read_telemetry(self._duty_raw)
+            status = EscStatus(
+                error_count=self._counts["timeouts"],
+                voltage=voltage_v,
+                current=current_a,
+                temperature=temperature_k,
+                rpm=min(max(int(rpm), INT18_MIN), INT18_MAX),
+                power_rating_pct=(abs(self._duty_raw) * 100 + DUTY_RAW_MAX // 2) // DUTY_RAW_MAX,
+                esc_index=self._esc_index,
+            )
+            frames += self._tx.frames(ESC_STATUS, encode_esc_status(status))
+        if now_us >= self._next_node_status_us:
+            self._next_node_status_us += self._config.node_status_period_us
+            node_status = NodeStatus(
+                uptime_sec=(now_us - self._start_us) // 1_000_000,
+                health=HEALTH_WARNING if self._warning else HEALTH_OK,
+                mode=MODE_OPERATIONAL,
+                sub_mode=0,
+                vendor_specific_status_code=0,
+            )
+            frames += self._tx.frames(NODE_STATUS, encode_node_status(node_status))
+        return frames
