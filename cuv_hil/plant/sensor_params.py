@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator
 
 from cuv_hil.config import Model
 
@@ -86,8 +86,9 @@ class Fault(Model):
     kind: Literal["off", "stuck", "bias", "noise_scale"]
     value: float | tuple[float, ...] = 0.0
 
-    @model_validator(mode="after")
-    def _scale_is_one_non_negative_number(self) -> Fault:
-        if self.kind == "noise_scale" and not (isinstance(self.value, float | int) and self.value >= 0):
-            raise ValueError(f"noise_scale value {self.value!r}: must be one number >= 0")
-        return self
+    @field_validator("value")
+    @classmethod
+    def _scale_is_one_non_negative_number(cls, value: float | tuple[float, ...], info: ValidationInfo):
+        if info.data.get("kind") == "noise_scale" and not (isinstance(value, float | int) and value >= 0):
+            raise ValueError("noise_scale needs one number >= 0")
+        return value
