@@ -259,14 +259,10 @@ DECODERS = {
 }
 
 
-def is_finite_float16(bits: int) -> bool:
-    return (bits & 0x7C00) != 0x7C00
-
-
 def float_repr(value: float) -> float | str:
-    """JSON-safe float: non-finite values as "nan", "inf", "-inf"."""
+    """JSON-safe float: non-finite values as "nan", "-nan" (sign bit set), "inf", "-inf"."""
     if math.isnan(value):
-        return "nan"
+        return "-nan" if math.copysign(1.0, value) < 0 else "nan"
     if math.isinf(value):
         return "inf" if value > 0 else "-inf"
     return value
