@@ -1,0 +1,60 @@
+"""Straight-line float code built from coefficient tables, for the single-vehicle paths.
+
+A physics step in pure Python costs ~40 ns per float operation and ~1 µs per numpy
+call, so the per-step functions are plain float arithmetic with the constants written
+in. Which terms exist (a coupling switched off, a thruster that drives no roll) is
+known when a model is built, so the code is assembled then, with the zero terms left
+out, instead of multiplying by zero on every step. The source stays readable
+(``source`` attribute of every compiled function) for review and debugging.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+
+def const(value: float) -> str:
+    """A float literal that round-trips exactly."""
+    return repr(float(value))
+
+
+def sparse_sum(terms: Sequence[tuple[float, str]]) -> str:
+    """``c1*x1 + c2*x2 ...`` over the non-zero coefficients ("0.0" when none); unit factors written bare."""
+    parts: list[str] = []
+    for coeff, name in terms:
+        if coeff == 0.0:
+            continue
+        if coeff == 1.0:
+            text = f"+ {name}"
+        elif coeff == -1.0:
+            text = f"- {name}"
+        elif coeff < 0:
+            text = f"- {const(-coeff)} * {name}"
+        else:
+            text = f"+ {const(coeff)} * {name}"
+        parts.append(text)
+    if not parts:
+        return "0.0"
+    head = parts[0]
+    head = head[2:] if head.startswith("+ ") else "-" + head[2:]
+    return " ".join([head, *parts[1:]])
+
+
+def compile_function(name: str, args: Sequence[str], body: Sequence[str], namespace: dict | None = None) -> Callable:
+    """Compile ``def name(args): body`` (body lines without indentation); ``namespace`` gives globals (e.g. math)."""
+    source = f"def {name}({', '.join(args)}):\n" + "".join(f"    {line}\n" for line in body)
+    scope: dict = dict(namespace or {})
+    exec(compile(source, f"<cuv_hil generated {name}>", "exec"), scope)  # noqa: S102 - our own generated source
+    fn = scope[name]
+    fn.source = source
+    return fn
+
+
+def linear_map(rows: Sequence[Sequence[float]], name: str = "linear_map") -> Callable[[Sequence[float]], tuple]:
+    """``f(x) -> tuple(rows @ x)`` with the zero entries skipped."""
+    n_in = len(rows[0]) if rows else 0
+    names = [f"x{j}" for j in range(n_in)]
+    body = [f"{', '.join(names)}{',' if n_in == 1 else ''} = x"] if n_in else []
+    exprs = [sparse_sum(list(zip(row, names))) for row in rows]
+    body.append(f"return ({', '.join(exprs)}{',' if len(exprs) == 1 else ''})")
+    return compile_function(name, ["x"], body)

@@ -1,0 +1,100 @@
+"""The decoupled model of §2.8, eq. (18)-(24) with the errata of PAPER_NOTES.
+
+    (m - X_u̇)·u̇ = -X_u·u_r - X_u|u|·|u_r|·u_r + F_u                 (22, erratum 1)
+    (m - Y_v̇)·v̇ = -Y_v·v_r - Y_v|v|·|v_r|·v_r + F_v                 (18-19, sway)
+    (m - Z_ẇ)·ẇ = -Z_w·w_r - Z_w|w|·|w_r|·w_r + F_w + (W - B)       (23, errata 1-2)
+    (I_z - N_ṙ)·ṙ = -N_r·r - N_r|r|·|r|·r + N                          (24, erratum 1)
+    ẋ = u·cos ψ - v·sin ψ,  ẏ = u·sin ψ + v·cos ψ,  ż = w,  ψ̇ = r     (J(η) with φ = θ = 0)
+
+Roll and pitch are held at zero (§2.8: "stable in the roll and pitch angle"), so the
+thrusters' roll and pitch moments are dropped, as eq. (21) does. Sway is kept: no
+thruster drives it and without current v stays exactly 0 (eq. 22-24 as printed),
+but a cross current must carry the vehicle along, and only a sway DOF can do that.
+
+Current: the drag acts on the water-relative velocity ν_r = ν - ν_c (ν_c the current
+in body axes); the added-mass force of a time-varying or rotating current,
+M_A·dν_c/dt, is neglected (the Gauss-Markov current varies over tens of seconds).
+
+State x = (x, y, z, ψ, u, v, w, r); generalised force τ = (F_u, F_v, F_w, N).
+"""
+
+from __future__ import annotations
+
+import math
+
+from cuv_hil.plant.codegen import linear_map
+from cuv_hil.plant.params import VehicleParams
+from cuv_hil.plant.state import Vec6
+from cuv_hil.plant.thrusters import configuration_matrix
+
+State = tuple[float, ...]
+_FORCE_ROWS = (0, 1, 2, 5)  # surge, sway, heave, yaw rows of B
+
+
+class DecoupledDynamics:
+    """Pure derivative and state mapping of the decoupled model; holds only constants."""
+
+    name = "decoupled"
+    n_states = 8
+
+    def __init__(self, params: VehicleParams) -> None:
+        self.params = params
+        b = configuration_matrix(params.thrusters.layout)
+        self.force = linear_map([b[i] for i in _FORCE_ROWS], "decoupled_force")
+        self.derivative = _make_derivative(params)
+
+    @staticmethod
+    def state_from(eta: Vec6, nu: Vec6) -> State:
+        return (eta[0], eta[1], eta[2], eta[5], nu[0], nu[1], nu[2], nu[5])
+
+    @staticmethod
+    def eta_nu(x: State) -> tuple[Vec6, Vec6]:
+        return (x[0], x[1], x[2], 0.0, 0.0, x[3]), (x[4], x[5], x[6], 0.0, 0.0, x[7])
+
+    @staticmethod
+    def constrain(x: State) -> State:
+        """The surface: z >= 0; at z = 0 the vehicle may not move up (it floats there)."""
+        if x[2] >= 0.0:
+            return x
+        return (x[0], x[1], 0.0, x[3], x[4], x[5], max(x[6], 0.0), x[7])
+
+    @staticmethod
+    def constrain_rate(x: State, xdot: State) -> State:
+        """At rest on the surface the water line carries the net buoyancy: no upward acceleration."""
+        if x[2] > 0.0 or x[6] > 0.0 or xdot[6] >= 0.0:
+            return xdot
+        return (*xdot[:6], 0.0, xdot[7])
+
+
+def _make_derivative(params: VehicleParams):
+    h = params.hydrodynamics
+    inv_mu, inv_mv, inv_mw = 1.0 / h.surge.mass_kg, 1.0 / h.sway.mass_kg, 1.0 / h.heave.mass_kg
+    inv_iz = 1.0 / h.yaw.inertia_kgm2
+    xu, xuu = h.surge.drag_linear_kg_s, h.surge.drag_quadratic_kg_m
+    yv, yvv = h.sway.drag_linear_kg_s, h.sway.drag_quadratic_kg_m
+    zw, zww = h.heave.drag_linear_kg_s, h.heave.drag_quadratic_kg_m
+    nr, nrr = h.yaw.drag_linear_nms, h.yaw.drag_quadratic_nms2
+    weight_minus_buoyancy_n = -params.rigid_body.net_buoyancy_n
+    cos, sin = math.cos, math.sin
+
+    def derivative(x: State, tau: tuple[float, float, float, float], current_ned: tuple[float, float, float]) -> State:
+        _, _, _, psi, u, v, w, r = x
+        fu, fv, fw, fn = tau
+        cn, ce, cd = current_ned
+        c = cos(psi)
+        s = sin(psi)
+        ur = u - c * cn - s * ce
+        vr = v - c * ce + s * cn
+        wr = w - cd
+        return (
+            u * c - v * s,
+            u * s + v * c,
+            w,
+            r,
+            (fu - (xu + xuu * abs(ur)) * ur) * inv_mu,
+            (fv - (yv + yvv * abs(vr)) * vr) * inv_mv,
+            (fw + weight_minus_buoyancy_n - (zw + zww * abs(wr)) * wr) * inv_mw,
+            (fn - (nr + nrr * abs(r)) * r) * inv_iz,
+        )
+
+    return derivative

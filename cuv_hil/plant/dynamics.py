@@ -1,0 +1,52 @@
+"""What a dynamics model offers the vehicle, and the registry that names the models.
+
+A model holds constants only; every method is a pure function of its arguments:
+
+- ``n_states``; ``state_from(eta, nu)`` / ``eta_nu(x)``: its state tuple <-> η, ν (6 each);
+- ``force(thrust_n)``: the generalised force it uses from the six thrusts (eq. 21 / τ = B·u);
+- ``derivative(x, tau, current_ned_mps)``: dx/dt;
+- ``constrain(x)``: the surface boundary (z >= 0, no upward motion at z = 0);
+- ``constrain_rate(x, xdot)``: the same boundary on the rate (for ν̇ while floating).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol
+
+from cuv_hil.errors import UserError
+from cuv_hil.plant.decoupled import DecoupledDynamics
+from cuv_hil.plant.params import VehicleParams
+from cuv_hil.plant.sixdof import SixDofDynamics
+from cuv_hil.plant.state import Vec6
+
+State = tuple[float, ...]
+
+
+class Dynamics(Protocol):
+    name: str
+    n_states: int
+    params: VehicleParams
+    force: Callable[[Vec6], tuple[float, ...]]
+    derivative: Callable[[State, tuple[float, ...], tuple[float, float, float]], State]
+
+    def state_from(self, eta: Vec6, nu: Vec6) -> State: ...
+
+    def eta_nu(self, x: State) -> tuple[Vec6, Vec6]: ...
+
+    def constrain(self, x: State) -> State: ...
+
+    def constrain_rate(self, x: State, xdot: State) -> State: ...
+
+
+MODELS: dict[str, Callable[[VehicleParams], Dynamics]] = {
+    DecoupledDynamics.name: DecoupledDynamics,
+    SixDofDynamics.name: SixDofDynamics,
+}
+
+
+def make_dynamics(name: str, params: VehicleParams) -> Dynamics:
+    try:
+        build = MODELS[name]
+    except KeyError:
+        raise UserError(f"dynamics model {name!r}: unknown; known: {', '.join(MODELS)}") from None
+    return build(params)

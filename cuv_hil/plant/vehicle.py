@@ -1,0 +1,107 @@
+"""The simulated vehicle, SITL style: thrust demands in, state out.
+
+``step(thrust_demand_n, dt_ns)`` holds the demands and the current over dt, splits dt
+into equal RK4 steps no longer than ``params.integrator.dt_s``, and per RK4 step:
+lags the thrusts (first order; the step's mean thrust is held, see
+``thrusters.lag_factors``), maps them to the model's generalised force, integrates the
+injected dynamics model and applies the surface boundary. The current advances once
+per ``step``. ``truth()`` reports the state with ν̇ evaluated at it.
+"""
+
+from __future__ import annotations
+
+import math
+
+from cuv_hil.plant.dynamics import Dynamics, make_dynamics
+from cuv_hil.plant.environment import Environment
+from cuv_hil.plant.integrator import rk4_stepper
+from cuv_hil.plant.params import VehicleParams
+from cuv_hil.plant.state import Truth, Vec6
+from cuv_hil.plant.thrusters import lag_factors, max_thrust_n
+
+_ZERO6: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class Vehicle:
+    def __init__(
+        self,
+        params: VehicleParams,
+        dynamics: Dynamics | str,
+        environment: Environment,
+        t0_ns: int = 0,
+        *,
+        eta0: Vec6 = _ZERO6,
+        nu0: Vec6 = _ZERO6,
+    ) -> None:
+        self.params = params
+        self.dynamics = make_dynamics(dynamics, params) if isinstance(dynamics, str) else dynamics
+        self.environment = environment
+        self._t_ns = t0_ns
+        self._x = self.dynamics.constrain(self.dynamics.state_from(tuple(map(float, eta0)), tuple(map(float, nu0))))
+        self._thrust: Vec6 = _ZERO6
+        self._limit_n = max_thrust_n(params.thrusters.fit)
+        self._rk4 = rk4_stepper(self.dynamics.n_states)
+        self._plans: dict[int, tuple[int, float, float, float, float]] = {}
+        self._truth: Truth | None = None
+
+    @property
+    def t_ns(self) -> int:
+        return self._t_ns
+
+    @property
+    def state(self) -> tuple[float, ...]:
+        """The model's own state tuple (immutable)."""
+        return self._x
+
+    def step(self, thrust_demand_n: Vec6, dt_ns: int) -> None:
+        plan = self._plans.get(dt_ns) or self._plan(dt_ns)
+        n, h, decay, weight, dt_s = plan
+        d0, d1, d2, d3, d4, d5 = thrust_demand_n
+        lim = self._limit_n
+        if max(thrust_demand_n) > lim or min(thrust_demand_n) < -lim:  # a thruster gives no more than full duty
+            d0, d1, d2, d3, d4, d5 = (min(max(d, -lim), lim) for d in thrust_demand_n)
+        t0, t1, t2, t3, t4, t5 = self._thrust
+        dyn = self.dynamics
+        f, force, constrain, rk4 = dyn.derivative, dyn.force, dyn.constrain, self._rk4
+        current = self.environment.current_ned_mps
+        x = self._x
+        for _ in range(n):
+            tau = force(
+                (
+                    d0 + (t0 - d0) * weight,
+                    d1 + (t1 - d1) * weight,
+                    d2 + (t2 - d2) * weight,
+                    d3 + (t3 - d3) * weight,
+                    d4 + (t4 - d4) * weight,
+                    d5 + (t5 - d5) * weight,
+                )
+            )
+            x = constrain(rk4(f, x, h, tau, current))
+            t0, t1, t2 = d0 + (t0 - d0) * decay, d1 + (t1 - d1) * decay, d2 + (t2 - d2) * decay
+            t3, t4, t5 = d3 + (t3 - d3) * decay, d4 + (t4 - d4) * decay, d5 + (t5 - d5) * decay
+        self._x = x
+        self._thrust = (t0, t1, t2, t3, t4, t5)
+        self.environment.advance(dt_s)
+        self._t_ns += dt_ns
+        self._truth = None
+
+    def truth(self) -> Truth:
+        if self._truth is None:
+            dyn, x = self.dynamics, self._x
+            current = self.environment.current_ned_mps
+            xdot = dyn.constrain_rate(x, dyn.derivative(x, dyn.force(self._thrust), current))
+            eta, nu = dyn.eta_nu(x)
+            self._truth = Truth(self._t_ns, eta, nu, dyn.eta_nu(xdot)[1], self._thrust, current)
+        return self._truth
+
+    def _plan(self, dt_ns: int) -> tuple[int, float, float, float, float]:
+        if not isinstance(dt_ns, int) or dt_ns <= 0:
+            raise ValueError(f"dt_ns = {dt_ns!r}: must be a positive integer number of nanoseconds")
+        dt_s = dt_ns * 1e-9
+        n = max(1, math.ceil(dt_s / self.params.integrator.dt_s - 1e-9))
+        h = dt_s / n
+        decay, weight = lag_factors(self.params.thrusters.time_constant_s, h)
+        plan = (n, h, decay, weight, dt_s)
+        if len(self._plans) < 64:  # a loop uses a handful of step lengths; never grow without bound
+            self._plans[dt_ns] = plan
+        return plan
