@@ -1,0 +1,263 @@
+"""The autopilot process loop: HIL link in, actuator messages out, the mode machine between.
+
+Event driven, as PX4 is in HIL: every new HIL_SENSOR (stamped with the plant's
+simulated time) is one control step, answered by one actuator message carrying
+the same ``time_usec``; so lockstep and real time run the same code here. The
+measurements of a tick (GPS, DVL, truth) arrive before its HIL_SENSOR.
+
+A HIL_SENSOR whose time equals the last one is a re-send (the plant's start-up
+handshake, or a duplicated datagram): it is answered with the same message again
+and never fed to the estimator twice; an older one is dropped. Both are counted.
+
+Hooks:
+- ``navigator``: the navigation stack (EKF, guidance, control). It is fed every
+  measurement and asked for six thrusts (N) in the modes it serves.
+- ``gcs``: the GCS services on their own link (``gcs_link``); the process routes
+  messages to them and sends what they return.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Callable, Protocol
+
+from cuv_hil.autopilot import manual
+from cuv_hil.autopilot.allocation import thrust_to_duty_pct
+from cuv_hil.autopilot.hil_decoder import HilDecoder
+from cuv_hil.autopilot.measurements import Measurement
+from cuv_hil.autopilot.modes import Mode, ModeInputs, Transition, transition
+from cuv_hil.autopilot.outputs import ENCODERS
+from cuv_hil.autopilot.process_params import AutopilotProcessParams
+from cuv_hil.clock import Clock, MonotonicClock
+from cuv_hil.errors import PeerError
+from cuv_hil.mavlink import hil
+from cuv_hil.mavlink.connection import Link
+
+Six = tuple[float, float, float, float, float, float]
+_ZERO6: Six = (0.0,) * 6
+
+
+class Navigator(Protocol):
+    def update(self, measurement: Measurement) -> None: ...
+    def inputs(self, t_ns: int) -> ModeInputs: ...  # heading / depth / position / mission available
+    def thrust_demand_n(self, mode: Mode, t_ns: int) -> Six: ...
+
+
+class GcsHost(Protocol):
+    def handle(self, msg, now_ns: int) -> list: ...
+    def poll(self, now_ns: int) -> list: ...
+
+
+class _Recorder(Protocol):
+    def write(self, topic: str, t_ns: int, data: dict) -> object: ...
+
+
+@dataclass
+class AutopilotCounters:
+    steps: int = 0  # HIL_SENSOR answered with a fresh command
+    duplicates: int = 0  # HIL_SENSOR re-sent with the same time: answered again, not re-used
+    out_of_order: int = 0  # HIL_SENSOR older than the last one: dropped
+    measurements: int = 0
+    manual_control: int = 0
+    other: int = 0  # accepted messages nobody here uses
+    mode_refusals: int = 0
+    plant_lost: int = 0  # silences longer than peer_timeout_s after the start
+
+
+class AutopilotProcess:
+    def __init__(
+        self,
+        params: AutopilotProcessParams,
+        *,
+        link: Link,
+        navigator: Navigator | None = None,
+        gcs_link: Link | None = None,
+        gcs: GcsHost | None = None,
+        recorder: _Recorder | None = None,
+        io_clock: Clock | None = None,
+    ) -> None:
+        self.params = params
+        self.link = link
+        self.navigator = navigator
+        self.gcs_link = gcs_link
+        self.gcs = gcs
+        self.recorder = recorder
+        self.io_clock = io_clock or MonotonicClock()
+        self.decoder = HilDecoder(params.decoder)
+        self.counters = AutopilotCounters()
+        self.mode = Mode.DISARMED
+        self.last_refusal = ""
+        self.t_ns = 0  # the plant's simulated time, from the last HIL_SENSOR
+        self._last_sensor_usec = -1
+        self._last_answer = None
+        self._manual_sticks: tuple[int, int, int] | None = None
+        self._manual_t_ns: int | None = None
+        self._profile_starts_ns = tuple(round(s.start_s * 1e9) for s in params.manual.profile)
+        self._profile_thrusts = tuple(s.thrust_n for s in params.manual.profile)
+        self._encode = ENCODERS[params.output.message]
+        self._handlers: dict[int, Callable] = {
+            hil.ID_HIL_SENSOR: self._on_sensor,
+            hil.ID_VISION_SPEED_ESTIMATE: lambda m: self._feed(self.decoder.velocity(m)),
+            hil.ID_HIL_GPS: lambda m: self._feed(self.decoder.position(m)),
+            hil.ID_HIL_STATE_QUATERNION: self._on_truth,
+            hil.ID_MANUAL_CONTROL: self._on_manual_control,
+        }
+        self.thrust_n: Six = _ZERO6
+        start = self.request_mode(params.start_mode)
+        if not start.accepted:
+            self.last_refusal = start.reason
+
+    # ------------------------------------------------------------------ loop
+
+    def run(self, should_stop: Callable[[], bool] = lambda: False, *, poll_s: float = 0.2) -> dict:
+        """Serve the links until ``should_stop()``; PeerError if the plant never speaks."""
+        p = self.params
+        started_ns = self.io_clock.now_ns()
+        heard_ns: int | None = None
+        lost = False
+        while not should_stop():
+            if self.link.wait(poll_s):
+                msgs = self.link.receive()
+                if msgs:
+                    heard_ns = self.io_clock.now_ns()
+                    lost = False
+                for msg in msgs:
+                    self.handle(msg)
+            now_ns = self.io_clock.now_ns()
+            if heard_ns is None and now_ns - started_ns > p.startup_timeout_s * 1e9:
+                raise PeerError(
+                    f"plant silent on HIL link {self.link.url}: no HIL_SENSOR within {p.startup_timeout_s:g} s"
+                )
+            if heard_ns is not None and not lost and now_ns - heard_ns > p.peer_timeout_s * 1e9:
+                lost = True
+                self.counters.plant_lost += 1
+                self._event("plant_lost")
+            self._serve_gcs()
+        return self.summary()
+
+    def handle(self, msg) -> None:
+        handler = self._handlers.get(msg.get_msgId())
+        if handler is None:
+            self.counters.other += 1
+        else:
+            handler(msg)
+
+    def _serve_gcs(self) -> None:
+        if self.gcs_link is None:
+            return
+        replies = []
+        for msg in self.gcs_link.receive():
+            if msg.get_msgId() == hil.ID_MANUAL_CONTROL:
+                self._on_manual_control(msg)
+            elif self.gcs is not None:
+                replies.extend(self.gcs.handle(msg, self.t_ns))
+        if self.gcs is not None:
+            replies.extend(self.gcs.poll(self.t_ns))
+        self.gcs_link.send_many(replies)
+
+    # -------------------------------------------------------------- messages
+
+    def _on_sensor(self, msg) -> None:
+        time_usec = msg.time_usec
+        if time_usec == self._last_sensor_usec and self._last_answer is not None:
+            self.counters.duplicates += 1
+            self.link.send(self._last_answer)
+            return
+        if time_usec < self._last_sensor_usec:
+            self.counters.out_of_order += 1
+            return
+        self._last_sensor_usec = time_usec
+        self.t_ns = hil.usec_to_t_ns(time_usec)
+        if not self.params.perfect_sensors:
+            for m in self.decoder.sensor(msg):
+                self._feed(m)
+        self.thrust_n = self._thrust_demand_n(self.t_ns)
+        duty = tuple(thrust_to_duty_pct(f, self.params.allocation.fit) for f in self.thrust_n)
+        answer = self._encode(time_usec, duty, self.mode.armed, self.params.output, self.params.allocation.pwm)
+        self.link.send(answer)
+        self._last_answer = answer
+        self.counters.steps += 1
+        if self.recorder is not None:
+            self.recorder.write(
+                "autopilot/output",
+                self.t_ns,
+                {"mode": self.mode.name, "thrust_n": list(self.thrust_n), "duty_pct": list(duty)},
+            )
+
+    def _feed(self, measurement: Measurement) -> None:
+        self.counters.measurements += 1
+        if self.navigator is not None:
+            self.navigator.update(measurement)
+
+    def _on_truth(self, msg) -> None:
+        # Ground truth is for logs and checks; it steers only with perfect_sensors, which
+        # the navigation stack consumes through the same measurement types (next issue).
+        if self.recorder is not None:
+            self.recorder.write(
+                "autopilot/truth_seen",
+                hil.usec_to_t_ns(msg.time_usec),
+                {"q": list(msg.attitude_quaternion), "lat": msg.lat, "lon": msg.lon, "alt_mm": msg.alt},
+            )
+
+    def _on_manual_control(self, msg) -> None:
+        self.counters.manual_control += 1
+        self._manual_sticks = (msg.x, msg.z, msg.r)
+        self._manual_t_ns = self.t_ns
+
+    # ----------------------------------------------------------------- modes
+
+    def inputs(self) -> ModeInputs:
+        nav = self.navigator.inputs(self.t_ns) if self.navigator is not None else ModeInputs()
+        return ModeInputs(
+            manual_input=bool(self._profile_thrusts) or self._sticks_fresh(),
+            heading=nav.heading,
+            depth=nav.depth,
+            position=nav.position,
+            mission=nav.mission,
+        )
+
+    def request_mode(self, requested: Mode) -> Transition:
+        result = transition(self.mode, requested, self.inputs())
+        if result.accepted:
+            if result.mode is not self.mode:
+                self._event(f"mode {self.mode.name} -> {result.mode.name}")
+            self.mode = result.mode
+        else:
+            self.counters.mode_refusals += 1
+            self.last_refusal = result.reason
+            self._event(result.reason)
+        return result
+
+    def _sticks_fresh(self) -> bool:
+        if self._manual_t_ns is None:
+            return False
+        return self.t_ns - self._manual_t_ns <= self.params.manual.manual_control_timeout_s * 1e9
+
+    def _thrust_demand_n(self, t_ns: int) -> Six:
+        if self.mode is Mode.DISARMED:
+            return _ZERO6
+        if self.mode is Mode.MANUAL:
+            if self._sticks_fresh():
+                x, z, r = self._manual_sticks
+                return manual.sticks_thrust_n(x, z, r, self.params.manual.max_thrust_n)
+            return manual.profile_thrust_n(self._profile_starts_ns, self._profile_thrusts, t_ns)
+        return self.navigator.thrust_demand_n(self.mode, t_ns)
+
+    # --------------------------------------------------------------- summary
+
+    def _event(self, text: str) -> None:
+        if self.recorder is not None:
+            self.recorder.write("autopilot/events", self.t_ns, {"event": text})
+
+    def summary(self) -> dict:
+        out = {
+            "mode": self.mode.name,
+            "sim_time_s": self.t_ns / 1e9,
+            "link": self.link.counters.as_dict(),
+            "autopilot": asdict(self.counters),
+        }
+        if self.last_refusal:
+            out["last_refusal"] = self.last_refusal
+        if self.gcs_link is not None:
+            out["gcs_link"] = self.gcs_link.counters.as_dict()
+        return out

@@ -1,0 +1,77 @@
+"""Parameters of the autopilot process: its links, start mode, MANUAL laws, outputs, decoder."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from cuv_hil.autopilot.modes import Mode
+from cuv_hil.autopilot.params import AllocationParams
+from cuv_hil.config import Model
+
+Six = tuple[float, float, float, float, float, float]
+ModeName = Literal["DISARMED", "MANUAL", "DEPTH_HOLD", "POSITION_HOLD", "AUTO", "SURFACE"]
+
+
+class HilDecoderParams(Model):
+    """What the autopilot assumes about its sensors (its own copy, not the plant's)."""
+
+    atmosphere_hpa: float = Field(gt=0)  # surface air pressure, subtracted from the absolute pressure
+    water_density_kgpm3: float = Field(gt=0)
+    gravity_mps2: float = Field(gt=0)
+    declination_deg: float = Field(ge=-180, le=180)  # added to the magnetic heading (east positive)
+    origin_lat_deg: float = Field(ge=-89, le=89)  # local NED origin for GPS fixes
+    origin_lon_deg: float = Field(ge=-180, le=180)
+    gps_default_sigma_m: float = Field(gt=0)  # when HIL_GPS says eph unknown
+
+
+class ProfileSegment(Model):
+    start_s: float = Field(ge=0)  # from the start of the run (simulated time)
+    thrust_n: Six  # HL, HR, VFL, VFR, VBL, VBR; held until the next segment
+
+
+class ManualParams(Model):
+    max_thrust_n: float = Field(gt=0)  # per thruster at full stick
+    manual_control_timeout_s: float = Field(gt=0)  # an older MANUAL_CONTROL counts as none (sticks centred)
+    profile: tuple[ProfileSegment, ...] = ()  # scripted open-loop thrusts; empty: sticks only
+
+    @model_validator(mode="after")
+    def _sorted(self) -> "ManualParams":
+        starts = [s.start_s for s in self.profile]
+        if starts != sorted(starts):
+            raise ValueError(f"profile start_s = {starts}: must be in increasing order")
+        return self
+
+
+class OutputParams(Model):
+    message: Literal["servo_output_raw", "hil_actuator_controls"] = "servo_output_raw"
+    channels: tuple[int, int, int, int, int, int] = (1, 2, 3, 4, 5, 6)  # output channel (1-based) per thruster
+    lockstep_flag: bool = True  # HIL_ACTUATOR_CONTROLS flags bit 0
+
+    @model_validator(mode="after")
+    def _channels_valid(self) -> "OutputParams":
+        if len(set(self.channels)) != 6 or not all(1 <= c <= 16 for c in self.channels):
+            raise ValueError(f"channels = {list(self.channels)}: six distinct channels in 1..16")
+        return self
+
+
+class AutopilotProcessParams(Model):
+    link: str = "udpin:127.0.0.1:14560"  # HIL link (pymavlink connection string)
+    gcs_link: str | None = None  # e.g. "udpout:127.0.0.1:14550"; None: no GCS link
+    system_id: int = Field(default=1, ge=1, le=254)
+    component_id: int = Field(default=1, ge=1, le=254)
+    plant_system_id: int = Field(default=1, ge=1, le=254)  # only its HIL messages are accepted
+    plant_component_id: int = Field(default=51, ge=1, le=254)
+    initial_mode: ModeName = "DISARMED"
+    perfect_sensors: bool = False  # steer by HIL_STATE_QUATERNION (truth) instead of the sensors
+    startup_timeout_s: float = Field(default=60.0, gt=0)  # wall time for the first HIL_SENSOR
+    peer_timeout_s: float = Field(default=5.0, gt=0)  # wall time without any HIL message → plant lost
+    decoder: HilDecoderParams
+    manual: ManualParams
+    output: OutputParams = OutputParams()
+    allocation: AllocationParams
+
+    @property
+    def start_mode(self) -> Mode:
+        return Mode[self.initial_mode]
