@@ -1,0 +1,288 @@
+"""One sequential pass over an MCAP file that survives damage: the index every reader uses.
+
+The pass walks the records from the start (it does not trust the summary section, which a
+killed process never wrote), checks every chunk (decompression and CRC) and attachment
+(CRC), and notes where damage begins. Damage that keeps the record framing intact (a bad
+chunk, a bad attachment) is skipped and the walk goes on; damage to the framing itself
+(a truncated file, an impossible length or opcode) ends it. Every step moves forward by at
+least one record header and no length beyond the end of the file is believed, so the
+walk always ends.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import struct
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.records import Attachment, Channel, Chunk, Header, Metadata, Schema
+
+from cuv_hil.log.errors import LogFormatError
+
+MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEADER = struct.Struct("<BQ")
+_MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_VALID_OPCODES = frozenset(int(op) for op in Opcode)
+_MAX_RECORD_BYTES = 1 << 32
+
+Progress = Callable[[int, int], None]  # (done, total) in bytes or messages
+
+
+@dataclass(frozen=True)
+class Damage:
+    offset: int  # byte of the file where the damaged record starts
+    reason: str
+
+
+@dataclass
+class ChannelStats:
+    count: int = 0
+    first_ns: int = 0
+    last_ns: int = 0
+
+    def add(self, log_time: int) -> None:
+        if self.count == 0 or log_time < self.first_ns:
+            self.first_ns = log_time
+        self.last_ns = max(self.last_ns, log_time)
+        self.count += 1
+
+
+@dataclass(frozen=True)
+class Block:
+    """A chunk (or one message written outside chunks) that passed its checks."""
+
+    offset: int  # of the record body
+    length: int
+    start_ns: int
+    end_ns: int
+    channel_ids: frozenset[int]
+    is_chunk: bool
+
+
+@dataclass(frozen=True)
+class RawMessage:
+    channel_id: int
+    sequence: int
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+@dataclass
+class Index:
+    path: Path
+    size: int
+    header: Header | None = None
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    blocks: list[Block] = field(default_factory=list)
+    channel_stats: dict[int, ChannelStats] = field(default_factory=dict)
+    metadata: list[Metadata] = field(default_factory=list)
+    attachments: list[Attachment] = field(default_factory=list)
+    damage: list[Damage] = field(default_factory=list)
+    complete: bool = False  # footer and closing magic found
+
+    @property
+    def message_count(self) -> int:
+        return sum(s.count for s in self.channel_stats.values())
+
+
+def _read_body(stream: io.BufferedReader, length: int) -> ReadDataStream:
+    return ReadDataStream(io.BytesIO(stream.read(length)))
+
+
+def scan(path: str | os.PathLike, progress: Progress | None = None) -> Index:
+    """Index ``path``; raise :class:`LogFormatError` only if it is not MCAP at all."""
+    path = Path(path)
+    try:
+        f = open(path, "rb")
+    except OSError as exc:
+        raise LogFormatError(f"cannot open flight log {path}: {exc.strerror or exc}") from exc
+    with f:
+        try:
+            size = os.fstat(f.fileno()).st_size
+            magic = f.read(len(MAGIC))
+        except OSError as exc:
+            raise LogFormatError(f"cannot read flight log {path}: {exc.strerror or exc}") from exc
+        if size == 0:
+            raise LogFormatError(f"{path} is empty (0 bytes), not an MCAP flight log")
+        if magic != MAGIC[: len(magic)] or (len(magic) < len(MAGIC) and size >= len(MAGIC)):
+            raise LogFormatError(f"{path} is not an MCAP file (it does not start with the MCAP magic bytes)")
+        index = Index(path=path, size=size)
+        if len(magic) < len(MAGIC):
+            index.damage.append(Damage(0, f"file ends inside the MCAP magic ({size} bytes)"))
+            return index
+        _walk(f, index, progress)
+    return index
+
+
+def _walk(f: io.BufferedReader, index: Index, progress: Progress | None) -> None:
+    pos = len(MAGIC)
+    size = index.size
+    next_report = 0
+    while True:
+        if progress is not None and pos >= next_report:
+            progress(pos, size)
+            next_report = pos + (1 << 22)
+        head = f.read(_RECORD_HEADER.size)
+        if len(head) < _RECORD_HEADER.size:
+            reason = "file ends without a footer (truncated: the writer never closed it)"
+            index.damage.append(Damage(pos, reason if not head else f"truncated record header ({len(head)} bytes)"))
+            return
+        opcode, length = _RECORD_HEADER.unpack(head)
+        body_at = pos + _RECORD_HEADER.size
+        if opcode not in _VALID_OPCODES and opcode < 0x80:
+            index.damage.append(Damage(pos, f"invalid record opcode 0x{opcode:02x} (corrupted framing)"))
+            return
+        if length > size - body_at or length > _MAX_RECORD_BYTES:
+            index.damage.append(Damage(pos, f"record claims {length} bytes, {size - body_at} left (truncated)"))
+            return
+        try:
+            ended = _record(f, index, opcode, length, body_at)
+        except (McapError, ValueError, struct.error, zstandard.ZstdError) as exc:
+            f.seek(body_at + length)  # the framing held: skip this record only
+            name = Opcode(opcode).name if opcode in _VALID_OPCODES else f"0x{opcode:02x}"
+            index.damage.append(Damage(pos, f"bad {name.lower()} record: {exc}"))
+            ended = False
+        pos = body_at + length
+        if ended:
+            if f.read(len(MAGIC) + 1) == MAGIC:
+                index.complete = True
+            else:
+                index.damage.append(Damage(pos, "footer not followed by exactly the closing magic"))
+            if progress is not None:
+                progress(size, size)
+            return
+
+
+def _record(f: io.BufferedReader, index: Index, opcode: int, length: int, body_at: int) -> bool:
+    """Handle one record; True at the footer. Raises on a damaged record."""
+    if opcode == Opcode.CHUNK:
+        chunk = Chunk.read(_read_body(f, length))
+        _index_chunk(index, chunk, body_at, length)
+    elif opcode == Opcode.MESSAGE:
+        body = f.read(length)
+        channel_id, _, log_time, _ = _MESSAGE_HEADER.unpack_from(body)
+        _count(index, channel_id, log_time)
+        index.blocks.append(Block(body_at, length, log_time, log_time, frozenset((channel_id,)), is_chunk=False))
+    elif opcode == Opcode.HEADER:
+        header = Header.read(_read_body(f, length))
+        if index.header is None:
+            index.header = header
+    elif opcode == Opcode.SCHEMA:
+        _add_schema(index, Schema.read(_read_body(f, length)))
+    elif opcode == Opcode.CHANNEL:
+        _add_channel(index, Channel.read(_read_body(f, length)))
+    elif opcode == Opcode.ATTACHMENT:
+        body = f.read(length)
+        (crc,) = struct.unpack_from("<I", body, length - 4)
+        if crc not in (0, zlib.crc32(body[:-4])):
+            raise ValueError("attachment CRC mismatch")
+        index.attachments.append(Attachment.read(ReadDataStream(io.BytesIO(body))))
+    elif opcode == Opcode.METADATA:
+        index.metadata.append(Metadata.read(_read_body(f, length)))
+    elif opcode == Opcode.FOOTER:
+        f.seek(body_at + length)
+        return True
+    else:  # indexes, statistics, summary offsets, data end: rebuilt from what we read
+        f.seek(body_at + length)
+    return False
+
+
+def _add_schema(index: Index, schema: Schema) -> None:
+    index.schemas.setdefault(schema.id, schema)
+
+
+def _add_channel(index: Index, channel: Channel) -> None:
+    index.channels.setdefault(channel.id, channel)
+
+
+def _count(index: Index, channel_id: int, log_time: int) -> None:
+    stats = index.channel_stats.get(channel_id)
+    if stats is None:
+        stats = index.channel_stats[channel_id] = ChannelStats()
+    stats.add(log_time)
+
+
+def chunk_records(chunk: Chunk) -> bytes:
+    """The checked, uncompressed records of a chunk (raises on bad data or CRC)."""
+    if chunk.compression == "zstd":
+        data = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise ValueError(f"unsupported chunk compression {chunk.compression!r}")
+    if len(data) != chunk.uncompressed_size:
+        raise ValueError(f"chunk holds {len(data)} bytes, header says {chunk.uncompressed_size}")
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise ValueError("chunk CRC mismatch")
+    return data
+
+
+def _iter_chunk(data: bytes) -> Iterator[tuple[int, int, int]]:
+    """(opcode, start, end) of each record inside a chunk's uncompressed data."""
+    pos, end = 0, len(data)
+    while pos < end:
+        opcode, length = _RECORD_HEADER.unpack_from(data, pos)
+        start = pos + _RECORD_HEADER.size
+        if length > end - start:
+            raise ValueError("record runs past the end of its chunk")
+        yield opcode, start, start + length
+        pos = start + length
+
+
+def _index_chunk(index: Index, chunk: Chunk, body_at: int, length: int) -> None:
+    data = chunk_records(chunk)
+    # parse everything before touching the index, so a bad chunk leaves no trace in it
+    schemas, channels, times = [], [], []
+    for opcode, start, stop in _iter_chunk(data):
+        if opcode == Opcode.MESSAGE:
+            channel_id, _, log_time, _ = _MESSAGE_HEADER.unpack_from(data, start)
+            times.append((channel_id, log_time))
+        elif opcode == Opcode.SCHEMA:
+            schemas.append(Schema.read(ReadDataStream(io.BytesIO(data[start:stop]))))
+        elif opcode == Opcode.CHANNEL:
+            channels.append(Channel.read(ReadDataStream(io.BytesIO(data[start:stop]))))
+    for schema in schemas:
+        _add_schema(index, schema)
+    for channel in channels:
+        _add_channel(index, channel)
+    for channel_id, log_time in times:
+        _count(index, channel_id, log_time)
+    if times:
+        index.blocks.append(
+            Block(
+                body_at,
+                length,
+                min(t for _, t in times),
+                max(t for _, t in times),
+                frozenset(c for c, _ in times),
+                is_chunk=True,
+            )
+        )
+
+
+def read_block(f: io.BufferedReader, block: Block) -> Iterator[RawMessage]:
+    """The messages of one block, in file order (re-checked: the file may have changed)."""
+    f.seek(block.offset)
+    body = f.read(block.length)
+    if not block.is_chunk:
+        yield _message(body, 0, len(body))
+        return
+    data = chunk_records(Chunk.read(ReadDataStream(io.BytesIO(body))))
+    for opcode, start, stop in _iter_chunk(data):
+        if opcode == Opcode.MESSAGE:
+            yield _message(data, start, stop)
+
+
+def _message(data: bytes, start: int, stop: int) -> RawMessage:
+    channel_id, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(data, start)
+    return RawMessage(channel_id, sequence, log_time, publish_time, data[start + _MESSAGE_HEADER.size : stop])
