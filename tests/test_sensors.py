@@ -152,7 +152,8 @@ def test_a_rate_with_an_inexact_period_does_not_drift():
     params = only(with_overrides(DEFAULT, {"dvl.rate_hz": 3.0}), "dvl")
     suite = SensorSuite(params, 1)
     suite.sample(truth(0))
-    assert len(suite.sample(truth(999_800_000_000))) == 1  # late: it had been due since 999.67 s
+    assert len(suite.sample(truth(999_800_000_000))) == 1  # late: due since 0.33 s, one sample for all 2999 instants
+    assert suite.counters()["dvl"]["skipped"] == 2998
     # WHEN stepped at 1 us across 1000 s
     samples = [s for k in range(10_000) for s in suite.sample(truth(1000 * 10**9 - 5_000 + 1000 * k))]
     # THEN the 3000th instant is exactly 1000 s and the 3001st round(3001e9 / 3) ns: no drift, no rounding walk

@@ -13,7 +13,7 @@ from pydantic import Field, ValidationInfo, field_validator
 
 from cuv_hil.config import Model
 
-RateHz = Annotated[float, Field(gt=0)]
+RateHz = Annotated[float, Field(gt=0, le=1e6)]  # above 1 MHz the ns schedule means nothing
 Sigma = Annotated[float, Field(ge=0)]
 
 

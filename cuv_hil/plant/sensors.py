@@ -41,33 +41,40 @@ _NEVER_NS = 1 << 62  # the next due time of a suite with no sensor enabled
 class _Schedule:
     """Due instants t0 + round(k * period) ns, t0 the first sample's time, with an exact rational period."""
 
-    __slots__ = ("_num", "_den", "_t0_ns", "_k")
+    __slots__ = ("_twice_num", "_den", "_twice_den", "_t0_ns", "_k", "_started", "skipped")
 
     def __init__(self, rate_hz: float) -> None:
         period_ns = Fraction(10**9) / Fraction(rate_hz)
-        self._num, self._den = period_ns.numerator, period_ns.denominator
-        self._t0_ns: int | None = None
+        self._twice_num, self._den = 2 * period_ns.numerator, period_ns.denominator
+        self._twice_den = 2 * self._den
+        self._t0_ns = 0
         self._k = 0
+        self._started = False
+        self.skipped = 0  # due instants passed over between two calls
 
     def _instant(self, k: int) -> int:
-        return self._t0_ns + (2 * k * self._num + self._den) // (2 * self._den)  # round half up, in integers
+        return self._t0_ns + (k * self._twice_num + self._den) // self._twice_den  # round half up, in integers
 
-    def after(self, t_ns: int) -> tuple[int, int]:
-        """Sample at ``t_ns``: (the next due instant > t_ns, how many instants were passed over unsampled)."""
-        if self._t0_ns is None:
-            self._t0_ns = t_ns
+    def after(self, t_ns: int) -> int:
+        """Sample at ``t_ns``; return the next due instant (> t_ns)."""
         k = self._k + 1
-        due = self._instant(k)
-        skipped = 0
-        if due <= t_ns:
-            first = k
-            k = max(k, ((t_ns - self._t0_ns) * self._den) // self._num)
-            while self._instant(k) <= t_ns:
-                k += 1
-            skipped = k - first
-            due = self._instant(k)
+        due = self._t0_ns + (k * self._twice_num + self._den) // self._twice_den
+        if due <= t_ns or not self._started:
+            return self._catch_up(t_ns)
         self._k = k
-        return due, skipped
+        return due
+
+    def _catch_up(self, t_ns: int) -> int:
+        if not self._started:
+            self._started, self._t0_ns, self._k = True, t_ns, 0
+            return self.after(t_ns)
+        first = self._k + 1
+        k = max(first, (t_ns - self._t0_ns) * self._twice_den // self._twice_num)  # floor(elapsed / period)
+        while self._instant(k) <= t_ns:
+            k += 1
+        self.skipped += k - first
+        self._k = k
+        return self._instant(k)
 
 
 class Sensor:
@@ -83,7 +90,6 @@ class Sensor:
     def __init__(self, rate_hz: float, rng: np.random.Generator) -> None:
         self.next_due_ns = 0
         self.produced = 0  # samples returned
-        self.skipped = 0  # due instants passed over between two calls
         self._schedule = _Schedule(rate_hz)
         self._noise = NormalBlocks(rng, self.NOISE_PER_SAMPLE)
         self._scale = 1.0
@@ -97,8 +103,7 @@ class Sensor:
         t_ns = truth.t_ns
         if t_ns < self.next_due_ns:
             return None
-        self.next_due_ns, skipped = self._schedule.after(t_ns)
-        self.skipped += skipped
+        self.next_due_ns = self._schedule.after(t_ns)
         out = self._measure(truth)  # measured even when faulted, so the noise stream stays aligned
         if out is None:
             return None
@@ -140,6 +145,11 @@ class Sensor:
         if self._frozen is None:  # stuck before its first sample: it freezes on this one
             self._frozen = out
         return dataclasses.replace(self._frozen, t_ns=out.t_ns)
+
+    @property
+    def skipped(self) -> int:
+        """Due instants passed over between two calls (a caller stepping slower than the sensor)."""
+        return self._schedule.skipped
 
     @property
     def fault(self) -> Fault | None:
@@ -363,12 +373,15 @@ class SensorSuite:
         if t_ns < self._next_due_ns:
             return []
         out = []
+        earliest = _NEVER_NS
         for sensor in self._ordered:
             if t_ns >= sensor.next_due_ns:
                 measured = sensor.sample(truth)
                 if measured is not None:
                     out.append(measured)
-        self._next_due_ns = min((sensor.next_due_ns for sensor in self._ordered), default=_NEVER_NS)
+            if sensor.next_due_ns < earliest:
+                earliest = sensor.next_due_ns
+        self._next_due_ns = earliest
         return out
 
     def set_fault(self, name: str, fault: Fault) -> None:
