@@ -289,6 +289,8 @@ def reassembly() -> list[dict]:
         _case("not_extended", [(0, 0x123, bytes((1, 2, 0xC0))), (100, can.CAN_EFF_FLAG | can.CAN_RTR_FLAG | raw[0][0], b""),
                                (200, can.CAN_EFF_FLAG | can.CAN_ERR_FLAG | 0x1, bytes(8))]),
         _case("dlc_zero", [(0, node[0][0], b"")] + _at(node, 100)),
+        _case("can_fd_frame", [(0, raw[0][0], raw[0][1] + bytes(4))] + _at(raw, 100),
+              note="12 data bytes: classic CAN only"),
         _case("short_start_frame", _at(short_start)),
         _case("short_middle_frame", _at(short_middle)),
         _case("status_in_one_frame", _at(_tx(msg.ESC_STATUS, STATUS[:7], source=ESC, tid=1)),

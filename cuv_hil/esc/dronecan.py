@@ -40,7 +40,7 @@ COUNTER_NAMES = (
     "missing_start",  # a non-start frame with no transfer in progress for it
     "unexpected_start",  # a start frame while a transfer was in progress (the old one is dropped)
     "bad_toggle",  # toggle bit not as expected (missing, repeated or out-of-order frame)
-    "bad_length",  # non-last frame shorter than 8 bytes, or payload length invalid for the type
+    "bad_length",  # frame over 8 bytes, non-last frame under 8, or a payload length the type cannot have
     "oversize",  # payload longer than the type's maximum
     "bad_crc",  # transfer CRC mismatch
     "timeout",  # transfer not completed within TRANSFER_TIMEOUT_US of its start frame
@@ -225,6 +225,9 @@ class Receiver:
             return None
         if not data:
             counters["empty_frame"] += 1
+            return None
+        if len(data) > 8:  # CAN FD: this transport is classic CAN only
+            counters["bad_length"] += 1
             return None
         ident = can_id & CAN_EFF_MASK
         source = ident & 0x7F

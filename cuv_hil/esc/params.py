@@ -57,7 +57,6 @@ class MotorParams(Model):
 class EscBankParams(Model):
     """The six emulated ESC nodes on one bus."""
 
-    backend: Literal["python", "firmware"] = "python"
     node_ids: tuple[int, ...] = (21, 22, 23, 24, 25, 26)
     node: EscNodeParams = EscNodeParams()
     motor: MotorParams = MotorParams()
@@ -94,6 +93,7 @@ class GatewayParams(Model):
 class EscParams(Model):
     """``configs/esc/default.yaml``: the bus, the ESC bank and the gateway."""
 
+    backend: Literal["python", "firmware"] = "python"  # the ESC node implementation in the loop
     bus: BusParams = BusParams()
     bank: EscBankParams = EscBankParams()
     gateway: GatewayParams = GatewayParams()

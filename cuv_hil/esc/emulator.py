@@ -1,0 +1,180 @@
+"""The six emulated ESC nodes on one CAN bus, their motors and the faults injected into them.
+
+The bank owns the bus side (frames in and out), the motor model (telemetry) and the
+faults; the node behaviour comes from a backend (Python or the C firmware) chosen from a
+registry. The plant hands in its thruster map ``duty_to_thrust_n(duty_pct) -> N``, so
+this package imports nothing of ``cuv_hil.plant``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Callable
+
+import can
+
+from cuv_hil.errors import UserError
+from cuv_hil.esc import motor
+from cuv_hil.esc.bus import can_id_of, message_of
+from cuv_hil.esc.node import DUTY_RAW_MAX, EscNode, EscNodeBackend, EscNodeFactory, ReadTelemetry
+from cuv_hil.esc.params import N_ESC, EscBankParams
+
+DutyToThrust = Callable[[float], float]  # duty_pct -> thrust_n
+
+
+def _python_backend() -> EscNodeFactory:
+    return EscNode
+
+
+def _firmware_backend() -> EscNodeFactory:
+    try:
+        firmware = importlib.import_module("cuv_hil.esc.firmware")
+        return firmware.FirmwareEscNode
+    except (ImportError, OSError, AttributeError) as exc:
+        raise UserError(f"ESC backend firmware is unavailable ({exc}); build it with `make -C firmware_proto`") from None
+
+
+BACKENDS: dict[str, Callable[[], EscNodeFactory]] = {"python": _python_backend, "firmware": _firmware_backend}
+
+
+def backend_factory(name: str) -> EscNodeFactory:
+    try:
+        loader = BACKENDS[name]
+    except KeyError:
+        raise UserError(f"ESC backend {name!r} unknown; choose one of {', '.join(BACKENDS)}") from None
+    return loader()
+
+
+@dataclass(frozen=True)
+class EscFault:
+    """What is wrong with one ESC; the default is nothing."""
+
+    dead: bool = False  # no frames in or out, the motor sees duty 0
+    stuck_duty_raw: int | None = None  # the motor sees this duty whatever the node does
+    thrust_scale: float = 1.0  # thrust multiplied by this (fouled or damaged propeller)
+
+    def __post_init__(self) -> None:
+        if self.stuck_duty_raw is not None and abs(self.stuck_duty_raw) > DUTY_RAW_MAX:
+            raise ValueError(f"stuck_duty_raw {self.stuck_duty_raw} outside ±{DUTY_RAW_MAX}")
+        if not self.thrust_scale >= 0.0:
+            raise ValueError(f"thrust_scale {self.thrust_scale} must be >= 0")
+
+
+NO_FAULT = EscFault()
+
+
+def duty_pct_of(duty_raw: int) -> float:
+    return duty_raw * 100.0 / DUTY_RAW_MAX
+
+
+class EscBank:
+    """Six ESC nodes; ``poll(now_ns)`` is the only thing that moves them."""
+
+    def __init__(
+        self,
+        params: EscBankParams,
+        bus: can.BusABC,
+        duty_to_thrust_n: DutyToThrust,
+        backend: str = "python",
+        *,
+        start_ns: int = 0,
+    ) -> None:
+        factory = backend_factory(backend)
+        self.params = params
+        self.backend = backend
+        self._bus = bus
+        self._thrust_of = duty_to_thrust_n
+        self._full_thrust_n = max(abs(duty_to_thrust_n(100.0)), abs(duty_to_thrust_n(-100.0)))
+        if not self._full_thrust_n > 0:
+            raise ValueError("the thruster map gives no thrust at ±100 % duty")
+        self._faults = [NO_FAULT] * N_ESC
+        self._temperature_k = [params.motor.ambient_temperature_k] * N_ESC
+        self._last_poll_ns = start_ns
+        start_us = start_ns // 1000
+        self.nodes: list[EscNodeBackend] = [
+            factory(params.node, index, node_id, self._telemetry_reader(index), start_us)
+            for index, node_id in enumerate(params.node_ids)
+        ]
+        self.counters = {"frames_in": 0, "frames_out": 0, "send_errors": 0}
+
+    # ------------------------------------------------------------------ faults
+
+    def inject_fault(self, index: int, fault: EscFault) -> None:
+        self._faults[index] = fault
+
+    def clear_fault(self, index: int) -> None:
+        self._faults[index] = NO_FAULT
+
+    @property
+    def faults(self) -> tuple[EscFault, ...]:
+        return tuple(self._faults)
+
+    # ------------------------------------------------------------------ what the motors do
+
+    def _motor_duty_raw(self, index: int, node_duty_raw: int) -> int:
+        fault = self._faults[index]
+        if fault.dead:
+            return 0
+        return node_duty_raw if fault.stuck_duty_raw is None else fault.stuck_duty_raw
+
+    def _thrust(self, index: int, duty_raw: int) -> float:
+        return self._thrust_of(duty_pct_of(duty_raw)) * self._faults[index].thrust_scale
+
+    def _current(self, index: int, duty_raw: int) -> float:
+        return motor.current_a(self._thrust(index, duty_raw), self._full_thrust_n, self.params.motor)
+
+    @property
+    def duty_raw(self) -> tuple[int, ...]:
+        """The duty each motor sees (after faults)."""
+        return tuple(self._motor_duty_raw(i, node.duty_raw) for i, node in enumerate(self.nodes))
+
+    @property
+    def duty_pct(self) -> tuple[float, ...]:
+        return tuple(duty_pct_of(d) for d in self.duty_raw)
+
+    @property
+    def thrust_n(self) -> tuple[float, ...]:
+        return tuple(self._thrust(i, d) for i, d in enumerate(self.duty_raw))
+
+    @property
+    def current_a(self) -> tuple[float, ...]:
+        return tuple(self._current(i, d) for i, d in enumerate(self.duty_raw))
+
+    def _telemetry_reader(self, index: int) -> ReadTelemetry:
+        def read(duty_raw: int) -> tuple[float, float, float, int]:
+            seen = self._motor_duty_raw(index, duty_raw)
+            thrust = self._thrust(index, seen)
+            total = sum(self._current(i, d) for i, d in enumerate(self.duty_raw) if i != index)
+            current = self._current(index, seen)
+            voltage = motor.pack_voltage_v(total + current, self.params.motor)
+            return voltage, current, self._temperature_k[index], motor.rpm(thrust, seen, self._full_thrust_n, self.params.motor)
+
+        return read
+
+    # ------------------------------------------------------------------ the loop
+
+    def poll(self, now_ns: int) -> None:
+        """Take every pending frame, advance the nodes to ``now_ns``, send what they publish."""
+        now_us = now_ns // 1000
+        live = [node for node, fault in zip(self.nodes, self._faults) if not fault.dead]
+        bus = self._bus
+        while (message := bus.recv(timeout=0)) is not None:
+            self.counters["frames_in"] += 1
+            can_id, data = can_id_of(message), bytes(message.data)
+            for node in live:
+                node.on_frame(now_us, can_id, data)
+        for node, fault in zip(self.nodes, self._faults):
+            frames = node.poll(now_us)
+            if fault.dead:
+                continue
+            for can_id, data in frames:
+                try:
+                    bus.send(message_of(can_id, data))
+                    self.counters["frames_out"] += 1
+                except can.CanError:
+                    self.counters["send_errors"] += 1
+        dt_s = max(0, now_ns - self._last_poll_ns) * 1e-9
+        self._last_poll_ns = now_ns
+        for i, current in enumerate(self.current_a):
+            self._temperature_k[i] = motor.winding_temperature_k(self._temperature_k[i], current, dt_s, self.params.motor)
