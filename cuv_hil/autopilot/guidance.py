@@ -1,0 +1,167 @@
+"""Guidance of §4.3: where to go (references) and which way to point (line of sight).
+
+- References give a target point at a time: ``PointTarget`` (Fig. 6/7: (0, 0) → (−30, −30)),
+  ``WaypointMission`` (AUTO: waypoints in turn, each reached inside the acceptance radius,
+  holding at the last), ``EllipseTrajectory`` (Fig. 5: an ellipse followed ``laps`` times,
+  the vehicle starting at its centre, then holding at the trajectory's end point).
+- ``LineOfSight``: ψ_d = atan2(y_t − y_c, x_t − x_c) (x north, y east; PAPER_NOTES erratum 5),
+  and the position error the surge PI acts on: the distance to the target projected on the
+  vehicle's heading, d·cos(ψ_d − ψ), signed, so a target behind is a negative error (the
+  vehicle backs up rather than circling) and a target abeam is zero (it turns first).
+  At the FINAL point of a reference, inside ``hold_radius_m`` the heading demand is frozen
+  (line of sight from noisy positions a few centimetres from the target would spin the
+  vehicle); it is re-aimed once the vehicle drifts beyond ``hold_release_radius_m``.
+- ``paper_fig3_acceleration_profile``: the paper's Fig. 3 is not in the text; ours.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from cuv_hil.autopilot.params import EllipseParams, GuidanceParams
+from cuv_hil.geo import wrap_pi
+
+# Fig. 3 ("accelerates for a few seconds, then cruises"): u̇(t) = a₀·e^(−t/τ), so u(t) =
+# a₀τ(1 − e^(−t/τ)) → 0.5 m/s, 99 % after 4.6 s. a₀ = 0.5 m/s² matches x̂₀'s u̇ = 0.5 (§3)
+# and the 0.566 m/s² full thrust gives from rest (85.1 N / 150.3 kg, Table 2).
+FIG3_PEAK_ACCEL_MPS2 = 0.5
+FIG3_TIME_CONSTANT_S = 1.0
+
+
+def paper_fig3_acceleration_profile(t_s: float) -> float:
+    """Surge acceleration (m/s²) of the Fig. 3 run at ``t_s`` ≥ 0."""
+    return FIG3_PEAK_ACCEL_MPS2 * math.exp(-t_s / FIG3_TIME_CONSTANT_S)
+
+
+def paper_fig3_kinematics(t_s: float) -> tuple[float, float, float]:
+    """(acceleration m/s², speed m/s, distance m) of the Fig. 3 run at ``t_s``, in closed form."""
+    tau, a0 = FIG3_TIME_CONSTANT_S, FIG3_PEAK_ACCEL_MPS2
+    decay = math.exp(-t_s / tau)
+    return a0 * decay, a0 * tau * (1.0 - decay), a0 * tau * (t_s - tau * (1.0 - decay))
+
+
+# --------------------------------------------------------------------------- references
+
+
+@dataclass(frozen=True, slots=True)
+class Target:
+    north_m: float
+    east_m: float
+    depth_m: float | None  # None: keep the depth the vehicle has (or no depth control in 2-D)
+    final: bool  # the last point of its reference: hold here
+    index: int = 0  # which waypoint (for MISSION_CURRENT)
+
+
+class Reference(Protocol):
+    def target(self, t_s: float, north_m: float, east_m: float) -> Target:
+        """The point to steer for at ``t_s`` seconds, given where the vehicle thinks it is."""
+
+
+@dataclass(frozen=True, slots=True)
+class PointTarget:
+    north_m: float
+    east_m: float
+    depth_m: float | None = None
+
+    def target(self, t_s: float, north_m: float, east_m: float) -> Target:
+        return Target(self.north_m, self.east_m, self.depth_m, final=True)
+
+
+@dataclass(frozen=True, slots=True)
+class Waypoint:
+    north_m: float
+    east_m: float
+    depth_m: float | None = None
+
+
+class WaypointMission:
+    """Waypoints in turn; one counts as reached inside the acceptance radius; hold at the last."""
+
+    def __init__(self, waypoints: tuple[Waypoint, ...], acceptance_radius_m: float) -> None:
+        if not waypoints:
+            raise ValueError("a mission needs at least one waypoint")
+        self.waypoints = waypoints
+        self._radius = acceptance_radius_m
+        self.current = 0
+        self.reached: list[int] = []  # indices in the order they were reached
+
+    def target(self, t_s: float, north_m: float, east_m: float) -> Target:
+        last = len(self.waypoints) - 1
+        while self.current not in self.reached:
+            wp = self.waypoints[self.current]
+            if math.hypot(wp.north_m - north_m, wp.east_m - east_m) > self._radius:
+                break
+            self.reached.append(self.current)
+            if self.current < last:
+                self.current += 1
+        wp = self.waypoints[self.current]
+        return Target(wp.north_m, wp.east_m, wp.depth_m, final=self.current == last, index=self.current)
+
+
+class EllipseTrajectory:
+    """Fig. 5: a point running round an ellipse ``laps`` times from ``start_t_s``, then holding.
+
+    The point starts at the north end of the north semi-axis, straight ahead of a vehicle at
+    the centre with zero yaw, and runs clockwise seen from above (north → east).
+    """
+
+    def __init__(self, params: EllipseParams, start_t_s: float = 0.0, depth_m: float | None = None) -> None:
+        self._p = params
+        self._start_t_s = start_t_s
+        self._depth_m = depth_m
+
+    def point(self, t_s: float) -> tuple[float, float]:
+        p = self._p
+        tau = min(max(t_s - self._start_t_s, 0.0), p.period_s * p.laps)
+        angle = math.tau * tau / p.period_s
+        return (p.centre_north_m + p.semi_axis_north_m * math.cos(angle),
+                p.centre_east_m + p.semi_axis_east_m * math.sin(angle))
+
+    def target(self, t_s: float, north_m: float, east_m: float) -> Target:
+        n, e = self.point(t_s)
+        done = t_s - self._start_t_s >= self._p.period_s * self._p.laps
+        return Target(n, e, self._depth_m, final=done)
+
+
+# --------------------------------------------------------------------------- line of sight
+
+
+def line_of_sight_rad(north_m: float, east_m: float, target_north_m: float, target_east_m: float) -> float:
+    """ψ_d = atan2(y_t − y_c, x_t − x_c), in (−π, π]."""
+    return wrap_pi(math.atan2(target_east_m - east_m, target_north_m - north_m))
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceOutput:
+    heading_demand_rad: float
+    distance_m: float  # to the target
+    along_track_error_m: float  # distance projected on the heading: what surge can close
+    holding: bool  # heading frozen at the final point
+
+
+class LineOfSight:
+    """Heading demand and surge error from the estimate and the target (holds at a final point)."""
+
+    def __init__(self, params: GuidanceParams) -> None:
+        self._p = params
+        self._held_heading_rad: float | None = None
+
+    def reset(self) -> None:
+        self._held_heading_rad = None
+
+    def step(self, north_m: float, east_m: float, heading_rad: float, target: Target) -> GuidanceOutput:
+        dn, de = target.north_m - north_m, target.east_m - east_m
+        distance = math.hypot(dn, de)
+        if not target.final or distance > self._p.hold_release_radius_m:
+            self._held_heading_rad = None
+        if self._held_heading_rad is None and target.final and distance < self._p.hold_radius_m:
+            self._held_heading_rad = heading_rad
+        if self._held_heading_rad is not None:
+            demand = self._held_heading_rad
+        else:
+            demand = line_of_sight_rad(north_m, east_m, target.north_m, target.east_m)
+        # the component of the target vector along the body x axis
+        along = dn * math.cos(heading_rad) + de * math.sin(heading_rad)
+        return GuidanceOutput(demand, distance, along, self._held_heading_rad is not None)

@@ -1,0 +1,258 @@
+"""The paper's EKF (§3): model, residuals, gating, covariance, health, and the Fig. 4 claim."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cuv_hil.autopilot.ekf import PSI, U, X, Y, DepthFilter, EkfEstimator, process_jacobian, process_model
+from cuv_hil.autopilot.guidance import paper_fig3_kinematics
+from cuv_hil.autopilot.measurements import (
+    DepthMeasurement,
+    HeadingMeasurement,
+    ImuMeasurement,
+    PositionFix,
+    VelocityMeasurement,
+)
+from cuv_hil.autopilot.params import NavigationParams
+from cuv_hil.config import load
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "autopilot" / "default.yaml"
+IMU_NS = 4_000_000  # 250 Hz
+DVL_EVERY = 25  # 10 Hz
+
+
+@pytest.fixture(scope="module")
+def params() -> NavigationParams:
+    return load(CONFIG, NavigationParams)
+
+
+def feed_still(est: EkfEstimator, steps: int, *, t0_ns: int = 0, heading: float = 0.0, dvl: bool = True) -> int:
+    """A vehicle at rest with perfect readings; returns the time stamp of the last step."""
+    t = t0_ns
+    for k in range(steps):
+        t = t0_ns + k * IMU_NS
+        est.on_measurement(ImuMeasurement(t, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0)))
+        est.on_measurement(HeadingMeasurement(t, heading))
+        if dvl and k % DVL_EVERY == 0:
+            est.on_measurement(VelocityMeasurement(t, (0.0, 0.0, 0.0)))
+    return t
+
+
+# --------------------------------------------------------------------------- model
+
+
+def test_config_carries_the_papers_numbers(params):
+    # GIVEN the default config WHEN loaded THEN R (eq. 27), Q (eq. 28), x̂₀ and P₀ (§3) are the paper's
+    ch = params.ekf.channels
+    assert (ch.heading.sigma, ch.yaw_rate.sigma, ch.surge_velocity.sigma, ch.surge_accel.sigma) == (0.0489, 0.0401, 1.0, 0.1)
+    assert params.ekf.process_noise_diag == (1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-5)
+    assert params.ekf.initial_state == (0.0, 0.0, 0.0, 0.0, 0.0, 0.5)
+    assert params.ekf.initial_covariance_diag == (1.0,) * 6
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_analytic_jacobian_matches_finite_differences(seed):
+    # GIVEN random states (any heading, speeds up to 1 m/s) and sensor periods
+    rng = np.random.default_rng(seed)
+    x = np.array([[rng.uniform(-3.0, 3.0)], [rng.normal(0, 0.3)], [rng.normal(0, 20)], [rng.normal(0, 20)],
+                  [rng.uniform(-1, 1)], [rng.normal(0, 0.5)]])
+    dt = float(rng.choice([0.004, 0.1, 0.5]))
+    # WHEN the Jacobian of eq. (25) is computed analytically and by central differences
+    F = process_jacobian(x, dt)
+    h = 1e-6
+    numeric = np.empty((6, 6))
+    for j in range(6):
+        e = np.zeros((6, 1))
+        e[j, 0] = h
+        numeric[:, j] = ((process_model(x + e, dt) - process_model(x - e, dt)) / (2 * h))[:, 0]
+    # THEN they agree to finite-difference accuracy
+    np.testing.assert_allclose(F, numeric, atol=1e-7)
+
+
+def test_process_model_is_pure_and_wraps_heading():
+    # GIVEN a state turning across +π WHEN predicted 0.1 s THEN a new array, heading wrapped, input untouched
+    x = np.array([[math.pi - 0.01], [0.5], [0.0], [0.0], [0.5], [0.0]])
+    before = x.copy()
+    out = process_model(x, 0.1)
+    assert out is not x
+    np.testing.assert_array_equal(x, before)
+    assert out[0, 0] == pytest.approx(-math.pi + 0.04)
+    assert out[2, 0] == pytest.approx(0.05 * math.cos(math.pi - 0.01))
+
+
+# --------------------------------------------------------------------------- residuals, gating
+
+
+def test_heading_residual_is_wrapped_across_pi(params):
+    # GIVEN a filter settled at a heading just below +π
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    t = feed_still(est, 250, heading=math.pi - 0.02)
+    assert est.estimate().heading_rad == pytest.approx(math.pi - 0.02, abs=1e-3)
+    # WHEN the magnetometer reads just past it, i.e. −π + 0.02 (0.04 rad away the short way)
+    for k in range(1, 250):
+        est.on_measurement(HeadingMeasurement(t + k * IMU_NS, -math.pi + 0.02))
+    # THEN the estimate crossed ±π the short way, no gate rejected it, nothing swung through 0
+    assert abs(abs(est.estimate().heading_rad) - math.pi) < 0.03
+    assert est.health().rejected["heading"] == 0
+
+
+def test_gate_rejects_a_ten_sigma_outlier_and_counts_it(params):
+    # GIVEN a filter settled at rest with DVL updates
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    t = feed_still(est, 1000)
+    u_before = est.estimate().surge_mps
+    s = math.sqrt(est.filter.P[U, U] + params.ekf.channels.surge_velocity.sigma ** 2)
+    # WHEN one DVL reading 10 innovation sigmas off arrives
+    est.on_measurement(VelocityMeasurement(t, (10.0 * s, 0.0, 0.0)))
+    # THEN it is rejected (state unchanged) and counted on its channel, and the filter stays healthy
+    assert est.estimate().surge_mps == pytest.approx(u_before, abs=1e-12)
+    health = est.health()
+    assert health.rejected["surge_velocity"] == 1
+    assert health.healthy, health.reason
+    # AND a 2-sigma reading is taken
+    est.on_measurement(VelocityMeasurement(t, (2.0 * s, 0.0, 0.0)))
+    assert est.health().rejected["surge_velocity"] == 1
+    assert est.estimate().surge_mps > u_before
+
+
+def test_far_gps_fix_is_rejected_then_resets_position_after_a_run(params):
+    # GIVEN a filter at the origin WHEN fixes 40 m away keep arriving (5 Hz)
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    t = feed_still(est, 250)
+    n = params.ekf.channels.position.reset_after_rejections
+    for k in range(n):
+        est.on_measurement(PositionFix(t + k * 200_000_000, 40.0, -30.0, 1.5))
+        if k < n - 1:
+            assert est.estimate().north_m == pytest.approx(0.0, abs=0.5)
+    # THEN after the configured run of rejections the position is re-initialised from the fix
+    e = est.estimate()
+    assert (e.north_m, e.east_m) == (pytest.approx(40.0), pytest.approx(-30.0))
+    h = est.health()
+    assert h.rejected["position"] == n and h.resets["position"] == 1
+
+
+def test_non_finite_readings_are_dropped_and_counted(params):
+    # GIVEN a settled filter WHEN NaN and inf readings arrive on every channel
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    t = feed_still(est, 100)
+    before = est.estimate()
+    est.on_measurement(ImuMeasurement(t + IMU_NS, (math.nan, 0.0, -9.81), (0.0, 0.0, math.inf)))
+    est.on_measurement(HeadingMeasurement(t + IMU_NS, math.nan))
+    est.on_measurement(VelocityMeasurement(t + IMU_NS, (math.inf, 0.0, 0.0)))
+    est.on_measurement(PositionFix(t + IMU_NS, math.nan, 0.0, 1.0))
+    est.on_measurement(DepthMeasurement(t + IMU_NS, math.nan))
+    # THEN nothing changed, each is counted, the filter is healthy
+    assert est.estimate() == before
+    h = est.health()
+    assert h.invalid == {"heading": 1, "yaw_rate": 1, "surge_velocity": 1, "surge_accel": 1, "position": 1, "depth": 1}
+    assert h.healthy
+
+
+# --------------------------------------------------------------------------- covariance and health
+
+
+def test_covariance_grows_without_velocity_updates_until_unhealthy(params):
+    # GIVEN a filter settled with DVL updates
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    t = feed_still(est, 500)
+    p_uu_aided = est.filter.P[U, U]
+    # WHEN the DVL stops and only IMU and heading arrive for 30 s
+    t = feed_still(est, 7500, t0_ns=t + IMU_NS, dvl=False)
+    # THEN the surge variance grew past its bound and health says which state
+    assert est.filter.P[U, U] > 10 * p_uu_aided
+    h = est.health()
+    assert not h.healthy and "surge_mps sigma" in h.reason
+    # AND position variance grows without bound while submerged (eq. 25 never sees a position)
+    assert est.filter.P[X, X] > 1.0 and est.filter.P[Y, Y] > 0.5
+
+
+def test_health_reports_missing_and_stale_inputs_and_nan(params):
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    # GIVEN nothing measured THEN no estimate, unhealthy
+    assert est.estimate() is None and not est.health().healthy
+    t = feed_still(est, 10)
+    # GIVEN fresh readings THEN healthy; WHEN asked 1 s after the last IMU sample THEN stale
+    assert est.health(t).healthy
+    stale = est.health(t + 1_000_000_000)
+    assert not stale.healthy and "no IMU" in stale.reason
+    assert not stale.depth_ok and "no depth" in stale.depth_reason
+    # GIVEN a numerical failure in the state THEN the NaN guard reports it
+    est.filter.x[X, 0] = math.nan
+    assert "not finite" in est.health().reason
+
+
+# --------------------------------------------------------------------------- Fig. 4
+
+
+def fig4_run(params: NavigationParams, seed: int, use_velocity: bool, duration_s: float = 90.0) -> float:
+    """RMS position error (m) of the Fig. 3 profile run, truth in closed form, noise seeded.
+
+    The accelerometer carries a constant bias drawn per seed (σ 0.05 m/s², *assumed*: a MEMS
+    unit after calibration) besides its 0.1 m/s² noise: with white noise alone, integrating the
+    accelerometer never drifts and the claim could not be tested. The DVL noise is the paper's 1 m/s.
+    """
+    rng = np.random.default_rng(seed)
+    heading = 0.4  # rad, constant: the run is straight (Fig. 3 is a surge profile)
+    bias = rng.normal(0.0, 0.05)
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    ch = params.ekf.channels
+    sq = 0.0
+    steps = int(duration_s * 250)
+    for k in range(steps + 1):
+        t_s = k * 0.004
+        accel, speed, dist = paper_fig3_kinematics(t_s)
+        t_ns = k * IMU_NS
+        est.on_measurement(ImuMeasurement(t_ns, (accel + bias + rng.normal(0, ch.surge_accel.sigma), 0.0, -9.81),
+                                          (0.0, 0.0, rng.normal(0, ch.yaw_rate.sigma))))
+        est.on_measurement(HeadingMeasurement(t_ns, heading + rng.normal(0, ch.heading.sigma)))
+        if use_velocity and k % DVL_EVERY == 0:
+            est.on_measurement(VelocityMeasurement(t_ns, (speed + rng.normal(0, ch.surge_velocity.sigma), 0.0, 0.0)))
+        e = est.estimate()
+        sq += (e.north_m - dist * math.cos(heading)) ** 2 + (e.east_m - dist * math.sin(heading)) ** 2
+    return math.sqrt(sq / (steps + 1))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fig4_acceleration_and_velocity_beats_acceleration_only(params, seed):
+    # GIVEN the Fig. 3 profile (accelerate, then cruise at 0.5 m/s) and one noise realisation
+    # WHEN the EKF runs with accelerometer + DVL, and with the accelerometer only
+    aided = fig4_run(params, seed, use_velocity=True)
+    accel_only = fig4_run(params, seed, use_velocity=False)
+    # THEN the velocity-aided position error is smaller (the paper's Fig. 4 (a) vs (b)), and bounded
+    assert aided < accel_only
+    assert aided < 10.0  # m over 90 s, ~45 m travelled
+
+
+def test_q_scales_with_the_prediction_step(params):
+    # GIVEN eq. (28)'s Q per 4 ms step WHEN one filter predicts 0.1 s once and another 25 x 4 ms
+    # THEN the position variance of a still vehicle grows the same (Q is a rate, not per call)
+    a = EkfEstimator(params.ekf, params.depth_filter)
+    b = EkfEstimator(params.ekf, params.depth_filter)
+    a.filter.propagate(0.1)
+    for _ in range(25):
+        b.filter.propagate(0.004)
+    # u, u̇ feed x through F, differently for 1 and 25 steps; heading-rate only through ψ: compare ψ̇
+    assert a.filter.P[1, 1] == pytest.approx(b.filter.P[1, 1], rel=1e-12)
+    assert a.filter.P[PSI, PSI] > 1.0 and a.filter.P[Y, Y] > 1.0
+
+
+# --------------------------------------------------------------------------- heave
+
+
+def test_depth_filter_tracks_a_descent_and_rejects_a_spike(params):
+    # GIVEN a vehicle descending at 0.2 m/s, read at 50 Hz with 1 cm noise
+    rng = np.random.default_rng(7)
+    f = DepthFilter(params.depth_filter)
+    for k in range(500):
+        t_s = k * 0.02
+        f.update(k * 20_000_000, 1.0 + 0.2 * t_s + rng.normal(0, 0.01))
+    # THEN after 10 s depth and rate are within a few cm and cm/s of the truth
+    assert f.depth_m == pytest.approx(1.0 + 0.2 * 9.98, abs=0.02)
+    assert f.rate_mps == pytest.approx(0.2, abs=0.02)
+    # WHEN one reading is 1 m off THEN it is rejected and counted
+    assert not f.update(500 * 20_000_000, 1.0 + 0.2 * 10.0 + 1.0)
+    assert f.rejected == 1 and f.depth_m == pytest.approx(3.0, abs=0.03)
