@@ -230,6 +230,55 @@ def test_accelerometer_adds_the_body_acceleration():
     assert s.accel_mps2 == pytest.approx((0.4, -0.2, 0.1 - PERFECT.gravity_mps2), abs=1e-12)
 
 
+def rotation_body_to_ned(phi: float, theta: float, psi: float) -> np.ndarray:
+    """R = Rz(psi) Ry(theta) Rx(phi), by explicit matrices (independent of the sensor code)."""
+    cz, sz, cy, sy, cx, sx = math.cos(psi), math.sin(psi), math.cos(theta), math.sin(theta), math.cos(phi), math.sin(phi)
+    rz = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+    return rz @ ry @ rx
+
+
+def test_accelerometer_matches_the_differentiated_earth_frame_velocity_on_a_tumbling_path():
+    # GIVEN a vehicle whose attitude and body velocity all vary in time (every rate nonzero)
+    def euler(t: float) -> np.ndarray:
+        return np.array([0.3 * math.sin(0.7 * t), -0.2 * math.cos(0.5 * t), 1.0 + 0.4 * t])
+
+    def euler_rate(t: float) -> np.ndarray:
+        return np.array([0.21 * math.cos(0.7 * t), 0.1 * math.sin(0.5 * t), 0.4])
+
+    def v_body(t: float) -> np.ndarray:
+        return np.array([0.5 + 0.1 * math.sin(t), 0.05 * math.cos(2 * t), -0.03 * t])
+
+    def v_body_rate(t: float) -> np.ndarray:
+        return np.array([0.1 * math.cos(t), -0.1 * math.sin(2 * t), -0.03])
+
+    t = 1.3
+    (phi, theta, psi), (dphi, dtheta, dpsi) = euler(t), euler_rate(t)
+    pqr = (  # body rates from Euler angle rates (ZYX)
+        dphi - dpsi * math.sin(theta),
+        dtheta * math.cos(phi) + dpsi * math.cos(theta) * math.sin(phi),
+        -dtheta * math.sin(phi) + dpsi * math.cos(theta) * math.cos(phi),
+    )
+    s = perfect_first("imu", eta=(0, 0, 2.0, phi, theta, psi), nu=(*v_body(t), *pqr), nu_dot=(*v_body_rate(t), 0, 0, 0))
+    # WHEN the earth-frame acceleration is found by differentiating R(t) v(t) numerically
+    h = 1e-5
+    a_ned = (rotation_body_to_ned(*euler(t + h)) @ v_body(t + h) - rotation_body_to_ned(*euler(t - h)) @ v_body(t - h)) / (2 * h)
+    expected = rotation_body_to_ned(phi, theta, psi).T @ (a_ned - (0.0, 0.0, PERFECT.gravity_mps2))
+    # THEN the accelerometer reads exactly that specific force (to the finite-difference error)
+    assert s.accel_mps2 == pytest.approx(tuple(expected), abs=1e-7)
+    assert s.gyro_rads == pytest.approx(pqr, abs=1e-15)
+
+
+def test_magnetometer_reads_the_ned_field_rotated_into_the_body():
+    phi, theta, psi = 0.4, -0.3, 2.2
+    s = perfect_first("mag", eta=(0, 0, 1.0, phi, theta, psi))
+    m = PERFECT.mag
+    dip, decl = math.radians(m.inclination_deg), math.radians(m.declination_deg)
+    field_ned = m.field_total_gauss * np.array([math.cos(dip) * math.cos(decl), math.cos(dip) * math.sin(decl), math.sin(dip)])
+    assert s.field_gauss == pytest.approx(tuple(rotation_body_to_ned(phi, theta, psi).T @ field_ned), abs=1e-14)
+
+
 def test_magnetometer_field_has_the_configured_strength_and_dip_and_gives_true_heading():
     # GIVEN a level vehicle heading 1.2 rad (true)
     s = perfect_first("mag", eta=(0, 0, 1.0, 0.0, 0.0, 1.2))
