@@ -103,6 +103,8 @@ class AutopilotProcess:
             hil.ID_MANUAL_CONTROL: self._on_manual_control,
         }
         self.thrust_n: Six = _ZERO6
+        self._heard_ns: int | None = None  # io_clock time of the last message from the plant
+        self._lost = False
         start = self.request_mode(params.start_mode)
         if not start.accepted:
             self.last_refusal = start.reason
@@ -113,27 +115,29 @@ class AutopilotProcess:
         """Serve the links until ``should_stop()``; PeerError if the plant never speaks."""
         p = self.params
         started_ns = self.io_clock.now_ns()
-        heard_ns: int | None = None
-        lost = False
         while not should_stop():
-            if self.link.wait(poll_s):
-                msgs = self.link.receive()
-                if msgs:
-                    heard_ns = self.io_clock.now_ns()
-                    lost = False
-                for msg in msgs:
-                    self.handle(msg)
+            self.serve_once(poll_s)
             now_ns = self.io_clock.now_ns()
-            if heard_ns is None and now_ns - started_ns > p.startup_timeout_s * 1e9:
+            if self._heard_ns is None and now_ns - started_ns > p.startup_timeout_s * 1e9:
                 raise PeerError(
                     f"plant silent on HIL link {self.link.url}: no HIL_SENSOR within {p.startup_timeout_s:g} s"
                 )
-            if heard_ns is not None and not lost and now_ns - heard_ns > p.peer_timeout_s * 1e9:
-                lost = True
+            if self._heard_ns is not None and not self._lost and now_ns - self._heard_ns > p.peer_timeout_s * 1e9:
+                self._lost = True
                 self.counters.plant_lost += 1
                 self._event("plant_lost")
-            self._serve_gcs()
         return self.summary()
+
+    def serve_once(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` (wall time, I/O) for the HIL link, handle all pending, serve the GCS."""
+        if self.link.wait(timeout_s):
+            msgs = self.link.receive()
+            if msgs:
+                self._heard_ns = self.io_clock.now_ns()
+                self._lost = False
+            for msg in msgs:
+                self.handle(msg)
+        self._serve_gcs()
 
     def handle(self, msg) -> None:
         handler = self._handlers.get(msg.get_msgId())
@@ -172,8 +176,8 @@ class AutopilotProcess:
             for m in self.decoder.sensor(msg):
                 self._feed(m)
         self.thrust_n = self._thrust_demand_n(self.t_ns)
-        duty = tuple(thrust_to_duty_pct(f, self.params.allocation.fit) for f in self.thrust_n)
-        answer = self._encode(time_usec, duty, self.mode.armed, self.params.output, self.params.allocation.pwm)
+        duty = tuple(thrust_to_duty_pct(f, self.params.navigation.allocation.fit) for f in self.thrust_n)
+        answer = self._encode(time_usec, duty, self.mode.armed, self.params.output, self.params.navigation.allocation.pwm)
         self.link.send(answer)
         self._last_answer = answer
         self.counters.steps += 1

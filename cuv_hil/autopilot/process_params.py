@@ -7,7 +7,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from cuv_hil.autopilot.modes import Mode
-from cuv_hil.autopilot.params import AllocationParams
+from cuv_hil.autopilot.params import NavigationParams
 from cuv_hil.config import Model
 
 Six = tuple[float, float, float, float, float, float]
@@ -70,7 +70,7 @@ class AutopilotProcessParams(Model):
     decoder: HilDecoderParams
     manual: ManualParams
     output: OutputParams = OutputParams()
-    allocation: AllocationParams
+    navigation: NavigationParams  # the navigation stack's parameters, incl. the autopilot's own thruster fit
 
     @property
     def start_mode(self) -> Mode:

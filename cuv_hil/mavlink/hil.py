@@ -272,15 +272,12 @@ class Sanitized:
     rejected: bool
 
 
-def sanitize_pwm(pwm_us: Sequence[int], *, min_us: int, max_us: int, neutral_us: int) -> Sanitized:
-    """Clamp PWM into ``[min_us, max_us]``; 0 ("no pulse") means stopped, i.e. neutral."""
+def sanitize_pwm(pwm_us: Sequence[int], *, min_us: int, max_us: int) -> Sanitized:
+    """Clamp PWM into ``[min_us, max_us]``; 0 ("no pulse": the output is off) passes unchanged."""
     out = []
     clamped = 0
     for v in pwm_us:
-        if v == 0:
-            out.append(neutral_us)
-            clamped += 1
-        elif v < min_us or v > max_us:
+        if v != 0 and (v < min_us or v > max_us):
             out.append(min(max_us, max(min_us, v)))
             clamped += 1
         else:

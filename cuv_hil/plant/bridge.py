@@ -40,7 +40,12 @@ from cuv_hil.plant.state import Truth
 from cuv_hil.plant.timing import TickTiming
 
 _TRUTH_RECORD = struct.Struct("<q12d")
+_STOP_CHECK_S = 0.1  # a blocking wait looks at the stop flag this often (wall time)
 _ZERO6 = (0.0,) * 6
+
+
+def _never() -> bool:
+    return False
 
 
 class _Vehicle(Protocol):
@@ -107,6 +112,7 @@ class PlantBridge:
         self.counters = ActuatorCounters()
         self.timing: TickTiming | None = None
         self.ticks = 0
+        self.t_ns = 0  # simulated time of the next tick
         self._tick_ns = params.tick_ns
         self._substep_ns = self._tick_ns // params.physics_substeps
         self._channels = params.esc_channels
@@ -122,36 +128,63 @@ class PlantBridge:
 
     # ------------------------------------------------------------------ loops
 
-    def run_lockstep(self, duration_ns: int, should_stop: Callable[[], bool] = lambda: False) -> dict:
+    def run_lockstep(
+        self,
+        duration_ns: int,
+        should_stop: Callable[[], bool] = _never,
+        *,
+        peer_step: Callable[[], object] | None = None,
+        progress: Callable[[int], None] | None = None,
+    ) -> dict:
+        """Run ``duration_ns`` of simulated time, each tick waiting for its answer.
+
+        ``peer_step`` (single-process runs) is called after the tick's messages are
+        sent and before the wait: the in-process autopilot answers there.
+        ``progress(t_ns)`` is called once per simulated second.
+        """
         self._wall_start_ns = self.io_clock.now_ns()
-        t_ns = 0
-        while t_ns < duration_ns and not should_stop():
+        second_ns = 1_000_000_000
+        while self.t_ns < duration_ns and not should_stop():
+            t_ns = self.t_ns
             time_usec = self._emit(t_ns)
-            self._await_answer(time_usec, t_ns, first=self.counters.answered == 0)
+            if peer_step is not None:
+                peer_step()
+            if not self._await_answer(time_usec, t_ns, should_stop, first=self.counters.answered == 0):
+                break
             self._advance(t_ns)
-            t_ns += self._tick_ns
+            self.t_ns = t_ns + self._tick_ns
+            if progress is not None and self.t_ns % second_ns < self._tick_ns:
+                progress(self.t_ns)
         self._wall_end_ns = self.io_clock.now_ns()
-        return self.summary(t_ns)
+        return self.summary()
 
     def run_realtime(
-        self, duration_ns: int, clock: MonotonicClock, should_stop: Callable[[], bool] = lambda: False
+        self,
+        duration_ns: int,
+        clock: MonotonicClock,
+        should_stop: Callable[[], bool] = _never,
+        *,
+        progress: Callable[[int], None] | None = None,
     ) -> dict:
-        self.timing = TickTiming(round(self._tick_ns / clock.speed))
+        """Run paced by ``clock``; the latest command received before a tick applies to it."""
+        speed = clock.speed
+        self.timing = TickTiming(round(self._tick_ns / speed))
         self._wall_start_ns = self.io_clock.now_ns()
-        t_ns = 0
-        while t_ns < duration_ns and not should_stop():
+        second_ns = 1_000_000_000
+        while self.t_ns < duration_ns and not should_stop():
+            t_ns = self.t_ns
             clock.sleep_until_ns(t_ns)
             start_ns = clock.now_ns()
             self._take_latest(self.link.receive(), t_ns)
             self._emit(t_ns)
             self._advance(t_ns)
             end_ns = clock.now_ns()
-            self.timing.record(
-                round(start_ns / clock.speed), round(end_ns / clock.speed), round(t_ns / clock.speed)
-            )
-            t_ns += self._tick_ns
+            self.timing.record(round(start_ns / speed), round(end_ns / speed), round(t_ns / speed))
+            self.t_ns = t_ns + self._tick_ns
+            if progress is not None and self.t_ns % second_ns < self._tick_ns:
+                progress(self.t_ns)
         self._wall_end_ns = self.io_clock.now_ns()
-        return self.summary(t_ns)
+        return self.summary()
 
     # ------------------------------------------------------------ tick steps
 
@@ -171,13 +204,15 @@ class PlantBridge:
             self.recorder.write("plant/truth", t_ns, _truth_record(truth))
         return hil.t_ns_to_usec(t_ns)
 
-    def _await_answer(self, time_usec: int, t_ns: int, *, first: bool) -> None:
+    def _await_answer(self, time_usec: int, t_ns: int, should_stop: Callable[[], bool], *, first: bool) -> bool:
+        """True once the answer to ``time_usec`` is applied; False if stopped while waiting."""
         p = self.params
         timeout_ns = int((p.startup_timeout_s if first else p.peer_timeout_s) * 1e9)
         deadline_ns = self.io_clock.now_ns() + timeout_ns
+        slice_s = min(p.handshake_resend_s, _STOP_CHECK_S) if first else _STOP_CHECK_S
         while True:
             if self._take_answer(self.link.receive(), time_usec, t_ns):
-                return
+                return True
             remaining_s = (deadline_ns - self.io_clock.now_ns()) / 1e9
             if remaining_s <= 0:
                 what = "the first answer" if first else f"the answer to HIL_SENSOR t={t_ns / 1e9:.3f} s"
@@ -185,11 +220,10 @@ class PlantBridge:
                     f"autopilot silent on HIL link {self.link.url}: no actuator message "
                     f"({what}) within {timeout_ns / 1e9:g} s (lockstep)"
                 )
-            if first:
-                if not self.link.wait(min(p.handshake_resend_s, remaining_s)):
-                    self.link.send_many(self._last_msgs)
-            else:
-                self.link.wait(remaining_s)
+            if should_stop():
+                return False
+            if not self.link.wait(min(slice_s, remaining_s)) and first:
+                self.link.send_many(self._last_msgs)
 
     def _take_answer(self, msgs: list, time_usec: int, t_ns: int) -> bool:
         answered = False
@@ -220,7 +254,7 @@ class PlantBridge:
     def _apply(self, cmd: hil.ActuatorCommand, t_ns: int) -> None:
         p = self.params
         if cmd.pwm_us is not None:
-            clean = hil.sanitize_pwm(cmd.pwm_us, min_us=p.pwm_min_us, max_us=p.pwm_max_us, neutral_us=p.pwm_neutral_us)
+            clean = hil.sanitize_pwm(cmd.pwm_us, min_us=p.pwm_min_us, max_us=p.pwm_max_us)
         else:
             clean = hil.sanitize_normalized(cmd.normalized if cmd.armed else _ZERO6)
         self.counters.answered += 1
@@ -265,9 +299,9 @@ class PlantBridge:
 
     # --------------------------------------------------------------- summary
 
-    def summary(self, t_ns: int) -> dict:
+    def summary(self) -> dict:
         wall_s = (self._wall_end_ns - self._wall_start_ns) / 1e9
-        sim_s = t_ns / 1e9
+        sim_s = self.t_ns / 1e9
         out = {
             "ticks": self.ticks,
             "sim_time_s": sim_s,
@@ -275,6 +309,8 @@ class PlantBridge:
             "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
             "link": self.link.counters.as_dict(),
             "actuators": asdict(self.counters),
+            "gateway": dict(getattr(self.gateway, "counters", {})),
+            "escs": dict(getattr(self.escs, "counters", {})),
             "truth_sha256": self._hash.hexdigest(),
         }
         if self.timing is not None:

@@ -16,10 +16,10 @@ class BridgeParams(Model):
     tick_hz: float = Field(default=250.0, gt=0, le=1000)  # HIL_SENSOR rate; one lockstep exchange per tick
     physics_substeps: int = Field(default=4, ge=1, le=100)  # RK4 steps of the vehicle per tick
     send_truth: bool = True  # HIL_STATE_QUATERNION every tick
+    # The actuator message's channels (1-based) that are the gateway's PWM channels 0..5, in that order.
     esc_channels: tuple[int, ...] = Field(default=(1, 2, 3, 4, 5, 6), min_length=6, max_length=6)
     pwm_min_us: int = Field(default=1000, ge=500, le=1500)
     pwm_max_us: int = Field(default=2000, ge=1500, le=2500)
-    pwm_neutral_us: int = Field(default=1500, ge=1000, le=2000)
     failsafe_timeout_s: float = Field(default=0.5, gt=0)  # simulated time without a usable command → zero thrust
     peer_timeout_s: float = Field(default=5.0, gt=0)  # wall time a lockstep tick waits for its answer
     startup_timeout_s: float = Field(default=30.0, gt=0)  # wall time for the first answer (peer starting up)

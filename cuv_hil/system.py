@@ -1,0 +1,135 @@
+"""The run config: one file composing plant, sensors, ESCs, autopilot, links, seed and duration.
+
+``configs/default.yaml`` is the shipped one; each part may be a file name of its
+own (``vehicle: vehicle/canterbury.yaml``). This module also builds each side of
+the loop from the config, so ``cuv-hil plant``, ``cuv-hil autopilot``, ``cuv-hil
+run`` and the benchmarks assemble exactly the same objects. The two sides share
+nothing but the config file: the plant's builder reads only its sections, the
+autopilot's only ``autopilot``.
+
+Seeding: ``SeedSequence(seed).spawn(2)`` → (sensors, environment), in that order.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from cuv_hil.autopilot.process import AutopilotProcess
+from cuv_hil.autopilot.process_params import AutopilotProcessParams
+from cuv_hil.config import Model, load
+from cuv_hil.esc.params import EscParams
+from cuv_hil.geo import GeoOrigin
+from cuv_hil.mavlink.connection import Link
+from cuv_hil.plant.bridge import PlantBridge
+from cuv_hil.plant.bridge_params import BridgeParams
+from cuv_hil.plant.environment import Environment
+from cuv_hil.plant.params import EnvironmentParams, VehicleParams
+from cuv_hil.plant.sensor_params import SensorParams
+from cuv_hil.plant.sensors import SensorSuite
+from cuv_hil.plant.thrusters import duty_to_thrust_n
+from cuv_hil.plant.vehicle import Vehicle
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
+
+
+class RunConfig(Model):
+    seed: int = Field(ge=0, lt=1 << 63)
+    duration_s: float = Field(gt=0)  # simulated time
+    timing: Literal["lockstep", "realtime"] = "lockstep"
+    speed: float = Field(default=1.0, gt=0)  # real time only: X times real time
+    dynamics: Literal["decoupled", "sixdof"] = "decoupled"
+    vehicle: VehicleParams
+    environment: EnvironmentParams = EnvironmentParams()
+    sensors: SensorParams
+    esc: EscParams = EscParams()
+    bridge: BridgeParams = BridgeParams()
+    autopilot: AutopilotProcessParams
+
+    @property
+    def duration_ns(self) -> int:
+        return round(self.duration_s * 1e9)
+
+
+def load_run_config(path: str | Path | None = None) -> RunConfig:
+    return load(path or DEFAULT_CONFIG, RunConfig)
+
+
+# ------------------------------------------------------------------ the plant side
+
+
+def build_plant(config: RunConfig, *, recorder=None) -> tuple[PlantBridge, list]:
+    """The plant bridge and the objects to close after the run (link, buses)."""
+    from cuv_hil.esc.bus import open_bus
+    from cuv_hil.esc.emulator import EscBank
+    from cuv_hil.esc.gateway import EscGateway
+
+    sensor_seed, environment_seed = np.random.SeedSequence(config.seed).spawn(2)
+    vehicle = Vehicle(
+        config.vehicle,
+        config.dynamics,
+        Environment(config.environment, np.random.default_rng(environment_seed)),
+    )
+    sensors = SensorSuite(config.sensors, sensor_seed)
+    esc_bus = open_bus(config.esc.bus)
+    gateway_bus = open_bus(config.esc.bus)
+    escs = EscBank(config.esc.bank, esc_bus, partial(duty_to_thrust_n, fit=config.vehicle.thrusters.fit))
+    gateway = EscGateway(config.esc.gateway, gateway_bus)
+    b = config.bridge
+    link = Link(
+        b.link,
+        name="plant→autopilot",
+        source_system=b.system_id,
+        source_component=b.component_id,
+        peer=(b.autopilot_system_id, b.autopilot_component_id),
+    )
+    origin = config.sensors.gps.origin
+    bridge = PlantBridge(
+        b,
+        link=link,
+        vehicle=vehicle,
+        sensors=sensors,
+        gateway=gateway,
+        escs=escs,
+        origin=GeoOrigin(origin.lat_deg, origin.lon_deg),
+        dvl_variance_m2ps2=config.sensors.dvl.sigma_mps**2,
+        recorder=recorder,
+    )
+    return bridge, [link, esc_bus, gateway_bus]
+
+
+# -------------------------------------------------------------- the autopilot side
+
+
+def build_autopilot(config: RunConfig, *, recorder=None) -> tuple[AutopilotProcess, list]:
+    a = config.autopilot
+    link = Link(
+        a.link,
+        name="autopilot→plant",
+        source_system=a.system_id,
+        source_component=a.component_id,
+        peer=(a.plant_system_id, a.plant_component_id),
+    )
+    closers = [link]
+    gcs_link = None
+    if a.gcs_link is not None:
+        # The GCS services (cuv_hil/mavlink/gcs/) plug in here once they land; until then
+        # the link carries MANUAL_CONTROL in and nothing out.
+        gcs_link = Link(a.gcs_link, name="gcs", source_system=a.system_id, source_component=a.component_id)
+        closers.append(gcs_link)
+    process = AutopilotProcess(a, link=link, gcs_link=gcs_link, recorder=recorder)
+    return process, closers
+
+
+def close_all(closers: list) -> None:
+    for obj in reversed(closers):
+        close = getattr(obj, "close", None) or getattr(obj, "shutdown", None)
+        if close is not None:
+            try:
+                close()
+            except Exception:  # closing on the way out must not hide the run's own outcome
+                pass
