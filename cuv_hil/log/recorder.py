@@ -2,12 +2,12 @@
 
 Durability: every ``flush_period_ns`` of the injected clock (checked on each write and on
 :meth:`Recorder.poll`) the chunk in progress is closed with ``mcap.writer.Writer.flush()``
-(mcap >= 1.6, foxglove/mcap#1839: it finalises the current chunk, writes it with its message
-indexes and flushes the file object) -- so the bytes are in the kernel and survive a
-SIGKILL of the process. There is no fsync: a power cut may lose more. Chunks also close
-when ``chunk_size`` bytes of messages are pending, through the same flush, so every
-chunk that reaches the file was followed by a successful flush: the written/dropped
-counters are exact.
+(mcap >= 1.6, foxglove/mcap#1839: it finalises the current chunk and writes it with its
+message indexes). The file object under the Writer has no user-space buffer, so those
+bytes are in the kernel at once and survive a SIGKILL of the process; there is no fsync,
+so a power cut may lose more. Chunks also close when ``chunk_size`` bytes of messages are
+pending, through the same flush. After a failed flush the file is cut back to the end of
+the last whole chunk, so the written/dropped counters are exact.
 
 Failure: a file that cannot be created or written at start is a :class:`UserError`
 naming the path and the reason. A write error in flight (disk full, I/O error) never
@@ -70,6 +70,45 @@ def _as_text(value: Any) -> str:
     return value if isinstance(value, str) else orjson.dumps(value, option=_ORJSON_OPTIONS).decode()
 
 
+class _DirectFile:
+    """A file with no user-space buffer: each write reaches the kernel or raises, so the
+    file can be cut back to the end of the last whole chunk after a failed write, and a
+    SIGKILL loses nothing that was written. The mcap Writer writes a few times per chunk."""
+
+    def __init__(self, path: Path, *, overwrite: bool) -> None:
+        flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL)
+        self._fd = os.open(path, flags | getattr(os, "O_CLOEXEC", 0), 0o644)
+        self._pos = 0
+
+    def write(self, data: bytes | memoryview) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            self._pos += n
+            view = view[n:]
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:  # nothing is buffered here
+        pass
+
+    def cut(self, size: int) -> None:
+        """Drop the torn tail after a failed write (a device such as /dev/full cannot be cut)."""
+        try:
+            os.ftruncate(self._fd, size)
+            os.lseek(self._fd, size, os.SEEK_SET)
+            self._pos = size
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
 @dataclass(frozen=True)
 class _Channel:
     id: int
@@ -124,7 +163,7 @@ class Recorder:
         self._error: str | None = None
         self._closed = False
         try:
-            self._file = open(self.path, "wb" if overwrite else "xb")
+            self._file = _DirectFile(self.path, overwrite=overwrite)
         except OSError as exc:
             raise UserError(f"cannot create flight log {self.path}: {exc.strerror or exc}") from exc
         self._writer = Writer(self._file, chunk_size=1 << 62, compression=CompressionType.ZSTD)
@@ -135,16 +174,12 @@ class Recorder:
         try:  # start and flush now so a full disk or a dead device is an error at start
             self._writer.start(profile=profile, library=f"cuv-hil/{package_versions()['cuv-hil']}")
             self._writer.add_metadata(METADATA_NAME, record)
-            self._file.flush()
         except OSError as exc:
             self._abandon_at_start()
             raise UserError(f"cannot write flight log {self.path}: {exc.strerror or exc}") from exc
 
     def _abandon_at_start(self) -> None:
-        try:
-            self._file.close()
-        except OSError:
-            pass
+        self._file.close()
         if self.path.is_file():  # never unlink a device such as /dev/full
             self.path.unlink(missing_ok=True)
 
@@ -271,10 +306,11 @@ class Recorder:
         with self._lock:
             if self._error is not None or self._closed:
                 return False
+            durable = self._file.tell()
             try:
                 self._writer.add_attachment(wall_time_ns(), self._clock.now_ns(), name, media_type, bytes(data))
-                self._file.flush()
             except OSError as exc:
+                self._file.cut(durable)
                 self._degrade(exc)
                 return False
             return True
@@ -310,9 +346,11 @@ class Recorder:
         self._last_flush_ns = now_ns
         if not self._pending:
             return
+        durable = self._file.tell()
         try:
             self._writer.flush()
         except OSError as exc:
+            self._file.cut(durable)
             self._degrade(exc)
             return
         self._written.update(self._pending)
@@ -358,19 +396,16 @@ class Recorder:
         with self._lock:
             if not self._closed:
                 if self._error is None:
+                    durable = self._file.tell()
                     try:
                         self._writer.finish()
-                        self._file.flush()
                         self._written.update(self._pending)
+                        self._pending.clear()
                     except OSError as exc:
+                        self._file.cut(durable)
                         self._degrade(exc)
-                    self._pending.clear()
                 self._closed = True
-                try:
-                    self._file.close()
-                except OSError as exc:  # buffered bytes that could not be written
-                    if self._error is None:
-                        self._degrade(exc)
+                self._file.close()
         return self.stats()
 
     def __enter__(self) -> Recorder:
