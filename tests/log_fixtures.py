@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import orjson
+from mcap.reader import make_reader
+
 from cuv_hil.clock import SimClock
 from cuv_hil.log import schemas
 from cuv_hil.log.recorder import Recorder, RecorderStats
@@ -35,3 +38,15 @@ def write_flight(path: Path, *, seconds: float = 3.0, segment: str = "plant", of
 
 def total(stats: RecorderStats) -> int:
     return sum(stats.written.values())
+
+
+def official_counts(path) -> dict[str, int]:
+    """Per-topic message counts as the official mcap reader sees them, with CRC validation."""
+    counts: dict[str, int] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        for _, channel, message in reader.iter_messages():
+            orjson.loads(message.data)
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        assert reader.get_summary().statistics.message_count == sum(counts.values())
+    return counts

@@ -11,7 +11,6 @@ import textwrap
 import numpy as np
 import orjson
 import pytest
-from mcap.reader import make_reader
 
 from cuv_hil.clock import SimClock
 from cuv_hil.errors import UserError
@@ -19,19 +18,7 @@ from cuv_hil.log import schemas
 from cuv_hil.log.errors import LogSchemaError
 from cuv_hil.log.reader import open_log
 from cuv_hil.log.recorder import Recorder
-from log_fixtures import STEP_NS, total, write_flight
-
-
-def official_counts(path) -> dict[str, int]:
-    """Per-topic message counts as the official mcap reader sees them, with CRC validation."""
-    counts: dict[str, int] = {}
-    with open(path, "rb") as f:
-        reader = make_reader(f, validate_crcs=True)
-        for _, channel, message in reader.iter_messages():
-            orjson.loads(message.data)
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-        assert reader.get_summary().statistics.message_count == sum(counts.values())
-    return counts
+from log_fixtures import STEP_NS, official_counts, write_flight
 
 
 def test_given_a_flight_when_read_back_then_every_message_and_counter_matches(tmp_path):
