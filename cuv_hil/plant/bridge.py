@@ -149,8 +149,11 @@ class PlantBridge:
             time_usec = self._emit(t_ns)
             if peer_step is not None:
                 peer_step()
-            if not self._await_answer(time_usec, t_ns, should_stop, first=self.counters.answered == 0):
+            first = self.counters.answered == 0
+            if not self._await_answer(time_usec, t_ns, should_stop, first=first):
                 break
+            if first:  # the peer's start-up is not the loop's speed
+                self._wall_start_ns = self.io_clock.now_ns()
             self._advance(t_ns)
             self.t_ns = t_ns + self._tick_ns
             if progress is not None and self.t_ns % second_ns < self._tick_ns:

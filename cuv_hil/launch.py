@@ -1,0 +1,289 @@
+"""Start, supervise and stop the processes of a run; run one side alone; or all in one process.
+
+``launch_run`` starts the autopilot and the plant as separate processes
+(``python -m cuv_hil autopilot|plant CONFIG``) joined by UDP on 127.0.0.1 on a free
+port, waits for the plant to finish, stops the autopilot, collects both summaries
+(JSON files the children write) and merges their flight-log segments into one MCAP.
+Children die with the launcher (``PR_SET_PDEATHSIG``) and are stopped with SIGTERM,
+then SIGKILL after a grace period: no process outlives a run.
+
+``run_plant_side`` / ``run_autopilot_side`` are what each child runs (also
+``cuv-hil plant`` / ``cuv-hil autopilot`` against real counterparts);
+``run_single_process`` steps both sides in turn over a real UDP socket pair in
+one process. None of this prints: the CLI does.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from cuv_hil.clock import MonotonicClock
+from cuv_hil.config import dump, with_overrides
+from cuv_hil.errors import PeerError
+from cuv_hil.system import RunConfig, build_autopilot, build_plant, close_all
+
+StopFlag = Callable[[], bool]
+Progress = Callable[[str], None]
+_PR_SET_PDEATHSIG = 1
+_POLL_S = 0.05
+
+
+# ---------------------------------------------------------------- one side alone
+
+
+class FollowClock:
+    """A clock that reads whatever time source it is pointed at (0 before that).
+
+    The recorder needs a clock before the loop that owns simulated time exists.
+    """
+
+    def __init__(self) -> None:
+        self.source: Callable[[], int] | None = None
+
+    def now_ns(self) -> int:
+        return self.source() if self.source is not None else 0
+
+
+def open_recorder(path: str | None, config: RunConfig, segment: str, clock: FollowClock):
+    if path is None:
+        return None
+    from cuv_hil.log.recorder import Recorder, run_metadata
+
+    return Recorder(
+        path,
+        metadata=run_metadata(config=config, seed=config.seed, argv=sys.argv, segment=segment),
+        clock=clock,
+        overwrite=True,
+    )
+
+
+def run_plant_side(
+    config: RunConfig,
+    *,
+    should_stop: StopFlag,
+    log_path: str | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> dict:
+    """Build the plant from ``config`` and run it (lockstep or real time); the summary."""
+    clock = FollowClock()
+    recorder = open_recorder(log_path, config, "plant", clock)
+    bridge, closers = build_plant(config, recorder=recorder)
+    clock.source = lambda: bridge.t_ns
+    try:
+        if config.timing == "lockstep":
+            summary = bridge.run_lockstep(config.duration_ns, should_stop, progress=progress)
+        else:
+            summary = bridge.run_realtime(
+                config.duration_ns, MonotonicClock(config.speed), should_stop, progress=progress
+            )
+        summary["stopped"] = bridge.t_ns < config.duration_ns
+        return summary
+    except PeerError as exc:
+        summary = bridge.summary()
+        summary["error"] = str(exc)
+        return summary
+    finally:
+        close_all(closers)
+        if recorder is not None:
+            recorder.close()
+
+
+def run_autopilot_side(config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None) -> dict:
+    clock = FollowClock()
+    recorder = open_recorder(log_path, config, "autopilot", clock)
+    process, closers = build_autopilot(config, recorder=recorder)
+    clock.source = lambda: process.t_ns
+    try:
+        return process.run(should_stop)
+    except PeerError as exc:
+        summary = process.summary()
+        summary["error"] = str(exc)
+        return summary
+    finally:
+        close_all(closers)
+        if recorder is not None:
+            recorder.close()
+
+
+def run_single_process(config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None) -> dict:
+    """Both sides in this process over a real UDP socket pair, stepped in turn (lockstep only)."""
+    config = with_free_port(config)
+    clock = FollowClock()
+    recorder = open_recorder(log_path, config, "single-process", clock)
+    process, ap_closers = build_autopilot(config, recorder=recorder)
+    bridge, plant_closers = build_plant(config, recorder=recorder)
+    clock.source = lambda: bridge.t_ns
+    try:
+        try:
+            plant = bridge.run_lockstep(
+                config.duration_ns, should_stop, peer_step=lambda: process.serve_once(config.bridge.peer_timeout_s)
+            )
+        except PeerError as exc:
+            plant = bridge.summary()
+            plant["error"] = str(exc)
+        plant["stopped"] = bridge.t_ns < config.duration_ns
+        autopilot = process.summary()
+    finally:
+        close_all(plant_closers + ap_closers)
+        if recorder is not None:
+            recorder.close()
+    return _combine(plant, autopilot, {"plant": 0, "autopilot": 0}, log_path, [])
+
+
+# ------------------------------------------------------------- two processes
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def with_free_port(config: RunConfig) -> RunConfig:
+    port = free_udp_port()
+    return with_overrides(
+        config,
+        {"bridge.link": f"udpout:127.0.0.1:{port}", "autopilot.link": f"udpin:127.0.0.1:{port}"},
+    )
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux: the SIGTERM on stop still applies
+        pass
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    summary_path: Path
+    proc: subprocess.Popen | None = None
+    returncode: int | None = None
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen(
+            self.argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, preexec_fn=_die_with_parent
+        )
+
+    def poll(self) -> int | None:
+        if self.returncode is None and self.proc is not None:
+            self.returncode = self.proc.poll()
+        return self.returncode
+
+    def stop(self, grace_s: float) -> int | None:
+        """SIGTERM, wait ``grace_s``, then SIGKILL; the exit code."""
+        if self.proc is None or self.poll() is not None:
+            return self.returncode
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.returncode = self.proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.returncode = self.proc.wait()
+        return self.returncode
+
+    def summary(self) -> dict:
+        try:
+            return json.loads(self.summary_path.read_text())
+        except (OSError, ValueError):
+            return {"error": f"{self.name} wrote no summary (exit code {self.returncode})"}
+
+
+@dataclass
+class Supervisor:
+    children: list[Child] = field(default_factory=list)
+    grace_s: float = 5.0
+
+    def stop_all(self) -> None:
+        for child in reversed(self.children):
+            child.stop(self.grace_s)
+
+
+def launch_run(
+    config: RunConfig,
+    *,
+    should_stop: StopFlag,
+    log_path: str | None = None,
+    progress: Progress | None = None,
+) -> dict:
+    """The run in two processes; its combined summary (``ok`` false when a part failed)."""
+    config = with_free_port(config)
+    workdir = Path(tempfile.mkdtemp(prefix="cuv-hil-run-"))
+    try:
+        cfg_path = workdir / "config.yaml"
+        cfg_path.write_text(dump(config))
+        segments: list[str] = []
+        children = []
+        for name in ("autopilot", "plant"):
+            argv = [sys.executable, "-m", "cuv_hil", name, str(cfg_path), "--summary-json", str(workdir / f"{name}.json")]
+            if log_path is not None:
+                segment = str(workdir / f"{name}.mcap")
+                segments.append(segment)
+                argv += ["--log", segment]
+            if name == "plant" and progress is not None:
+                argv.append("--progress")
+            children.append(Child(name, argv, workdir / f"{name}.json"))
+        supervisor = Supervisor(children)
+        autopilot, plant = children
+        try:
+            for child in children:
+                child.start()
+            if progress is not None:
+                progress(f"started autopilot (pid {autopilot.proc.pid}) and plant (pid {plant.proc.pid}) on {config.bridge.link}")
+            while not should_stop():
+                if plant.poll() is not None or autopilot.poll() is not None:
+                    break
+                time.sleep(_POLL_S)  # supervision only: the children keep their own time
+        finally:
+            plant.stop(supervisor.grace_s)  # ends by itself when done; SIGTERM only if we stop early
+            autopilot.stop(supervisor.grace_s)
+        codes = {c.name: c.returncode for c in children}
+        return _combine(plant.summary(), autopilot.summary(), codes, log_path, segments)
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)
+
+
+def _combine(plant: dict, autopilot: dict, codes: dict, log_path: str | None, segments: list[str]) -> dict:
+    out = {"plant": plant, "autopilot": autopilot, "exit_codes": codes}
+    if log_path is not None and segments:
+        out["log"] = _merge_segments(segments, log_path)
+    elif log_path is not None:
+        out["log"] = {"path": log_path}
+    failed = [k for k, v in codes.items() if v not in (0, None)]
+    failed += [k for k, s in (("plant", plant), ("autopilot", autopilot)) if "error" in s and k not in failed]
+    out["ok"] = not failed
+    out["failed"] = failed
+    return out
+
+
+def _merge_segments(segments: list[str], log_path: str) -> dict:
+    from cuv_hil.log.merge import merge
+
+    present = [s for s in segments if os.path.exists(s)]
+    if not present:
+        return {"path": log_path, "error": "no segment was written"}
+    Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+    try:
+        report = merge(present, log_path, overwrite=True)
+    except Exception as exc:  # keep the segments rather than lose the flight
+        keep = Path(f"{log_path}.segments")
+        keep.mkdir(parents=True, exist_ok=True)
+        for s in present:
+            shutil.copy2(s, keep / Path(s).name)
+        return {"path": str(keep), "error": f"merge failed ({exc}); segments kept"}
+    return {"path": report.out_path, "messages": report.messages, "damaged": report.damaged}
