@@ -87,11 +87,13 @@ class _Remap:
         return self._channels[ckey]
 
 
+def _tagged(i: int, log: FlightLog) -> Iterator[tuple[int, int, Channel, RawMessage]]:
+    for channel, raw in log.raw_messages(allow_damaged=True):
+        yield raw.log_time, i, channel, raw
+
+
 def _ordered(logs: Sequence[FlightLog]) -> Iterator[tuple[int, int, Channel, RawMessage]]:
-    streams = [
-        ((raw.log_time, i, channel, raw) for channel, raw in log.raw_messages(allow_damaged=True))
-        for i, log in enumerate(logs)
-    ]
+    streams = [_tagged(i, log) for i, log in enumerate(logs)]
     # ties: the earlier segment first (keys never reach the Channel, the pair is unique)
     return heapq.merge(*streams, key=lambda item: (item[0], item[1]))
 
