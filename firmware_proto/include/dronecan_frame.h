@@ -1,9 +1,12 @@
-/* DroneCAN (UAVCAN v0) transport layer: CAN identifiers, tail bytes, transfer CRC,
- * splitting a transfer into frames and reassembling frames into transfers.
+/* DroneCAN (UAVCAN v0) transport layer on classic CAN: identifiers, tail bytes, the
+ * transfer CRC, splitting a transfer into frames and reassembling frames into transfers.
  *
- * Only message (broadcast) transfers are handled: the ESC node neither serves nor
- * calls services. No allocation, no globals: the receiver's state lives in a
- * caller-owned `dc_rx`, time is passed in as microseconds of a monotonic clock. */
+ * Only message (broadcast) transfers are reassembled: the ESC node neither serves nor
+ * calls services. No allocation, no globals: a receiver's state is a caller-owned
+ * `dc_rx`, time is passed in (microseconds of a monotonic clock).
+ *
+ * The reassembly rules and counter names are shared with the Python codec
+ * (tests/vectors/README.md) and checked by the same vectors. */
 #ifndef DRONECAN_FRAME_H
 #define DRONECAN_FRAME_H
 
@@ -11,92 +14,125 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define DC_FRAME_DATA_MAX 8u   /* classic CAN */
-#define DC_FRAME_CHUNK_MAX 7u  /* payload bytes per frame: one byte is the tail byte */
+/* Frame identifiers follow the SocketCAN (and libcanard) convention: the 29-bit ID plus
+ * flags in the top bits, so a driver's identifier can be handed over unchanged. */
+#define DC_CAN_FRAME_EFF 0x80000000ul /* extended (29-bit) frame */
+#define DC_CAN_FRAME_RTR 0x40000000ul /* remote request */
+#define DC_CAN_FRAME_ERR 0x20000000ul /* error frame */
+#define DC_CAN_EXT_ID_MASK 0x1FFFFFFFul
+
+#define DC_FRAME_DATA_MAX 8u  /* classic CAN */
+#define DC_FRAME_CHUNK_MAX 7u /* payload bytes per frame: the last byte is the tail byte */
 #define DC_PRIORITY_MAX 31u
 #define DC_NODE_ID_MAX 127u
 #define DC_TRANSFER_ID_MODULO 32u
+#define DC_TRANSFER_TIMEOUT_US 2000000u /* libcanard's transfer timeout */
 
-/* Return codes shared by the transport functions (negative = the frame was dropped). */
 enum {
-    DC_OK = 0,                /* frame accepted, transfer not complete yet */
-    DC_TRANSFER_DONE = 1,     /* a whole transfer is in *out */
-    DC_ERR_ARGUMENT = -1,     /* caller's mistake (NULL, out-of-range field) */
-    DC_ERR_CAPACITY = -2,     /* output array too small; nothing written */
-    DC_ERR_EMPTY_FRAME = -3,  /* no tail byte */
-    DC_ERR_NOT_MESSAGE = -4,  /* service frame: not for this receiver */
-    DC_ERR_MISSED_START = -5, /* continuation of a transfer whose start was not seen */
-    DC_ERR_WRONG_TOGGLE = -6, /* toggle bit out of sequence: transfer abandoned */
-    DC_ERR_SHORT_FRAME = -7,  /* first frame of a multi-frame transfer too short for the CRC */
-    DC_ERR_TOO_LONG = -8,     /* transfer longer than DC_RX_PAYLOAD_MAX: abandoned */
-    DC_ERR_BAD_CRC = -9,      /* transfer CRC mismatch: transfer dropped */
-    DC_ERR_NO_SESSION = -10   /* every reassembly slot busy with a live transfer */
+    DC_TRANSFER_DONE = 1, /* a whole transfer is in *out */
+    DC_OK = 0,            /* frame taken (transfer in progress) or ignored by design */
+    DC_ERR_ARGUMENT = -1, /* caller's mistake (NULL, too many subscriptions) */
+    DC_ERR_CAPACITY = -2, /* output array too small; nothing written */
+    DC_ERR_DROPPED = -3   /* wire garbage: the frame was dropped and counted */
 };
 
 typedef struct {
-    uint32_t id;  /* 29-bit extended identifier */
-    uint8_t len;  /* 0..8 */
+    uint32_t id; /* 29-bit identifier | DC_CAN_FRAME_* flags */
+    uint8_t len; /* data length, 0..8; a driver reporting more (CAN FD) gets `bad_length` */
     uint8_t data[DC_FRAME_DATA_MAX];
 } dc_frame;
 
-/* Message frame identifier: priority (5 bits) | data type ID (16) | 0 (message) | source (7).
- * Arguments above their field width are masked to it. Pure, constant cost. */
+/* What the transport needs to know of a message type. */
+typedef struct {
+    uint16_t data_type_id;
+    uint16_t max_payload_bytes; /* <= DC_RX_PAYLOAD_MAX */
+    uint64_t signature;         /* DSDL data type signature: seeds the transfer CRC */
+    bool (*length_ok)(size_t len); /* can a payload of this many bytes be decoded? */
+} dc_data_type;
+
+/* Extended identifier (with DC_CAN_FRAME_EFF) of a message frame:
+ * priority (5 bits) | data type ID (16) | 0 = message (1) | source node ID (7).
+ * Arguments beyond their field width are masked. Pure, constant cost. */
 uint32_t dc_message_id(uint8_t priority, uint16_t data_type_id, uint8_t source_node_id);
 
-uint8_t dc_id_priority(uint32_t id);
-uint16_t dc_id_data_type(uint32_t id); /* meaningful for message frames only */
-uint8_t dc_id_source(uint32_t id);
-bool dc_id_is_service(uint32_t id);
-
-/* Tail byte: start (bit 7), end (6), toggle (5), transfer ID (4..0). */
-uint8_t dc_tail_byte(bool start, bool end, bool toggle, uint8_t transfer_id);
-
-/* CRC-16-CCITT (poly 0x1021, no reflection) continued from `crc` over `len` bytes. */
+/* CRC-16-CCITT (poly 0x1021, no reflection, no final xor) continued from `crc`. O(len). */
 uint16_t dc_crc16_add(uint16_t crc, const uint8_t *bytes, size_t len);
 
-/* Transfer CRC of a multi-frame transfer: CRC-16-CCITT from 0xFFFF over the data type
- * signature (8 bytes, little-endian) then the payload. Cost: O(len). */
+/* The transfer CRC of a multi-frame transfer: CRC-16-CCITT from 0xFFFF over the data
+ * type signature (8 bytes, little-endian), then the payload. O(len). */
 uint16_t dc_transfer_crc(uint64_t signature, const uint8_t *payload, size_t len);
 
-/* Number of frames a payload of `len` bytes takes (1 if len <= 7, else ceil((len+2)/7)). */
+/* Frames a payload of `len` bytes takes: 1 up to 7 bytes, else ceil((len + 2) / 7). */
 size_t dc_frame_count(size_t len);
 
-/* Split one message transfer into frames: `out[0..n)` with n = dc_frame_count(len), each
- * with the identifier `can_id`; multi-frame transfers carry the transfer CRC first.
- * Returns n, DC_ERR_CAPACITY if capacity < n, DC_ERR_ARGUMENT on NULL pointers (payload
- * may be NULL when len is 0). The caller owns all buffers. Cost: O(len). */
+/* Split one message transfer into out[0..n), n = dc_frame_count(len), all with `can_id`.
+ * Multi-frame transfers carry the transfer CRC (little-endian) before the payload; tail
+ * bytes: start 0x80, end 0x40, toggle 0x20 from 0, transfer ID & 0x1F.
+ * Returns n, DC_ERR_CAPACITY (capacity < n) or DC_ERR_ARGUMENT (NULL; payload may be
+ * NULL when len is 0). The caller owns all buffers. O(len). */
 int dc_encode_transfer(uint32_t can_id, uint8_t transfer_id, uint64_t signature,
                        const uint8_t *payload, size_t len, dc_frame *out, size_t capacity);
 
 /* ---- Reassembly ---- */
 
-/* RawCommand with 20 commands is 35 bytes, the largest transfer the node accepts. */
-#define DC_RX_PAYLOAD_MAX 35u
-/* Concurrent multi-frame transfers tracked; a slot frees when its transfer completes,
- * fails or times out. */
-#define DC_RX_SESSIONS 8u
+#ifndef DC_RX_MAX_SUBSCRIPTIONS
+#define DC_RX_MAX_SUBSCRIPTIONS 3u /* an ESC node needs 1: build with -DDC_RX_MAX_SUBSCRIPTIONS=1 */
+#endif
+#define DC_RX_MAX_KNOWN 8u
+#define DC_RX_PAYLOAD_MAX 35u /* RawCommand with 20 commands, the largest type here */
+
+/* One counter per fate of a frame or transfer; names and order as the Python codec's
+ * COUNTER_NAMES. `transfers`, `service`, `anonymous`, `not_subscribed` are not errors. */
+typedef struct {
+    uint32_t transfers;        /* transfers delivered */
+    uint32_t not_extended;     /* standard, remote or error frame */
+    uint32_t empty_frame;      /* DLC 0: no tail byte */
+    uint32_t service;          /* service frame, ignored */
+    uint32_t anonymous;        /* anonymous message frame (source 0), ignored */
+    uint32_t own_node;         /* frame from our own node ID (a bus echo) */
+    uint32_t unknown_type;     /* message type ID this receiver does not know */
+    uint32_t not_subscribed;   /* known type nobody here listens to */
+    uint32_t missing_start;    /* continuation without its transfer in progress */
+    uint32_t unexpected_start; /* start frame while a transfer was in progress (old dropped) */
+    uint32_t bad_toggle;       /* toggle bit out of sequence */
+    uint32_t bad_length;       /* short non-last frame, or a payload length the type cannot have */
+    uint32_t oversize;         /* payload beyond the type's maximum */
+    uint32_t bad_crc;          /* transfer CRC mismatch */
+    uint32_t timeout;          /* not completed within DC_TRANSFER_TIMEOUT_US of its start */
+} dc_rx_counters;
+
+#define DC_RX_COUNTER_COUNT (sizeof(dc_rx_counters) / sizeof(uint32_t))
+/* The counter names, in struct order (for hosts that read dc_rx_counters generically). */
+extern const char *const dc_rx_counter_names[];
 
 typedef struct {
-    uint64_t last_frame_us;
-    uint16_t crc;         /* expected, from the first frame */
-    uint16_t data_type_id;
-    uint8_t source_node_id;
+    uint64_t start_us; /* time of the start frame: the timeout runs from here */
+    uint16_t crc;      /* expected, from the start frame */
     uint8_t transfer_id;
     uint8_t next_toggle;
+    uint8_t priority;
     uint8_t len;
     bool active;
     uint8_t payload[DC_RX_PAYLOAD_MAX];
 } dc_rx_session;
 
 typedef struct {
-    uint64_t transfer_timeout_us;
-    dc_rx_session sessions[DC_RX_SESSIONS];
-    uint8_t single_payload[DC_FRAME_CHUNK_MAX]; /* single-frame transfers land here */
+    uint8_t own_node_id; /* 0: none */
+    uint8_t subscription_count;
+    uint8_t known_count;
+    uint16_t active_sessions; /* lets expire skip the scan when nothing is in progress */
+    uint16_t known_ids[DC_RX_MAX_KNOWN];
+    const dc_data_type *subscriptions[DC_RX_MAX_SUBSCRIPTIONS];
+    dc_rx_counters counters;
+    /* One transfer in progress per (subscription, source node ID - 1): every source gets
+     * its slot, so no traffic pattern can starve another node's transfers. */
+    dc_rx_session sessions[DC_RX_MAX_SUBSCRIPTIONS][DC_NODE_ID_MAX];
+    uint8_t single_payload[DC_FRAME_CHUNK_MAX];
 } dc_rx;
 
 typedef struct {
-    uint64_t timestamp_us;   /* time of the frame that completed it */
-    const uint8_t *payload;  /* borrowed from the dc_rx: valid until its next dc_rx_accept */
+    uint64_t start_us;      /* time of its first frame */
+    const uint8_t *payload; /* borrowed from the dc_rx: valid until its next dc_rx_accept */
     size_t len;
     uint16_t data_type_id;
     uint8_t source_node_id;
@@ -104,19 +140,21 @@ typedef struct {
     uint8_t priority;
 } dc_transfer;
 
-/* Prepare an empty receiver. A multi-frame transfer whose next frame does not arrive
- * within `transfer_timeout_us` is abandoned. */
-void dc_rx_init(dc_rx *rx, uint64_t transfer_timeout_us);
+/* Prepare a receiver listening to `subscriptions` (the descriptors must outlive it);
+ * `known_ids` are further type IDs that are counted `not_subscribed` rather than
+ * `unknown_type`. own_node_id 0 = no own ID. Returns DC_OK or DC_ERR_ARGUMENT (NULL,
+ * more than DC_RX_MAX_SUBSCRIPTIONS / DC_RX_MAX_KNOWN). O(sizeof(dc_rx)). */
+int dc_rx_init(dc_rx *rx, uint8_t own_node_id, const dc_data_type *const *subscriptions,
+               size_t subscription_count, const uint16_t *known_ids, size_t known_count);
 
-/* Feed one frame. The caller has decided it wants this data type and passes its
- * signature (needed for the CRC). Transfers are told apart by (source node, data type,
- * transfer ID): a start frame opens (or restarts) its transfer; continuation frames
- * must follow with alternating toggle bits starting at 0.
- * Returns DC_TRANSFER_DONE with *out filled, DC_OK while a transfer is incomplete, or
- * a negative DC_ERR_* (the frame is dropped; a transfer it belonged to is abandoned).
- * Cost: O(DC_RX_SESSIONS + frame length), plus O(transfer length) for the CRC on the
- * last frame. */
-int dc_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, uint64_t signature,
-                 dc_transfer *out);
+/* Take one frame (rules in tests/vectors/README.md; a frame with len > 8 counts
+ * `bad_length` right after the `empty_frame` check, and its data is not read). Returns DC_TRANSFER_DONE with *out
+ * filled, DC_OK, DC_ERR_DROPPED (see rx->counters for why) or DC_ERR_ARGUMENT.
+ * Cost: O(subscriptions + frame), plus O(transfer) for the CRC on a last frame. */
+int dc_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, dc_transfer *out);
+
+/* Abandon (count `timeout`) every transfer started more than DC_TRANSFER_TIMEOUT_US
+ * before `now_us`. Cost: O(1) when nothing is in progress, else O(subscriptions * 127). */
+void dc_rx_expire(dc_rx *rx, uint64_t now_us);
 
 #endif

@@ -11,6 +11,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "dronecan_frame.h"
+
 /* uavcan.equipment.esc.RawCommand: saturated int14[<=20] cmd */
 #define ESC_RAW_COMMAND_ID 1030u
 #define ESC_RAW_COMMAND_SIGNATURE 0x217F5C87D7EC951DULL
@@ -31,6 +33,13 @@
 #define NODE_STATUS_SIGNATURE 0x0F0868D0C1A7C6F1ULL
 #define NODE_STATUS_BYTES 7u
 
+#define FLOAT16_MAX 65504.0f
+
+/* Transport descriptors of the three types (for dc_rx_init and dc_encode_transfer). */
+extern const dc_data_type esc_raw_command_type;
+extern const dc_data_type esc_status_type;
+extern const dc_data_type node_status_type;
+
 enum { ESC_MSG_OK = 0, ESC_MSG_ERR_ARGUMENT = -1, ESC_MSG_ERR_LENGTH = -2 };
 
 typedef struct {
@@ -40,7 +49,7 @@ typedef struct {
 
 typedef struct {
     uint32_t error_count;
-    float voltage_v;     /* sent as float16, round to nearest even */
+    float voltage_v;     /* float16 on the wire: saturated to +-65504 (NaN passes), then f16.h */
     float current_a;
     float temperature_k;
     int32_t rpm;         /* saturated to int18 */
@@ -64,10 +73,10 @@ int esc_raw_command_encode(const esc_raw_command *msg, uint8_t *buf, size_t capa
 int esc_status_encode(const esc_status *msg, uint8_t *buf, size_t capacity);
 int node_status_encode(const node_status *msg, uint8_t *buf, size_t capacity);
 
-/* Decoders return ESC_MSG_OK or ESC_MSG_ERR_LENGTH (payload of an impossible length:
- * RawCommand longer than 35 bytes, Status/NodeStatus shorter than their fixed size;
- * extra trailing bytes are ignored as DSDL allows). RawCommand: n = floor(8 len / 14)
- * commands, sign-extended. Pure, O(payload). */
+/* Decoders return ESC_MSG_OK, ESC_MSG_ERR_ARGUMENT (NULL) or ESC_MSG_ERR_LENGTH (a
+ * length the type cannot have, the same rule as the descriptors' length_ok: RawCommand
+ * 0..35 bytes whose padding is under 8 bits, Status exactly 14, NodeStatus exactly 7).
+ * RawCommand: n = floor(8 len / 14) commands, sign-extended. Pure, O(payload). */
 int esc_raw_command_decode(const uint8_t *buf, size_t len, esc_raw_command *out);
 int esc_status_decode(const uint8_t *buf, size_t len, esc_status *out);
 int node_status_decode(const uint8_t *buf, size_t len, node_status *out);

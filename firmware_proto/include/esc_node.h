@@ -4,7 +4,7 @@
  *
  * In the manner of libcanard: the node is one caller-owned struct (no globals, no
  * allocation), time is passed in (microseconds of a monotonic clock), the hardware sits
- * behind a callback table with a `void *user` pointer, and the node never blocks. */
+ * behind a callback table with a `void *user` pointer, and nothing blocks. */
 #ifndef ESC_NODE_H
 #define ESC_NODE_H
 
@@ -14,8 +14,9 @@
 
 #include "dronecan_frame.h"
 
-#define ESC_DUTY_MAX 8191              /* duty_raw in -8191..8191 <-> -100..100 % */
-#define ESC_NODE_MAX_SOURCES 16u       /* size of the command source allow-list */
+#define ESC_DUTY_MAX 8191               /* duty_raw in -8191..8191 <-> -100..100 % */
+#define ESC_NODE_PRIORITY 16u           /* every frame the node sends */
+#define ESC_NODE_MAX_SOURCES 16u        /* size of the command source allow-list */
 #define ESC_NODE_MAX_FRAMES_PER_POLL 4u /* Status (3 frames) + NodeStatus (1) */
 
 enum {
@@ -31,38 +32,37 @@ typedef struct {
     int32_t rpm;
 } esc_telemetry;
 
-/* The hardware. Both callbacks are called from within esc_node_poll only, never
- * re-entrantly; `user` is the pointer given to esc_node_init. */
+/* The hardware. Callbacks are made from esc_node_poll only, never re-entrantly, with the
+ * `user` pointer given to esc_node_init. */
 typedef struct {
-    /* Measure the motor while it runs at `duty_raw`; must fill all of *out. */
+    /* Measure the motor running at `duty_raw`; must fill all of *out. */
     void (*read_telemetry)(void *user, int32_t duty_raw, esc_telemetry *out);
     /* Drive the motor at `duty_raw` (-8191..8191); called whenever the duty changes. */
     void (*set_duty)(void *user, int32_t duty_raw);
 } esc_hardware;
 
 typedef struct {
-    uint8_t node_id;   /* 1..127 */
-    uint8_t esc_index; /* which cmd[] element is ours, 0..19 */
-    uint8_t status_priority;      /* 0..31 */
-    uint8_t node_status_priority; /* 0..31 */
-    uint8_t command_source_count; /* 0 = accept any source */
+    uint8_t node_id;              /* 1..127 */
+    uint8_t esc_index;            /* which cmd[] element is ours, 0..19 */
+    uint8_t command_source_count; /* 0: accept RawCommand from any other node */
     uint8_t command_source_node_ids[ESC_NODE_MAX_SOURCES];
     uint32_t command_timeout_us;    /* > 0 */
     uint32_t ramp_rate_raw_per_s;
     uint32_t status_period_us;      /* > 0 */
     uint32_t node_status_period_us; /* > 0 */
-    uint32_t transfer_timeout_us;   /* multi-frame reassembly */
 } esc_node_config;
 
-/* Peer garbage and misdirected commands, counted and dropped. */
+/* What the node itself counts, on top of its receiver's dc_rx_counters. */
 typedef struct {
+    uint32_t commands;          /* RawCommands taken (they refresh the timeout) */
     uint32_t unexpected_source; /* RawCommand from a node not in the allow-list */
     uint32_t short_command;     /* RawCommand without an element for our index */
-    uint32_t out_of_range;      /* -8192 received and clamped */
-    uint32_t bad_frame;         /* frame dropped by reassembly (toggle, missed start, ...) */
-    uint32_t bad_crc;           /* multi-frame RawCommand with a wrong transfer CRC */
-    uint32_t bad_payload;       /* RawCommand of an impossible length */
+    uint32_t out_of_range;      /* -8192 received and clamped to -8191 */
+    uint32_t timeouts;          /* disarmed by the command timeout (= Status error_count) */
 } esc_node_counters;
+
+#define ESC_NODE_COUNTER_COUNT (sizeof(esc_node_counters) / sizeof(uint32_t))
+extern const char *const esc_node_counter_names[]; /* in struct order */
 
 typedef struct {
     esc_node_config config;
@@ -76,37 +76,35 @@ typedef struct {
     uint64_t ramp_accumulator;
     uint64_t next_status_us;
     uint64_t next_node_status_us;
-    uint32_t error_count; /* timeouts, published in esc.Status */
     int32_t duty_raw;
     int32_t target_raw;
     bool armed;
-    bool timed_out; /* disarmed by a timeout and not re-armed since: NodeStatus WARNING */
+    bool timed_out; /* from a timeout until armed again: NodeStatus health WARNING */
     bool polled;
     uint8_t status_transfer_id;
     uint8_t node_status_transfer_id;
 } esc_node;
 
-/* Default values of docs/esc_node.md for `node_id` and `esc_index`. */
+/* docs/esc_node.md's defaults for `node_id` and `esc_index`. Pure. */
 esc_node_config esc_node_default_config(uint8_t node_id, uint8_t esc_index);
 
-/* Validate `config`, copy it and start the node disarmed at duty 0 at time `start_us`
- * (first Status and NodeStatus due then). Does not call the hardware.
- * Returns ESC_NODE_OK or ESC_NODE_ERR_ARGUMENT (node untouched). Cost: O(sizeof node). */
+/* Validate and copy `config`, start the node disarmed at duty 0 at `start_us` (first
+ * Status and NodeStatus due then). Does not call the hardware. Returns ESC_NODE_OK or
+ * ESC_NODE_ERR_ARGUMENT (node untouched). Cost: O(sizeof(esc_node)). */
 int esc_node_init(esc_node *node, const esc_node_config *config, const esc_hardware *hardware,
                   void *user, uint64_t start_us);
 
-/* Receive one CAN frame (29-bit ID). RawCommands update the target and arming state;
- * frames of other data types, services and the node's own frames are ignored; garbage
- * is counted in node->counters. Never calls the hardware.
- * Returns ESC_NODE_OK or ESC_NODE_ERR_ARGUMENT (NULL). Cost: O(DC_RX_SESSIONS + frame),
- * O(35) more when it completes a RawCommand. */
+/* Receive one CAN frame. A completed RawCommand updates target and arming at once; all
+ * else is ignored or counted and dropped. Never calls the hardware.
+ * Returns ESC_NODE_OK, or ESC_NODE_ERR_ARGUMENT (NULL).
+ * Cost: that of dc_rx_accept. */
 int esc_node_on_frame(esc_node *node, uint64_t now_us, const dc_frame *frame);
 
-/* Advance to `now_us`: command timeout, then ramp (set_duty if the duty moved), then the
- * publications that are due (Status before NodeStatus, read_telemetry once per Status).
- * Writes up to ESC_NODE_MAX_FRAMES_PER_POLL frames to out[]; returns their number, or
- * ESC_NODE_ERR_CAPACITY / ESC_NODE_ERR_ARGUMENT with the node unchanged.
- * Cost: O(1) plus one encoded Status (14 bytes) and NodeStatus (7 bytes). */
+/* Advance to `now_us`: expire stale reassemblies, the command timeout, the ramp
+ * (set_duty if the duty moved), then what is due: Status (read_telemetry once) before
+ * NodeStatus, at most one of each. Writes the frames to out[0..n) and returns n; or
+ * ESC_NODE_ERR_CAPACITY (capacity < ESC_NODE_MAX_FRAMES_PER_POLL) / ESC_NODE_ERR_ARGUMENT,
+ * node unchanged. Cost: O(1) plus one 14-byte and one 7-byte encoding. */
 int esc_node_poll(esc_node *node, uint64_t now_us, dc_frame *out, size_t capacity);
 
 #endif

@@ -1,6 +1,6 @@
 /* The shared library's surface for the host (Python ctypes): what a foreign caller needs
- * beyond the module headers — sizes of the opaque structs it must allocate, accessors so
- * it never mirrors esc_node's layout, and whole-transfer codec helpers for the vector
+ * beyond the module headers — sizes of the structs it allocates, accessors so it never
+ * mirrors esc_node's or dc_rx's layout, and whole-transfer codec helpers for the vector
  * tests and the codec benchmark. Not part of the firmware proper. */
 #ifndef ESCFW_API_H
 #define ESCFW_API_H
@@ -12,35 +12,52 @@
 #include "esc_messages.h"
 #include "esc_node.h"
 
-/* Bumped when a struct shared with the host (config, counters, frame, telemetry) changes. */
-#define ESCFW_ABI_VERSION 1u
+/* Bumped whenever a struct the host mirrors (dc_frame, esc_node_config, esc_telemetry,
+ * escfw_transfer) or a signature here changes; the binding refuses a mismatch. */
+#define ESCFW_ABI_VERSION 2u
 
 uint32_t escfw_abi_version(void);
 size_t escfw_sizeof_node(void);
 size_t escfw_sizeof_rx(void);
 
-int32_t escfw_node_duty_raw(const esc_node *node);
-uint32_t escfw_node_error_count(const esc_node *node);
-int escfw_node_armed(const esc_node *node);
-void escfw_node_counters(const esc_node *node, esc_node_counters *out);
+/* Counters as one flat array: the receiver's (dc_rx_counter_names), then the node's
+ * (esc_node_counter_names). */
+size_t escfw_counter_count(void);
+const char *escfw_counter_name(size_t index); /* NULL beyond the count */
+void escfw_node_counters(const esc_node *node, uint32_t *out);     /* escfw_counter_count() values */
+void escfw_rx_counters(const dc_rx *rx, uint32_t *out);            /* DC_RX_COUNTER_COUNT values */
 
-/* RawCommand cmd[0..n) -> frames, as a command source would send it.
- * Returns the frame count or a negative DC_ERR_* / ESC_MSG_ERR_*. O(n). */
+int32_t escfw_node_duty_raw(const esc_node *node);
+int escfw_node_armed(const esc_node *node);
+
+/* A set_duty for hosts that read the duty back with escfw_node_duty_raw instead. */
+void escfw_ignore_duty(void *user, int32_t duty_raw);
+
+/* A receiver subscribed to the given known type IDs (1030, 1034, 341); all three are
+ * known. Returns DC_OK or DC_ERR_ARGUMENT (unknown ID, too many). */
+int escfw_rx_init(dc_rx *rx, uint8_t own_node_id, const uint16_t *subscribed_ids, size_t count);
+
+typedef struct {
+    uint64_t start_us;
+    uint16_t data_type_id;
+    uint8_t source_node_id;
+    uint8_t transfer_id;
+    uint8_t priority;
+    uint8_t len;
+    uint8_t payload[DC_RX_PAYLOAD_MAX];
+} escfw_transfer;
+
+/* dc_rx_accept with the transfer copied out (the host cannot hold a borrowed pointer). */
+int escfw_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, escfw_transfer *out);
+
+/* RawCommand cmd[0..n) -> frames, as a command source sends it. Returns the frame count
+ * or DC_ERR_ARGUMENT (n > 20, NULL) / DC_ERR_CAPACITY. O(n). */
 int escfw_raw_command_to_frames(const int16_t *cmd, size_t n, uint8_t priority, uint8_t source_node_id,
                                 uint8_t transfer_id, dc_frame *out, size_t capacity);
 
-/* Look up the signature of a data type the firmware knows (1030, 1034, 341).
- * Returns 1 and *signature, or 0 for an unknown type. */
-int escfw_signature(uint16_t data_type_id, uint64_t *signature);
-
-/* Feed one frame of a known data type to `rx` (escfw_sizeof_rx bytes, dc_rx_init'ed).
- * On DC_TRANSFER_DONE copies the payload (<= DC_RX_PAYLOAD_MAX bytes) to payload_out and
- * its length to *len_out. Frames of unknown data types give DC_ERR_ARGUMENT. */
-int escfw_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, uint8_t *payload_out, size_t *len_out);
-
-/* Codec benchmark loops, timed by the caller: `iterations` RawCommands of `n` commands
- * encoded to frames (resp. decoded from frames through a receiver). Return a checksum so
- * the work cannot be optimised away. */
+/* Codec benchmark loops, timed by the caller: `iterations` RawCommands of `n` (<= 20)
+ * commands encoded to frames, resp. decoded from their frames through a receiver.
+ * They return a checksum so the work cannot be optimised away. */
 uint32_t escfw_bench_encode(size_t iterations, size_t n);
 uint32_t escfw_bench_decode(size_t iterations, size_t n);
 

@@ -6,10 +6,80 @@ uint32_t escfw_abi_version(void) { return ESCFW_ABI_VERSION; }
 size_t escfw_sizeof_node(void) { return sizeof(esc_node); }
 size_t escfw_sizeof_rx(void) { return sizeof(dc_rx); }
 
+size_t escfw_counter_count(void) { return DC_RX_COUNTER_COUNT + ESC_NODE_COUNTER_COUNT; }
+
+const char *escfw_counter_name(size_t index)
+{
+    if (index < DC_RX_COUNTER_COUNT) {
+        return dc_rx_counter_names[index];
+    }
+    if (index < escfw_counter_count()) {
+        return esc_node_counter_names[index - DC_RX_COUNTER_COUNT];
+    }
+    return NULL;
+}
+
+void escfw_rx_counters(const dc_rx *rx, uint32_t *out) { memcpy(out, &rx->counters, sizeof rx->counters); }
+
+void escfw_node_counters(const esc_node *node, uint32_t *out)
+{
+    escfw_rx_counters(&node->rx, out);
+    memcpy(&out[DC_RX_COUNTER_COUNT], &node->counters, sizeof node->counters);
+}
+
 int32_t escfw_node_duty_raw(const esc_node *node) { return node->duty_raw; }
-uint32_t escfw_node_error_count(const esc_node *node) { return node->error_count; }
 int escfw_node_armed(const esc_node *node) { return node->armed ? 1 : 0; }
-void escfw_node_counters(const esc_node *node, esc_node_counters *out) { *out = node->counters; }
+
+void escfw_ignore_duty(void *user, int32_t duty_raw)
+{
+    (void)user;
+    (void)duty_raw;
+}
+
+static const dc_data_type *known_type(uint16_t data_type_id)
+{
+    switch (data_type_id) {
+    case ESC_RAW_COMMAND_ID: return &esc_raw_command_type;
+    case ESC_STATUS_ID: return &esc_status_type;
+    case NODE_STATUS_ID: return &node_status_type;
+    default: return NULL;
+    }
+}
+
+int escfw_rx_init(dc_rx *rx, uint8_t own_node_id, const uint16_t *subscribed_ids, size_t count)
+{
+    static const uint16_t known[] = {ESC_RAW_COMMAND_ID, ESC_STATUS_ID, NODE_STATUS_ID};
+    const dc_data_type *types[DC_RX_MAX_SUBSCRIPTIONS];
+    if (count > DC_RX_MAX_SUBSCRIPTIONS || (subscribed_ids == NULL && count > 0u)) {
+        return DC_ERR_ARGUMENT;
+    }
+    for (size_t i = 0; i < count; i++) {
+        types[i] = known_type(subscribed_ids[i]);
+        if (types[i] == NULL) {
+            return DC_ERR_ARGUMENT;
+        }
+    }
+    return dc_rx_init(rx, own_node_id, types, count, known, sizeof known / sizeof known[0]);
+}
+
+int escfw_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, escfw_transfer *out)
+{
+    if (out == NULL) {
+        return DC_ERR_ARGUMENT;
+    }
+    dc_transfer transfer;
+    const int rc = dc_rx_accept(rx, now_us, frame, &transfer);
+    if (rc == DC_TRANSFER_DONE) {
+        out->start_us = transfer.start_us;
+        out->data_type_id = transfer.data_type_id;
+        out->source_node_id = transfer.source_node_id;
+        out->transfer_id = transfer.transfer_id;
+        out->priority = transfer.priority;
+        out->len = (uint8_t)transfer.len;
+        memcpy(out->payload, transfer.payload, transfer.len);
+    }
+    return rc;
+}
 
 int escfw_raw_command_to_frames(const int16_t *cmd, size_t n, uint8_t priority, uint8_t source_node_id,
                                 uint8_t transfer_id, dc_frame *out, size_t capacity)
@@ -24,38 +94,12 @@ int escfw_raw_command_to_frames(const int16_t *cmd, size_t n, uint8_t priority, 
     }
     uint8_t payload[ESC_RAW_COMMAND_MAX_BYTES];
     const int len = esc_raw_command_encode(&msg, payload, sizeof payload);
-    if (len < 0) {
-        return len;
-    }
     return dc_encode_transfer(dc_message_id(priority, ESC_RAW_COMMAND_ID, source_node_id), transfer_id,
                               ESC_RAW_COMMAND_SIGNATURE, payload, (size_t)len, out, capacity);
 }
 
-int escfw_signature(uint16_t data_type_id, uint64_t *signature)
-{
-    switch (data_type_id) {
-    case ESC_RAW_COMMAND_ID: *signature = ESC_RAW_COMMAND_SIGNATURE; return 1;
-    case ESC_STATUS_ID: *signature = ESC_STATUS_SIGNATURE; return 1;
-    case NODE_STATUS_ID: *signature = NODE_STATUS_SIGNATURE; return 1;
-    default: return 0;
-    }
-}
-
-int escfw_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, uint8_t *payload_out, size_t *len_out)
-{
-    uint64_t signature = 0;
-    if (rx == NULL || frame == NULL || payload_out == NULL || len_out == NULL ||
-        !escfw_signature(dc_id_data_type(frame->id), &signature)) {
-        return DC_ERR_ARGUMENT;
-    }
-    dc_transfer transfer;
-    const int rc = dc_rx_accept(rx, now_us, frame, signature, &transfer);
-    if (rc == DC_TRANSFER_DONE) {
-        memcpy(payload_out, transfer.payload, transfer.len);
-        *len_out = transfer.len;
-    }
-    return rc;
-}
+#define BENCH_SOURCE 10u
+#define BENCH_FRAMES 6u /* 20 commands: 35 bytes + CRC = 6 frames */
 
 static void bench_commands(int16_t *cmd, size_t n, size_t i)
 {
@@ -67,12 +111,13 @@ static void bench_commands(int16_t *cmd, size_t n, size_t i)
 uint32_t escfw_bench_encode(size_t iterations, size_t n)
 {
     int16_t cmd[ESC_RAW_COMMAND_MAX_CMDS];
-    dc_frame frames[8];
+    dc_frame frames[BENCH_FRAMES];
     uint32_t checksum = 0;
     n = n > ESC_RAW_COMMAND_MAX_CMDS ? ESC_RAW_COMMAND_MAX_CMDS : n;
     for (size_t i = 0; i < iterations; i++) {
         bench_commands(cmd, n, i);
-        const int count = escfw_raw_command_to_frames(cmd, n, 16u, 10u, (uint8_t)(i % 32u), frames, 8u);
+        const int count = escfw_raw_command_to_frames(cmd, n, ESC_NODE_PRIORITY, BENCH_SOURCE,
+                                                      (uint8_t)(i % DC_TRANSFER_ID_MODULO), frames, BENCH_FRAMES);
         checksum += (uint32_t)count + frames[0].data[0];
     }
     return checksum;
@@ -80,22 +125,22 @@ uint32_t escfw_bench_encode(size_t iterations, size_t n)
 
 uint32_t escfw_bench_decode(size_t iterations, size_t n)
 {
+    static const dc_data_type *const subscriptions[] = {&esc_raw_command_type};
     int16_t cmd[ESC_RAW_COMMAND_MAX_CMDS];
-    dc_frame frames[8];
+    dc_frame frames[BENCH_FRAMES];
     dc_rx rx;
     uint32_t checksum = 0;
     n = n > ESC_RAW_COMMAND_MAX_CMDS ? ESC_RAW_COMMAND_MAX_CMDS : n;
-    dc_rx_init(&rx, 1000000u);
+    (void)dc_rx_init(&rx, 0u, subscriptions, 1u, NULL, 0u);
     bench_commands(cmd, n, 0u);
-    const int count = escfw_raw_command_to_frames(cmd, n, 16u, 10u, 0u, frames, 8u);
-    for (size_t i = 0; i < iterations && count > 0; i++) {
+    const int count = escfw_raw_command_to_frames(cmd, n, ESC_NODE_PRIORITY, BENCH_SOURCE, 0u, frames, BENCH_FRAMES);
+    for (size_t i = 0; i < iterations; i++) {
         for (int f = 0; f < count; f++) {
             dc_transfer transfer;
-            if (dc_rx_accept(&rx, (uint64_t)i, &frames[f], ESC_RAW_COMMAND_SIGNATURE, &transfer) ==
-                DC_TRANSFER_DONE) {
+            if (dc_rx_accept(&rx, (uint64_t)i, &frames[f], &transfer) == DC_TRANSFER_DONE) {
                 esc_raw_command msg;
                 (void)esc_raw_command_decode(transfer.payload, transfer.len, &msg);
-                checksum += (uint32_t)msg.cmd[0] + msg.len;
+                checksum += msg.len + (msg.len > 0u ? (uint32_t)msg.cmd[0] : 0u);
             }
         }
     }

@@ -7,31 +7,28 @@
 #define TAIL_TOGGLE 0x20u
 #define TAIL_TID 0x1Fu
 #define CRC_BYTES 2u
+#define ID_SERVICE 0x80u
+
+const char *const dc_rx_counter_names[] = {
+    "transfers", "not_extended", "empty_frame", "service", "anonymous",
+    "own_node", "unknown_type", "not_subscribed", "missing_start", "unexpected_start",
+    "bad_toggle", "bad_length", "oversize", "bad_crc", "timeout",
+};
 
 uint32_t dc_message_id(uint8_t priority, uint16_t data_type_id, uint8_t source_node_id)
 {
-    return ((uint32_t)(priority & DC_PRIORITY_MAX) << 24) | ((uint32_t)data_type_id << 8) |
+    return DC_CAN_FRAME_EFF | ((uint32_t)(priority & DC_PRIORITY_MAX) << 24) | ((uint32_t)data_type_id << 8) |
            (uint32_t)(source_node_id & DC_NODE_ID_MAX);
-}
-
-uint8_t dc_id_priority(uint32_t id) { return (uint8_t)((id >> 24) & DC_PRIORITY_MAX); }
-uint16_t dc_id_data_type(uint32_t id) { return (uint16_t)((id >> 8) & 0xFFFFu); }
-uint8_t dc_id_source(uint32_t id) { return (uint8_t)(id & DC_NODE_ID_MAX); }
-bool dc_id_is_service(uint32_t id) { return (id & 0x80u) != 0u; }
-
-uint8_t dc_tail_byte(bool start, bool end, bool toggle, uint8_t transfer_id)
-{
-    return (uint8_t)((start ? TAIL_START : 0u) | (end ? TAIL_END : 0u) | (toggle ? TAIL_TOGGLE : 0u) |
-                     (transfer_id & TAIL_TID));
 }
 
 uint16_t dc_crc16_add(uint16_t crc, const uint8_t *bytes, size_t len)
 {
     for (size_t i = 0; i < len; i++) {
-        crc = (uint16_t)(crc ^ ((uint16_t)bytes[i] << 8));
+        uint32_t c = (uint32_t)crc ^ ((uint32_t)bytes[i] << 8);
         for (unsigned bit = 0; bit < 8u; bit++) {
-            crc = (crc & 0x8000u) != 0u ? (uint16_t)((crc << 1) ^ 0x1021u) : (uint16_t)(crc << 1);
+            c = (c & 0x8000u) != 0u ? (c << 1) ^ 0x1021u : c << 1;
         }
+        crc = (uint16_t)(c & 0xFFFFu);
     }
     return crc;
 }
@@ -53,6 +50,12 @@ size_t dc_frame_count(size_t len)
     return (len + CRC_BYTES + DC_FRAME_CHUNK_MAX - 1u) / DC_FRAME_CHUNK_MAX;
 }
 
+static uint8_t tail_byte(bool start, bool end, bool toggle, uint8_t transfer_id)
+{
+    return (uint8_t)((start ? TAIL_START : 0u) | (end ? TAIL_END : 0u) | (toggle ? TAIL_TOGGLE : 0u) |
+                     (transfer_id & TAIL_TID));
+}
+
 int dc_encode_transfer(uint32_t can_id, uint8_t transfer_id, uint64_t signature,
                        const uint8_t *payload, size_t len, dc_frame *out, size_t capacity)
 {
@@ -68,158 +71,233 @@ int dc_encode_transfer(uint32_t can_id, uint8_t transfer_id, uint64_t signature,
         if (len > 0u) {
             memcpy(out[0].data, payload, len);
         }
-        out[0].data[len] = dc_tail_byte(true, true, false, transfer_id);
+        out[0].data[len] = tail_byte(true, true, false, transfer_id);
         out[0].len = (uint8_t)(len + 1u);
         return 1;
     }
-    /* The CRC travels in front of the payload, so treat it as the stream's first bytes. */
+    /* The CRC travels in front of the payload: treat it as the stream's first two bytes. */
     const uint16_t crc = dc_transfer_crc(signature, payload, len);
     const uint8_t crc_le[CRC_BYTES] = {(uint8_t)(crc & 0xFFu), (uint8_t)(crc >> 8)};
     const size_t stream_len = len + CRC_BYTES;
     size_t offset = 0;
     for (size_t f = 0; f < count; f++) {
-        size_t chunk = stream_len - offset;
-        if (chunk > DC_FRAME_CHUNK_MAX) {
-            chunk = DC_FRAME_CHUNK_MAX;
-        }
+        const size_t left = stream_len - offset;
+        const size_t chunk = left < DC_FRAME_CHUNK_MAX ? left : DC_FRAME_CHUNK_MAX;
         for (size_t i = 0; i < chunk; i++) {
             const size_t at = offset + i;
             out[f].data[i] = at < CRC_BYTES ? crc_le[at] : payload[at - CRC_BYTES];
         }
         out[f].id = can_id;
-        out[f].data[chunk] = dc_tail_byte(f == 0u, f + 1u == count, (f & 1u) != 0u, transfer_id);
+        out[f].data[chunk] = tail_byte(f == 0u, f + 1u == count, (f & 1u) != 0u, transfer_id);
         out[f].len = (uint8_t)(chunk + 1u);
         offset += chunk;
     }
     return (int)count;
 }
 
-void dc_rx_init(dc_rx *rx, uint64_t transfer_timeout_us)
+int dc_rx_init(dc_rx *rx, uint8_t own_node_id, const dc_data_type *const *subscriptions,
+               size_t subscription_count, const uint16_t *known_ids, size_t known_count)
 {
-    memset(rx, 0, sizeof *rx);
-    rx->transfer_timeout_us = transfer_timeout_us;
-}
-
-static dc_rx_session *find_session(dc_rx *rx, uint8_t source, uint16_t data_type, uint8_t tid)
-{
-    for (size_t i = 0; i < DC_RX_SESSIONS; i++) {
-        dc_rx_session *s = &rx->sessions[i];
-        if (s->active && s->source_node_id == source && s->data_type_id == data_type && s->transfer_id == tid) {
-            return s;
-        }
-    }
-    return NULL;
-}
-
-static dc_rx_session *free_session(dc_rx *rx)
-{
-    for (size_t i = 0; i < DC_RX_SESSIONS; i++) {
-        if (!rx->sessions[i].active) {
-            return &rx->sessions[i];
-        }
-    }
-    return NULL;
-}
-
-static void expire_sessions(dc_rx *rx, uint64_t now_us)
-{
-    for (size_t i = 0; i < DC_RX_SESSIONS; i++) {
-        dc_rx_session *s = &rx->sessions[i];
-        /* A clock that steps back must not expire everything, hence the first test. */
-        if (s->active && now_us >= s->last_frame_us && now_us - s->last_frame_us > rx->transfer_timeout_us) {
-            s->active = false;
-        }
-    }
-}
-
-static void fill_transfer(dc_transfer *out, uint64_t now_us, uint32_t id, uint8_t tid,
-                          const uint8_t *payload, size_t len)
-{
-    out->timestamp_us = now_us;
-    out->payload = payload;
-    out->len = len;
-    out->data_type_id = dc_id_data_type(id);
-    out->source_node_id = dc_id_source(id);
-    out->transfer_id = tid;
-    out->priority = dc_id_priority(id);
-}
-
-int dc_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, uint64_t signature, dc_transfer *out)
-{
-    if (rx == NULL || frame == NULL || out == NULL || frame->len > DC_FRAME_DATA_MAX) {
+    if (rx == NULL || subscription_count > DC_RX_MAX_SUBSCRIPTIONS || known_count > DC_RX_MAX_KNOWN ||
+        (subscriptions == NULL && subscription_count > 0u) || (known_ids == NULL && known_count > 0u)) {
         return DC_ERR_ARGUMENT;
     }
-    if (frame->len == 0u) {
-        return DC_ERR_EMPTY_FRAME;
+    for (size_t i = 0; i < subscription_count; i++) {
+        if (subscriptions[i] == NULL || subscriptions[i]->length_ok == NULL ||
+            subscriptions[i]->max_payload_bytes > DC_RX_PAYLOAD_MAX) {
+            return DC_ERR_ARGUMENT;
+        }
     }
-    if (dc_id_is_service(frame->id)) {
-        return DC_ERR_NOT_MESSAGE;
+    memset(rx, 0, sizeof *rx);
+    rx->own_node_id = own_node_id;
+    rx->subscription_count = (uint8_t)subscription_count;
+    for (size_t i = 0; i < subscription_count; i++) {
+        rx->subscriptions[i] = subscriptions[i];
     }
-    expire_sessions(rx, now_us);
+    rx->known_count = (uint8_t)known_count;
+    for (size_t i = 0; i < known_count; i++) {
+        rx->known_ids[i] = known_ids[i];
+    }
+    return DC_OK;
+}
 
+static bool started_before(uint64_t now_us, uint64_t start_us)
+{
+    /* A clock that steps back never expires anything (the difference would be negative). */
+    return now_us > start_us && now_us - start_us > DC_TRANSFER_TIMEOUT_US;
+}
+
+static void end_session(dc_rx *rx, dc_rx_session *s)
+{
+    s->active = false;
+    rx->active_sessions--;
+}
+
+void dc_rx_expire(dc_rx *rx, uint64_t now_us)
+{
+    for (size_t t = 0; t < rx->subscription_count && rx->active_sessions > 0u; t++) {
+        for (size_t n = 0; n < DC_NODE_ID_MAX; n++) {
+            dc_rx_session *s = &rx->sessions[t][n];
+            if (s->active && started_before(now_us, s->start_us)) {
+                end_session(rx, s);
+                rx->counters.timeout++;
+            }
+        }
+    }
+}
+
+static int drop(uint32_t *counter)
+{
+    (*counter)++;
+    return DC_ERR_DROPPED;
+}
+
+static bool is_known(const dc_rx *rx, uint16_t data_type_id)
+{
+    for (size_t i = 0; i < rx->known_count; i++) {
+        if (rx->known_ids[i] == data_type_id) {
+            return true;
+        }
+    }
+    return false;
+}
+
+/* A completed payload: check its length for the type, count and hand it out. */
+static int deliver(dc_rx *rx, const dc_data_type *type, uint64_t start_us, uint8_t priority, uint8_t source,
+                   uint8_t tid, const uint8_t *payload, size_t len, dc_transfer *out)
+{
+    if (len > type->max_payload_bytes) {
+        return drop(&rx->counters.oversize);
+    }
+    if (!type->length_ok(len)) {
+        return drop(&rx->counters.bad_length);
+    }
+    rx->counters.transfers++;
+    out->start_us = start_us;
+    out->payload = payload;
+    out->len = len;
+    out->data_type_id = type->data_type_id;
+    out->source_node_id = source;
+    out->transfer_id = tid;
+    out->priority = priority;
+    return DC_TRANSFER_DONE;
+}
+
+static int accept_start(dc_rx *rx, const dc_data_type *type, dc_rx_session *s, uint64_t now_us,
+                        const dc_frame *frame, dc_transfer *out)
+{
     const uint8_t tail = frame->data[frame->len - 1u];
-    const bool start = (tail & TAIL_START) != 0u;
+    const uint8_t priority = (uint8_t)((frame->id >> 24) & DC_PRIORITY_MAX);
+    const uint8_t source = (uint8_t)(frame->id & DC_NODE_ID_MAX);
+    if (s->active) {
+        end_session(rx, s);
+        rx->counters.unexpected_start++; /* counted, then the new start is taken on its merits */
+    }
+    if ((tail & TAIL_TOGGLE) != 0u) {
+        return drop(&rx->counters.bad_toggle);
+    }
+    if ((tail & TAIL_END) != 0u) {
+        const size_t len = frame->len - 1u;
+        memcpy(rx->single_payload, frame->data, len);
+        return deliver(rx, type, now_us, priority, source, tail & TAIL_TID, rx->single_payload, len, out);
+    }
+    if (frame->len != DC_FRAME_DATA_MAX) {
+        return drop(&rx->counters.bad_length);
+    }
+    s->active = true;
+    rx->active_sessions++;
+    s->start_us = now_us;
+    s->crc = (uint16_t)(frame->data[0] | ((uint16_t)frame->data[1] << 8));
+    s->transfer_id = tail & TAIL_TID;
+    s->next_toggle = TAIL_TOGGLE;
+    s->priority = priority;
+    s->len = (uint8_t)(DC_FRAME_CHUNK_MAX - CRC_BYTES);
+    memcpy(s->payload, &frame->data[CRC_BYTES], s->len);
+    return DC_OK;
+}
+
+static int accept_continuation(dc_rx *rx, const dc_data_type *type, dc_rx_session *s, const dc_frame *frame,
+                               dc_transfer *out)
+{
+    const uint8_t tail = frame->data[frame->len - 1u];
     const bool end = (tail & TAIL_END) != 0u;
-    const uint8_t toggle = (tail & TAIL_TOGGLE) != 0u ? 1u : 0u;
-    const uint8_t tid = tail & TAIL_TID;
+    if (!s->active || s->transfer_id != (tail & TAIL_TID)) {
+        return drop(&rx->counters.missing_start); /* a transfer in progress is kept */
+    }
+    if ((tail & TAIL_TOGGLE) != s->next_toggle) {
+        end_session(rx, s);
+        return drop(&rx->counters.bad_toggle);
+    }
+    if (!end && frame->len != DC_FRAME_DATA_MAX) {
+        end_session(rx, s);
+        return drop(&rx->counters.bad_length);
+    }
     const size_t chunk = frame->len - 1u;
-    const uint8_t source = dc_id_source(frame->id);
-    const uint16_t data_type = dc_id_data_type(frame->id);
-    dc_rx_session *s = find_session(rx, source, data_type, tid);
-
-    if (start) {
-        if (s != NULL) {
-            s->active = false; /* a new start restarts the transfer with this key */
-        }
-        if (toggle != 0u) {
-            return DC_ERR_WRONG_TOGGLE;
-        }
-        if (end) {
-            memcpy(rx->single_payload, frame->data, chunk);
-            fill_transfer(out, now_us, frame->id, tid, rx->single_payload, chunk);
-            return DC_TRANSFER_DONE;
-        }
-        if (chunk <= CRC_BYTES) {
-            return DC_ERR_SHORT_FRAME;
-        }
-        s = free_session(rx);
-        if (s == NULL) {
-            return DC_ERR_NO_SESSION;
-        }
-        s->active = true;
-        s->source_node_id = source;
-        s->data_type_id = data_type;
-        s->transfer_id = tid;
-        s->next_toggle = 1u;
-        s->last_frame_us = now_us;
-        s->crc = (uint16_t)(frame->data[0] | ((uint16_t)frame->data[1] << 8));
-        s->len = (uint8_t)(chunk - CRC_BYTES); /* <= 5 < DC_RX_PAYLOAD_MAX */
-        memcpy(s->payload, &frame->data[CRC_BYTES], s->len);
-        return DC_OK;
-    }
-
-    if (s == NULL) {
-        return DC_ERR_MISSED_START;
-    }
-    if (toggle != s->next_toggle) {
-        s->active = false;
-        return DC_ERR_WRONG_TOGGLE;
-    }
-    if ((size_t)s->len + chunk > DC_RX_PAYLOAD_MAX) {
-        s->active = false;
-        return DC_ERR_TOO_LONG;
+    if (s->len + chunk > type->max_payload_bytes) {
+        end_session(rx, s);
+        return drop(&rx->counters.oversize);
     }
     memcpy(&s->payload[s->len], frame->data, chunk);
     s->len = (uint8_t)(s->len + chunk);
-    s->next_toggle ^= 1u;
-    s->last_frame_us = now_us;
     if (!end) {
+        s->next_toggle ^= TAIL_TOGGLE;
         return DC_OK;
     }
-    s->active = false; /* the slot is free again; its payload stays readable until the next call */
-    if (dc_transfer_crc(signature, s->payload, s->len) != s->crc) {
-        return DC_ERR_BAD_CRC;
+    end_session(rx, s); /* the slot is free; its payload stays readable until the next call */
+    if (dc_transfer_crc(type->signature, s->payload, s->len) != s->crc) {
+        return drop(&rx->counters.bad_crc);
     }
-    fill_transfer(out, now_us, frame->id, tid, s->payload, s->len);
-    return DC_TRANSFER_DONE;
+    return deliver(rx, type, s->start_us, s->priority, (uint8_t)(frame->id & DC_NODE_ID_MAX), s->transfer_id,
+                   s->payload, s->len, out);
+}
+
+int dc_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, dc_transfer *out)
+{
+    if (rx == NULL || frame == NULL || out == NULL) {
+        return DC_ERR_ARGUMENT;
+    }
+    if ((frame->id & (DC_CAN_FRAME_RTR | DC_CAN_FRAME_ERR)) != 0u || (frame->id & DC_CAN_FRAME_EFF) == 0u) {
+        return drop(&rx->counters.not_extended);
+    }
+    if (frame->len == 0u) {
+        return drop(&rx->counters.empty_frame);
+    }
+    if (frame->len > DC_FRAME_DATA_MAX) {
+        return drop(&rx->counters.bad_length); /* a CAN FD frame: DroneCAN here is classic CAN */
+    }
+    const uint32_t ident = frame->id & DC_CAN_EXT_ID_MASK;
+    const uint8_t source = (uint8_t)(ident & DC_NODE_ID_MAX);
+    if ((ident & ID_SERVICE) != 0u) {
+        rx->counters.service++;
+        return DC_OK;
+    }
+    if (source == 0u) {
+        rx->counters.anonymous++;
+        return DC_OK;
+    }
+    if (source == rx->own_node_id) {
+        return drop(&rx->counters.own_node);
+    }
+    const uint16_t data_type_id = (uint16_t)((ident >> 8) & 0xFFFFu);
+    size_t t = 0;
+    while (t < rx->subscription_count && rx->subscriptions[t]->data_type_id != data_type_id) {
+        t++;
+    }
+    if (t == rx->subscription_count) {
+        if (is_known(rx, data_type_id)) {
+            rx->counters.not_subscribed++;
+            return DC_OK;
+        }
+        return drop(&rx->counters.unknown_type);
+    }
+    const dc_data_type *type = rx->subscriptions[t];
+    dc_rx_session *s = &rx->sessions[t][source - 1u];
+    if (s->active && started_before(now_us, s->start_us)) {
+        end_session(rx, s);
+        rx->counters.timeout++; /* then the frame is judged as if nothing were in progress */
+    }
+    if ((frame->data[frame->len - 1u] & TAIL_START) != 0u) {
+        return accept_start(rx, type, s, now_us, frame, out);
+    }
+    return accept_continuation(rx, type, s, frame, out);
 }

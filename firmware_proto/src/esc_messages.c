@@ -1,5 +1,6 @@
 #include "esc_messages.h"
 
+#include <stdbool.h>
 #include <string.h>
 
 #include "f16.h"
@@ -31,7 +32,7 @@ static uint64_t get_bits(const uint8_t *buf, size_t *offset, unsigned bits)
         const unsigned width = bits - done < 8u ? bits - done : 8u;
         unsigned chunk = 0;
         for (unsigned i = 0; i < width; i++) {
-            chunk = (chunk << 1) | ((buf[*offset / 8u] >> (7u - *offset % 8u)) & 1u);
+            chunk = (chunk << 1) | (((unsigned)buf[*offset / 8u] >> (7u - *offset % 8u)) & 1u);
             *offset += 1u;
         }
         value |= (uint64_t)chunk << done;
@@ -51,6 +52,32 @@ static int64_t clamp(int64_t v, int64_t lo, int64_t hi) { return v < lo ? lo : (
 static uint64_t signed_bits(int64_t v, unsigned bits)
 {
     return (uint64_t)v & ((1ull << bits) - 1u);
+}
+
+static bool raw_command_length_ok(size_t len)
+{
+    /* Tail array: the items fill the payload but for the last byte's padding (< 8 bits). */
+    return len <= ESC_RAW_COMMAND_MAX_BYTES && (8u * len) % 14u < 8u;
+}
+static bool esc_status_length_ok(size_t len) { return len == ESC_STATUS_BYTES; }
+static bool node_status_length_ok(size_t len) { return len == NODE_STATUS_BYTES; }
+
+const dc_data_type esc_raw_command_type = {ESC_RAW_COMMAND_ID, ESC_RAW_COMMAND_MAX_BYTES,
+                                           ESC_RAW_COMMAND_SIGNATURE, raw_command_length_ok};
+const dc_data_type esc_status_type = {ESC_STATUS_ID, ESC_STATUS_BYTES, ESC_STATUS_SIGNATURE,
+                                      esc_status_length_ok};
+const dc_data_type node_status_type = {NODE_STATUS_ID, NODE_STATUS_BYTES, NODE_STATUS_SIGNATURE,
+                                       node_status_length_ok};
+
+/* DSDL's saturated float16 cast; comparisons with NaN are false, so NaN passes. */
+static uint16_t f16_saturated(float value)
+{
+    if (value > FLOAT16_MAX) {
+        value = FLOAT16_MAX;
+    } else if (value < -FLOAT16_MAX) {
+        value = -FLOAT16_MAX;
+    }
+    return f16_from_f32(value);
 }
 
 static size_t bytes_for_bits(size_t bits) { return (bits + 7u) / 8u; }
@@ -77,11 +104,10 @@ int esc_raw_command_decode(const uint8_t *buf, size_t len, esc_raw_command *out)
     if ((buf == NULL && len > 0u) || out == NULL) {
         return ESC_MSG_ERR_ARGUMENT;
     }
-    if (len > ESC_RAW_COMMAND_MAX_BYTES) {
+    if (!raw_command_length_ok(len)) {
         return ESC_MSG_ERR_LENGTH;
     }
-    /* Tail array optimisation: the element count is whatever fits in the payload; the
-     * padding is always < 8 bits, so never a whole element. */
+    /* Tail array optimisation: the element count is whatever fits in the payload. */
     const size_t count = (len * 8u) / 14u;
     size_t offset = 0;
     for (size_t i = 0; i < count; i++) {
@@ -102,9 +128,9 @@ int esc_status_encode(const esc_status *msg, uint8_t *buf, size_t capacity)
     memset(buf, 0, ESC_STATUS_BYTES);
     size_t offset = 0;
     put_bits(buf, &offset, msg->error_count, 32u);
-    put_bits(buf, &offset, f16_from_f32(msg->voltage_v), 16u);
-    put_bits(buf, &offset, f16_from_f32(msg->current_a), 16u);
-    put_bits(buf, &offset, f16_from_f32(msg->temperature_k), 16u);
+    put_bits(buf, &offset, f16_saturated(msg->voltage_v), 16u);
+    put_bits(buf, &offset, f16_saturated(msg->current_a), 16u);
+    put_bits(buf, &offset, f16_saturated(msg->temperature_k), 16u);
     put_bits(buf, &offset, signed_bits(clamp(msg->rpm, STATUS_RPM_MIN, STATUS_RPM_MAX), 18u), 18u);
     put_bits(buf, &offset, (uint64_t)clamp(msg->power_rating_pct, 0, 127), 7u);
     put_bits(buf, &offset, (uint64_t)clamp(msg->esc_index, 0, 31), 5u);
@@ -116,7 +142,7 @@ int esc_status_decode(const uint8_t *buf, size_t len, esc_status *out)
     if (buf == NULL || out == NULL) {
         return ESC_MSG_ERR_ARGUMENT;
     }
-    if (len < ESC_STATUS_BYTES) {
+    if (!esc_status_length_ok(len)) {
         return ESC_MSG_ERR_LENGTH;
     }
     size_t offset = 0;
@@ -153,7 +179,7 @@ int node_status_decode(const uint8_t *buf, size_t len, node_status *out)
     if (buf == NULL || out == NULL) {
         return ESC_MSG_ERR_ARGUMENT;
     }
-    if (len < NODE_STATUS_BYTES) {
+    if (!node_status_length_ok(len)) {
         return ESC_MSG_ERR_LENGTH;
     }
     size_t offset = 0;
