@@ -269,6 +269,7 @@ def running(server: GcsServer, lifetime_s: float = 30.0) -> Iterator[GcsServer]:
         thread.join(timeout=5)
         server.close()
         assert not thread.is_alive()
+        assert server.counters.handler_errors == 0, "a GCS service raised (see the log)"
 
 
 @contextlib.contextmanager

@@ -21,6 +21,7 @@ from cuv_hil.mavlink.gcs.vehicle import GeoTarget, VehicleInterface
 
 ARM_FORCE_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2: skip pre-arm checks
 INT32_MAX = 2**31 - 1
+RESULT_UNSUPPORTED_MAV_FRAME = 9  # MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME (newer than this pymavlink's enum)
 
 # REQUEST_MESSAGE helpers not in the telemetry streams: (param2, now_ns) -> messages
 OnRequest = Callable[[float, int], list[Message]]
@@ -217,7 +218,7 @@ class CommandService:
         elif c.frame in _GLOBAL_AMSL_FRAMES:
             depth_m = self._origin.alt_m - c.z
         else:
-            return mavlink.MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME, []
+            return RESULT_UNSUPPORTED_MAV_FRAME, []
         speed = c.p1 if _given(c.p1) and c.p1 > 0 else None
         return self._outcome(self._vehicle.reposition(GeoTarget(c.lat_deg, c.lon_deg, depth_m), speed, now_ns), "Reposition")
 

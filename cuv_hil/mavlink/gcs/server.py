@@ -13,6 +13,7 @@ and dropped, and so are unsigned or wrongly signed ones when signing is on.
 from __future__ import annotations
 
 import ipaddress
+import logging
 import select
 import threading
 from dataclasses import asdict, dataclass
@@ -36,6 +37,7 @@ from cuv_hil.mavlink.gcs.vehicle import ManualInput, ParamStore, VehicleInterfac
 
 from pymavlink import mavutil
 
+_log = logging.getLogger(__name__)
 _DATAGRAM_BYTES = 1400  # one write per datagram below a typical MTU
 
 
@@ -54,6 +56,7 @@ class ServerCounters:
     not_for_us: int = 0  # addressed to another system/component
     unhandled: int = 0  # message types no service takes
     send_errors: int = 0
+    handler_errors: int = 0  # a service raised on a message (a bug): logged, the link keeps serving
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
@@ -208,7 +211,12 @@ class GcsServer:
         if service is None:
             self.counters.unhandled += 1
             return []
-        return service.handle(msg, now_ns)
+        try:
+            return service.handle(msg, now_ns)
+        except Exception:
+            self.counters.handler_errors += 1
+            _log.exception("GCS service failed on %s", kind)
+            return []
 
     # ---------------------------------------------------------------- transport
 

@@ -163,7 +163,9 @@ class TelemetryService:
             mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: rates.battery_status_hz,
             mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: rates.extended_sys_state_hz,
         }
-        self._default_interval_ns = {i: (int(1e9 / hz) if hz > 0 else 0) for i, hz in by_name.items()}
+        self._default_interval_ns = {
+            i: (int(1e9 / hz) if hz > 0 else 0) for i, hz in by_name.items() if i in self._producers
+        }
         self._interval_ns = dict(self._default_interval_ns)
         self._due_ns: dict[int, int | None] = {i: None for i in self._interval_ns}
 
