@@ -1,22 +1,95 @@
-"""Thrust allocation: forces and moments → thruster thrusts → duty cycles.
+"""From forces to thrusters to PWM: eq. (29)'s C⁻¹, the inverse of §2.8's thruster fit, the PWM map.
 
-(Written by the HIL-loop integrator ahead of the navigation stack, which owns this
-file: only the inverse thruster fit the process loop needs.)
+- Horizontal: [X, N] = C·[F_HL, F_HR] with C = [[1, 1], [l_L, −l_R]] (eq. 29), so
+  F_HL = (l_R·X + N)/(l_L + l_R), F_HR = (l_L·X − N)/(l_L + l_R). Yaw has priority: the
+  surge controller is told how much surge force is left once the yaw moment is allocated
+  (``surge_headroom_n``), so it saturates (and stops integrating) instead of the allocation
+  silently cutting its demand.
+- Vertical: the heave force Z (positive down, as the plant's layout: positive vertical
+  thrust pushes +z) is shared equally by the four vertical thrusters (roll and pitch are
+  passively stable, §2.8, and not controlled).
+- Thrust → duty: the inverse of τ = sign(D)·max(0, slope·|D| − offset), i.e.
+  |D| = (|τ| + offset)/slope. The fit is continuous at the dead-band edge (τ → 0⁺ at
+  |D| = offset/slope = 4.6 %), so every demand above ``min_thrust_n`` maps to a duty just past
+  the edge; a demand below it maps to duty 0 (the thruster stays off rather than toggling
+  between 0 and 4.6 % on noise). Duty is clamped to ±max_duty_pct.
+- Duty → PWM: neutral + duty/100·full_scale (1100…1900 µs ↔ −100…+100 %, 1500 neutral),
+  rounded to whole µs (SERVO_OUTPUT_RAW carries integers), per-thruster reversal.
 """
 
 from __future__ import annotations
 
-from cuv_hil.autopilot.params import ThrusterFitParams
+import math
+
+from cuv_hil.autopilot.params import AllocationParams, PwmMapParams, ThrusterFitParams
+
+Thrusts = tuple[float, float, float, float, float, float]  # HL, HR, VFL, VFR, VBL, VBR in N
+
+
+def max_thrust_n(fit: ThrusterFitParams) -> float:
+    """Thrust at full duty: 0.446·100 − 2.05 = 42.55 N."""
+    return fit.slope_n_per_pct * fit.max_duty_pct - fit.offset_n
+
+
+def duty_to_thrust_n(duty_pct: float, fit: ThrusterFitParams) -> float:
+    """§2.8's fit, mirrored for reverse thrust, dead band below |D| = offset/slope."""
+    d = min(abs(duty_pct), fit.max_duty_pct)
+    return math.copysign(max(0.0, fit.slope_n_per_pct * d - fit.offset_n), duty_pct)
 
 
 def thrust_to_duty_pct(thrust_n: float, fit: ThrusterFitParams) -> float:
-    """Inverse of §2.8's τ = sign(D)·max(0, slope·|D| − offset), saturated at ±max_duty.
-
-    A demand smaller than ``fit.min_thrust_n`` gives 0 % (not the dead-band edge), so
-    noise around zero does not switch the thruster on and off.
-    """
-    magnitude = abs(thrust_n)
-    if magnitude < fit.min_thrust_n:
+    """The duty that gives ``thrust_n`` by the fit (0 below ``min_thrust_n``, clamped at full duty)."""
+    if abs(thrust_n) < fit.min_thrust_n or thrust_n == 0.0:
         return 0.0
-    duty = min((magnitude + fit.offset_n) / fit.slope_n_per_pct, fit.max_duty_pct)
-    return duty if thrust_n > 0 else -duty
+    d = (abs(thrust_n) + fit.offset_n) / fit.slope_n_per_pct
+    return math.copysign(min(d, fit.max_duty_pct), thrust_n)
+
+
+def duty_pct_to_pwm_us(duty_pct: float, pwm: PwmMapParams, reversed_: bool = False) -> int:
+    """±100 % ↔ neutral ± full scale, in whole µs."""
+    d = max(-100.0, min(100.0, -duty_pct if reversed_ else duty_pct))
+    return int(round(pwm.neutral_us + d / 100.0 * pwm.full_scale_us))
+
+
+def thrusts_to_pwm_us(thrust_n: Thrusts, params: AllocationParams) -> tuple[int, ...]:
+    """Six thrust demands → six PWM pulse widths (HL, HR, VFL, VFR, VBL, VBR)."""
+    return tuple(
+        duty_pct_to_pwm_us(thrust_to_duty_pct(t, params.fit), params.pwm, rev)
+        for t, rev in zip(thrust_n, params.pwm.reversed)
+    )
+
+
+def allocation_matrix(params: AllocationParams) -> tuple[tuple[float, float], tuple[float, float]]:
+    """C of eq. (29)."""
+    return (1.0, 1.0), (params.lever_left_m, -params.lever_right_m)
+
+
+def allocate_horizontal(surge_n: float, yaw_nm: float, params: AllocationParams) -> tuple[float, float]:
+    """[F_HL, F_HR] = C⁻¹·[X, N], each clipped to the thruster's range."""
+    ll, lr = params.lever_left_m, params.lever_right_m
+    limit = max_thrust_n(params.fit)
+    hl = (lr * surge_n + yaw_nm) / (ll + lr)
+    hr = (ll * surge_n - yaw_nm) / (ll + lr)
+    return max(-limit, min(limit, hl)), max(-limit, min(limit, hr))
+
+
+def max_yaw_nm(params: AllocationParams) -> float:
+    """Largest yaw moment with no surge force: both thrusters at full, opposite (34.04 N·m)."""
+    return max_thrust_n(params.fit) * (params.lever_left_m + params.lever_right_m)
+
+
+def surge_headroom_n(yaw_nm: float, params: AllocationParams) -> float:
+    """Largest |X| that C⁻¹ can add to ``yaw_nm`` (already within ``max_yaw_nm``) with no thruster saturated."""
+    ll, lr = params.lever_left_m, params.lever_right_m
+    limit = max_thrust_n(params.fit)
+    yaw_share = abs(yaw_nm) / (ll + lr)  # |F| each thruster spends on the moment
+    # F_HL gets l_R/(l_L+l_R) of X and F_HR l_L/(l_L+l_R): the one with the larger share binds first
+    share = max(ll, lr) / (ll + lr)
+    return max(0.0, (limit - yaw_share) / share)
+
+
+def allocate_vertical(heave_n: float, params: AllocationParams) -> tuple[float, float, float, float]:
+    """Heave force (positive down) shared by VFL, VFR, VBL, VBR, each clipped."""
+    limit = max_thrust_n(params.fit)
+    each = max(-limit, min(limit, heave_n / 4.0))
+    return each, each, each, each

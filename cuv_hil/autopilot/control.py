@@ -1,0 +1,51 @@
+"""The controllers of §4.3 as pure functions: PI on position (surge), P on yaw, PI on depth.
+
+One law serves all three: u = kp·e + ki·∫e − kd·(measured rate), clamped to [lo, hi].
+Anti-windup by conditional integration: the integral does not grow while the output is
+clamped and the error pushes further into the clamp; it may always unwind. The integral
+term |ki·∫e| is also bounded by ``integral_limit``. The state is a frozen value: a step
+returns the new state, nothing is changed in place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from cuv_hil.autopilot.params import PidGains
+
+
+@dataclass(frozen=True, slots=True)
+class PidState:
+    integral: float = 0.0  # ∫e dt, in the error's unit × s
+
+
+@dataclass(frozen=True, slots=True)
+class PidResult:
+    output: float  # clamped
+    unclamped: float
+    saturated: bool
+    state: PidState
+
+
+def pid_step(
+    gains: PidGains,
+    state: PidState,
+    error: float,
+    dt_s: float,
+    *,
+    rate: float = 0.0,
+    lo: float | None = None,
+    hi: float | None = None,
+) -> PidResult:
+    """One control step. ``lo``/``hi`` narrow the ±output_limit (e.g. surge headroom left by yaw)."""
+    low = -gains.output_limit if lo is None else max(lo, -gains.output_limit)
+    high = gains.output_limit if hi is None else min(hi, gains.output_limit)
+    raw = gains.kp * error + gains.ki * state.integral - gains.kd * rate
+    out = min(high, max(low, raw))
+    saturated = out != raw
+    integral = state.integral
+    if gains.ki > 0.0 and dt_s > 0.0 and not (saturated and (raw > out) == (error > 0.0) and error != 0.0):
+        integral += error * dt_s
+        bound = gains.integral_limit / gains.ki
+        integral = min(bound, max(-bound, integral))
+    return PidResult(out, raw, saturated, PidState(integral))

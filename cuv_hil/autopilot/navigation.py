@@ -1,0 +1,200 @@
+"""The navigation stack the autopilot's process loop drives: estimate → guidance → control → thrust.
+
+``Navigator(params, estimator)``: the estimator is an injected object (``EkfEstimator`` or
+``RawEstimator``, the paper's with/without EKF), never chosen by name here. The loop calls
+``on_measurement(m)`` for every decoded measurement and ``command(t_ns, mode)`` at its control
+rate; the answer is six thrust demands in newtons (HL, HR, VFL, VFR, VBL, VBR) and a flat dict
+of setpoints, errors and outputs for the flight log. MANUAL is the process loop's own business.
+
+Modes served (``NavMode``):
+- DEPTH_HOLD: verticals hold the depth at engagement (or ``set_depth_target``): PI on depth
+  plus the net-buoyancy feed-forward; horizontals zero (the loop may add the pilot's input).
+- POSITION_HOLD: hold the position at engagement (or ``set_target``), depth as DEPTH_HOLD.
+- AUTO: follow the mission (``set_mission``) or a reference (``set_reference``: ellipse, point),
+  holding at its last point; depth from the waypoint, else the depth at engagement.
+- SURFACE: horizontals zero, verticals at ``surface_vertical_thrust_n`` (up, or off at 0).
+Depth is controlled when the estimator has a depth; a 2-D run without one leaves the
+verticals at zero. A mode whose inputs are missing refuses to engage (``can_engage``), and
+if they go missing while engaged ``command`` returns zero thrust and says why in the snapshot.
+"""
+
+from __future__ import annotations
+
+import enum
+
+from cuv_hil.autopilot import allocation
+from cuv_hil.autopilot.control import PidState, pid_step
+from cuv_hil.autopilot.estimate import Estimator, NavEstimate
+from cuv_hil.autopilot.guidance import LineOfSight, PointTarget, Reference, Target, Waypoint, WaypointMission
+from cuv_hil.autopilot.measurements import Measurement
+from cuv_hil.autopilot.params import NavigationParams
+from cuv_hil.geo import wrap_pi
+
+ZERO: allocation.Thrusts = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class NavMode(enum.Enum):
+    DEPTH_HOLD = "DEPTH_HOLD"
+    POSITION_HOLD = "POSITION_HOLD"
+    AUTO = "AUTO"
+    SURFACE = "SURFACE"
+
+
+class Navigator:
+    def __init__(self, params: NavigationParams, estimator: Estimator) -> None:
+        self.params = params
+        self.estimator = estimator
+        self._los = LineOfSight(params.guidance)
+        self._mode: NavMode | None = None
+        self._last_t_ns: int | None = None
+        self._surge = PidState()
+        self._yaw = PidState()
+        self._depth = PidState()
+        self._hold_reference: Reference | None = None  # set_target; else captured on engaging POSITION_HOLD
+        self._auto_reference: Reference | None = None
+        self._depth_target_m: float | None = None  # set_depth_target; else captured on engaging
+        self._engaged_depth_m: float | None = None
+        self._engaged_hold: Reference | None = None
+        self._serve = {
+            NavMode.DEPTH_HOLD: self._depth_hold,
+            NavMode.POSITION_HOLD: self._position_hold,
+            NavMode.AUTO: self._auto,
+            NavMode.SURFACE: self._surface,
+        }
+
+    # ---- inputs
+
+    def on_measurement(self, m: Measurement) -> None:
+        self.estimator.on_measurement(m)
+
+    def set_target(self, north_m: float, east_m: float, depth_m: float | None = None) -> None:
+        """The point POSITION_HOLD holds (instead of where the vehicle is when it engages)."""
+        self._hold_reference = PointTarget(north_m, east_m, depth_m)
+        self._engaged_hold = self._hold_reference
+
+    def set_depth_target(self, depth_m: float | None) -> None:
+        self._depth_target_m = depth_m
+        self._engaged_depth_m = depth_m
+
+    def set_mission(self, waypoints: tuple[Waypoint, ...]) -> None:
+        """AUTO's waypoints (reached inside the acceptance radius, hold at the last)."""
+        self.set_reference(WaypointMission(waypoints, self.params.guidance.acceptance_radius_m))
+
+    def set_reference(self, reference: Reference) -> None:
+        self._auto_reference = reference
+        self._los.reset()
+
+    @property
+    def mission(self) -> Reference | None:
+        return self._auto_reference
+
+    # ---- engagement
+
+    def can_engage(self, mode: NavMode, now_ns: int | None = None) -> tuple[bool, str]:
+        if mode is NavMode.SURFACE:
+            return True, "ok"
+        health = self.estimator.health(now_ns)
+        if mode is NavMode.DEPTH_HOLD:
+            return (True, "ok") if health.depth_ok else (False, f"depth: {health.depth_reason}")
+        if self.estimator.estimate() is None:
+            return False, "no estimate yet"
+        if not health.healthy:
+            return False, f"estimator unhealthy: {health.reason}"
+        if mode is NavMode.AUTO and self._auto_reference is None:
+            return False, "no mission or reference set"
+        return True, "ok"
+
+    def _engage(self, mode: NavMode, est: NavEstimate | None) -> None:
+        self._mode = mode
+        self._surge, self._yaw, self._depth = PidState(), PidState(), PidState()
+        self._los.reset()
+        self._last_t_ns = None
+        depth_now = est.depth_m if est is not None else None
+        self._engaged_depth_m = self._depth_target_m if self._depth_target_m is not None else depth_now
+        if self._hold_reference is not None:
+            self._engaged_hold = self._hold_reference
+        else:
+            self._engaged_hold = PointTarget(est.north_m, est.east_m) if est is not None else None
+
+    # ---- output
+
+    def command(self, t_ns: int, mode: NavMode) -> tuple[allocation.Thrusts, dict]:
+        """Thrust demands (N) for ``mode`` at ``t_ns``, and a snapshot for the log."""
+        est = self.estimator.estimate()
+        if mode is not self._mode:
+            self._engage(mode, est)
+        dt_s = 0.0 if self._last_t_ns is None else max(0.0, (t_ns - self._last_t_ns) * 1e-9)
+        self._last_t_ns = t_ns
+        snap: dict = {"t_ns": t_ns, "mode": mode.value}
+        ok, reason = self.can_engage(mode, t_ns)
+        if not ok:
+            snap["inhibited"] = reason
+            snap.update(_thrust_fields(ZERO))
+            return ZERO, snap
+        thrust = self._serve[mode](t_ns, dt_s, est, snap)
+        snap.update(_thrust_fields(thrust))
+        return thrust, snap
+
+    def _surface(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
+        v = self.params.control.surface_vertical_thrust_n
+        return (0.0, 0.0, v, v, v, v)
+
+    def _depth_hold(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
+        verticals = self._verticals(dt_s, est, None, snap)
+        return (0.0, 0.0, *verticals)
+
+    def _position_hold(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
+        assert est is not None and self._engaged_hold is not None  # can_engage checked both
+        return self._track(t_ns, dt_s, est, self._engaged_hold, snap)
+
+    def _auto(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
+        assert est is not None and self._auto_reference is not None
+        return self._track(t_ns, dt_s, est, self._auto_reference, snap)
+
+    def _track(self, t_ns: int, dt_s: float, est: NavEstimate, ref: Reference, snap: dict) -> allocation.Thrusts:
+        ctl, alloc = self.params.control, self.params.allocation
+        target: Target = ref.target(t_ns * 1e-9, est.north_m, est.east_m)
+        g = self._los.step(est.north_m, est.east_m, est.heading_rad, target)
+        yaw_error = wrap_pi(g.heading_demand_rad - est.heading_rad)
+        yaw_limit = allocation.max_yaw_nm(alloc)
+        yaw = pid_step(ctl.yaw, self._yaw, yaw_error, dt_s, rate=est.yaw_rate_rads, lo=-yaw_limit, hi=yaw_limit)
+        self._yaw = yaw.state
+        headroom = allocation.surge_headroom_n(yaw.output, alloc)
+        surge = pid_step(ctl.surge, self._surge, g.along_track_error_m, dt_s, lo=-headroom, hi=headroom)
+        self._surge = surge.state
+        hl, hr = allocation.allocate_horizontal(surge.output, yaw.output, alloc)
+        verticals = self._verticals(dt_s, est, target.depth_m, snap)
+        snap.update({
+            "target_north_m": target.north_m, "target_east_m": target.east_m, "target_index": target.index,
+            "target_final": target.final, "distance_m": g.distance_m, "along_track_error_m": g.along_track_error_m,
+            "heading_demand_rad": g.heading_demand_rad, "heading_error_rad": yaw_error, "holding": g.holding,
+            "surge_force_n": surge.output, "surge_saturated": surge.saturated, "surge_integral": surge.state.integral,
+            "yaw_moment_nm": yaw.output, "yaw_saturated": yaw.saturated,
+            "north_m": est.north_m, "east_m": est.east_m, "heading_rad": est.heading_rad, "surge_mps": est.surge_mps,
+            "position_sigma_m": est.position_sigma_m,
+        })
+        return (hl, hr, *verticals)
+
+    def _verticals(
+        self, dt_s: float, est: NavEstimate | None, depth_target_m: float | None, snap: dict
+    ) -> tuple[float, float, float, float]:
+        target = depth_target_m if depth_target_m is not None else self._engaged_depth_m
+        if est is None or est.depth_m is None or target is None:
+            snap["depth_control"] = "off: no depth estimate"
+            return (0.0, 0.0, 0.0, 0.0)
+        ctl, alloc = self.params.control, self.params.allocation
+        full = 4.0 * allocation.max_thrust_n(alloc.fit)
+        ff = ctl.net_buoyancy_n  # positive buoyancy pushes up: the verticals push down (+z) to cancel it
+        error = target - est.depth_m
+        depth = pid_step(ctl.depth, self._depth, error, dt_s, rate=est.depth_rate_mps or 0.0,
+                         lo=-full - ff, hi=full - ff)
+        self._depth = depth.state
+        heave = ff + depth.output
+        snap.update({"depth_target_m": target, "depth_m": est.depth_m, "depth_error_m": error, "heave_force_n": heave,
+                     "depth_saturated": depth.saturated, "depth_integral": depth.state.integral})
+        return allocation.allocate_vertical(heave, alloc)
+
+
+def _thrust_fields(thrust: allocation.Thrusts) -> dict:
+    return {f"thrust_{name}_n": value for name, value in zip(("hl", "hr", "vfl", "vfr", "vbl", "vbr"), thrust)}
+
