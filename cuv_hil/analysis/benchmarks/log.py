@@ -1,0 +1,129 @@
+"""Flight-log costs: one write(), bytes per flight-minute for the real message mix, merge and read speed."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import orjson
+
+from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
+from cuv_hil.clock import SimClock
+from cuv_hil.log.merge import merge
+from cuv_hil.log.reader import open_log
+from cuv_hil.log.recorder import Recorder
+
+HELP = "flight log: us per write(), bytes per flight-minute, merge and read throughput"
+
+_STEP_NS = 4_000_000  # 250 Hz
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--minutes", type=float, default=1.0, help="simulated flight length for the size figure")
+
+
+def _message_20(rng: np.random.Generator) -> dict:
+    """A typical 20-field message: truth-like floats, a few ints, a mode string."""
+    values = [float(v) for v in rng.normal(size=16)]
+    msg = {f"f{i}_si": v for i, v in enumerate(values)}
+    msg.update({"seq": 12345, "armed": True, "mode": "DEPTH_HOLD", "health": 7})
+    return msg
+
+
+def _flight_mix(path: Path, seconds: float, rng: np.random.Generator, segment: str = "plant") -> int:
+    """The representative mix: 250 Hz sensors + truth + actuators, 10 Hz statuses x6, 1 Hz heartbeats."""
+    clock = SimClock()
+    n = 0
+    heartbeat = bytes.fromhex("fd09000000010100000000000000000c00000403")  # a MAVLink 2 HEARTBEAT shape
+    with Recorder(path, metadata={"segment": segment}, clock=clock) as rec:
+        for i in range(int(seconds * 250)):
+            t_ns = i * _STEP_NS
+            clock.set(t_ns)
+            noise = rng.normal(size=32)
+            rec.write(f"/{segment}/sensors", t_ns, {
+                "accel_mps2": [float(v) for v in noise[0:3]], "gyro_rps": [float(v) for v in noise[3:6]],
+                "mag_gauss": [float(v) for v in noise[6:9]], "pressure_pa": 101325.0 + float(noise[9]) * 10,
+                "temperature_c": 14.2,
+            })
+            rec.write(f"/{segment}/truth", t_ns, {
+                "eta": [float(v) for v in noise[10:16]], "nu": [float(v) for v in noise[16:22]],
+                "thrust_n": [float(v) for v in noise[22:28]],
+            })
+            rec.write(f"/{segment}/actuators", t_ns, {
+                "pwm_us": [int(1500 + 100 * v) for v in noise[26:32]], "duty_pct": [float(v) * 10 for v in noise[26:32]],
+            })
+            n += 3
+            if i % 25 == 0:
+                for esc in range(6):
+                    rec.write(f"/{segment}/esc/{esc}", t_ns, {
+                        "index": esc, "rpm": int(1000 + 100 * noise[esc]), "voltage_v": 16.0 + 0.1 * float(noise[esc]),
+                        "current_a": 2.0 + float(noise[esc]), "temperature_k": 300.0, "error_count": 0,
+                    })
+                n += 6
+            if i % 250 == 0:
+                rec.write_raw(f"/{segment}/gcs", t_ns, heartbeat, protocol="mavlink", link="gcs", direction="tx")
+                n += 1
+    return n
+
+
+def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
+    rng = np.random.default_rng(1)
+    rows: list[Row] = []
+    minutes = getattr(args, "minutes", 1.0)
+    with tempfile.TemporaryDirectory(prefix="cuv-hil-bench-log-") as tmp:
+        tmp_path = Path(tmp)
+
+        progress("write() of a 20-field message")
+        msg = _message_20(rng)
+        clock = SimClock()
+        rec = Recorder(tmp_path / "write.mcap", metadata={}, clock=clock)
+        t = [0]
+
+        def one_write() -> None:
+            t[0] += _STEP_NS
+            clock.set(t[0])
+            rec.write("/bench/msg", t[0], msg)
+
+        write_ns = time_per_call_ns(one_write)
+        raw = bytes(range(40))
+        raw_ns = time_per_call_ns(lambda: rec.write_raw("/bench/raw", t[0], raw, protocol="mavlink", link="hil", direction="rx"))
+        rec.close()
+        orjson_ns = time_per_call_ns(lambda: orjson.dumps(msg))
+        json_ns = time_per_call_ns(lambda: json.dumps(msg))
+        rows += [
+            Row("write() 20-field message", write_ns / 1000, "us", "<= 10 us", write_ns <= 10_000, "incl. amortised 1 s flush"),
+            Row("write() rate", 1e9 / write_ns, "msg/s"),
+            Row("write_raw() 40-byte datagram", raw_ns / 1000, "us", "<= 10 us", raw_ns <= 10_000),
+            Row("of which orjson.dumps", orjson_ns / 1000, "us", note="the JSON encoding inside write()"),
+            Row("json.dumps instead", json_ns / 1000, "us", note=f"{json_ns / orjson_ns:.1f}x orjson: why orjson"),
+        ]
+
+        progress(f"a {minutes:g}-minute flight of the representative mix")
+        t0 = time.perf_counter()
+        n_msgs = _flight_mix(tmp_path / "flight.mcap", 60 * minutes, rng)
+        mix_s = time.perf_counter() - t0
+        size = (tmp_path / "flight.mcap").stat().st_size
+        rows += [
+            Row("log size per flight-minute", size / minutes / 1e6, "MB/min", note=f"{n_msgs / minutes:.0f} messages/min, zstd"),
+            Row("mix write cost", mix_s * 1e6 / n_msgs, "us/msg", note="incl. building the messages"),
+        ]
+
+        progress("merge of two segments")
+        _flight_mix(tmp_path / "b.mcap", 30 * minutes, rng, segment="autopilot")
+        seg_msgs = open_log(tmp_path / "b.mcap").message_count + n_msgs
+        t0 = time.perf_counter()
+        merge([tmp_path / "flight.mcap", tmp_path / "b.mcap"], tmp_path / "merged.mcap")
+        merge_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        log = open_log(tmp_path / "merged.mcap")
+        read = sum(1 for _ in log.messages())
+        read_s = time.perf_counter() - t0
+        rows += [
+            Row("merge throughput", seg_msgs / merge_s, "msg/s", note=f"{seg_msgs} messages, two segments"),
+            Row("index + decode throughput", read / read_s, "msg/s", note="open_log + messages()"),
+        ]
+    return rows
