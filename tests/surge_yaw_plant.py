@@ -15,7 +15,8 @@ import numpy as np
 
 from cuv_hil.autopilot.allocation import thrusts_to_pwm_us
 from cuv_hil.autopilot.measurements import HeadingMeasurement, ImuMeasurement, VelocityMeasurement
-from cuv_hil.autopilot.navigation import Navigator, NavMode
+from cuv_hil.autopilot.navigation import Navigator
+from cuv_hil.autopilot.modes import Mode
 from cuv_hil.autopilot.params import AllocationParams
 
 # Table 2
@@ -91,7 +92,7 @@ def fly(
     *,
     noise: Noise = Noise(),
     seed: int = 0,
-    mode: NavMode = NavMode.AUTO,
+    mode: Mode = Mode.AUTO,
     alloc: AllocationParams,
     imu_hz: int = 250,
     control_every: int = 5,

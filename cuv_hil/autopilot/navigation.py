@@ -4,11 +4,14 @@
 ``RawEstimator``, the paper's with/without EKF), never chosen by name here. The loop calls
 ``on_measurement(m)`` for every decoded measurement and ``command(t_ns, mode)`` at its control
 rate; the answer is six thrust demands in newtons (HL, HR, VFL, VFR, VBL, VBR) and a flat dict
-of setpoints, errors and outputs for the flight log. MANUAL is the process loop's own business.
+of setpoints, errors and outputs for the flight log. Modes are ``modes.Mode`` (the mode
+machine's own enum); MANUAL and DISARMED are the process loop's business and get zero here.
+``update``/``inputs``/``thrust_demand_n`` serve the process loop's ``Navigator`` protocol.
 
-Modes served (``NavMode``):
+Modes served:
 - DEPTH_HOLD: verticals hold the depth at engagement (or ``set_depth_target``): PI on depth
-  plus the net-buoyancy feed-forward; horizontals zero (the loop may add the pilot's input).
+  plus the net-buoyancy feed-forward; the heading at engagement is held by the yaw P
+  controller, no surge (the loop may add the pilot's input).
 - POSITION_HOLD: hold the position at engagement (or ``set_target``), depth as DEPTH_HOLD.
 - AUTO: follow the mission (``set_mission``) or a reference (``set_reference``: ellipse, point),
   holding at its last point; depth from the waypoint, else the depth at engagement.
@@ -20,24 +23,16 @@ if they go missing while engaged ``command`` returns zero thrust and says why in
 
 from __future__ import annotations
 
-import enum
-
 from cuv_hil.autopilot import allocation
-from cuv_hil.autopilot.control import PidState, pid_step
+from cuv_hil.autopilot.control import PidResult, PidState, pid_step
 from cuv_hil.autopilot.estimate import Estimator, NavEstimate
 from cuv_hil.autopilot.guidance import LineOfSight, PointTarget, Reference, Target, Waypoint, WaypointMission
 from cuv_hil.autopilot.measurements import Measurement
+from cuv_hil.autopilot.modes import Mode, ModeInputs
 from cuv_hil.autopilot.params import NavigationParams
 from cuv_hil.geo import wrap_pi
 
 ZERO: allocation.Thrusts = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-
-
-class NavMode(enum.Enum):
-    DEPTH_HOLD = "DEPTH_HOLD"
-    POSITION_HOLD = "POSITION_HOLD"
-    AUTO = "AUTO"
-    SURFACE = "SURFACE"
 
 
 class Navigator:
@@ -45,7 +40,7 @@ class Navigator:
         self.params = params
         self.estimator = estimator
         self._los = LineOfSight(params.guidance)
-        self._mode: NavMode | None = None
+        self._mode: Mode | None = None
         self._last_t_ns: int | None = None
         self._surge = PidState()
         self._yaw = PidState()
@@ -55,11 +50,13 @@ class Navigator:
         self._depth_target_m: float | None = None  # set_depth_target; else captured on engaging
         self._engaged_depth_m: float | None = None
         self._engaged_hold: Reference | None = None
+        self._engaged_heading_rad: float | None = None
+        self.last_snapshot: dict = {}
         self._serve = {
-            NavMode.DEPTH_HOLD: self._depth_hold,
-            NavMode.POSITION_HOLD: self._position_hold,
-            NavMode.AUTO: self._auto,
-            NavMode.SURFACE: self._surface,
+            Mode.DEPTH_HOLD: self._depth_hold,
+            Mode.POSITION_HOLD: self._position_hold,
+            Mode.AUTO: self._auto,
+            Mode.SURFACE: self._surface,
         }
 
     # ---- inputs
@@ -90,27 +87,31 @@ class Navigator:
 
     # ---- engagement
 
-    def can_engage(self, mode: NavMode, now_ns: int | None = None) -> tuple[bool, str]:
-        if mode is NavMode.SURFACE:
+    def can_engage(self, mode: Mode, now_ns: int | None = None) -> tuple[bool, str]:
+        """Whether ``mode`` has what it steers by, and if not, why (one line)."""
+        if mode not in self._serve:
+            return False, f"{mode.name} is not served by the navigation stack"
+        if mode is Mode.SURFACE:
             return True, "ok"
         health = self.estimator.health(now_ns)
-        if mode is NavMode.DEPTH_HOLD:
-            return (True, "ok") if health.depth_ok else (False, f"depth: {health.depth_reason}")
         if self.estimator.estimate() is None:
             return False, "no estimate yet"
         if not health.healthy:
             return False, f"estimator unhealthy: {health.reason}"
-        if mode is NavMode.AUTO and self._auto_reference is None:
+        if mode is Mode.DEPTH_HOLD and not health.depth_ok:
+            return False, f"depth: {health.depth_reason}"
+        if mode is Mode.AUTO and self._auto_reference is None:
             return False, "no mission or reference set"
         return True, "ok"
 
-    def _engage(self, mode: NavMode, est: NavEstimate | None) -> None:
+    def _engage(self, mode: Mode, est: NavEstimate | None) -> None:
         self._mode = mode
         self._surge, self._yaw, self._depth = PidState(), PidState(), PidState()
         self._los.reset()
         self._last_t_ns = None
         depth_now = est.depth_m if est is not None else None
         self._engaged_depth_m = self._depth_target_m if self._depth_target_m is not None else depth_now
+        self._engaged_heading_rad = est.heading_rad if est is not None else None
         if self._hold_reference is not None:
             self._engaged_hold = self._hold_reference
         else:
@@ -118,14 +119,14 @@ class Navigator:
 
     # ---- output
 
-    def command(self, t_ns: int, mode: NavMode) -> tuple[allocation.Thrusts, dict]:
+    def command(self, t_ns: int, mode: Mode) -> tuple[allocation.Thrusts, dict]:
         """Thrust demands (N) for ``mode`` at ``t_ns``, and a snapshot for the log."""
         est = self.estimator.estimate()
         if mode is not self._mode:
             self._engage(mode, est)
         dt_s = 0.0 if self._last_t_ns is None else max(0.0, (t_ns - self._last_t_ns) * 1e-9)
         self._last_t_ns = t_ns
-        snap: dict = {"t_ns": t_ns, "mode": mode.value}
+        snap: dict = {"t_ns": t_ns, "mode": mode.name}
         ok, reason = self.can_engage(mode, t_ns)
         if not ok:
             snap["inhibited"] = reason
@@ -135,13 +136,37 @@ class Navigator:
         snap.update(_thrust_fields(thrust))
         return thrust, snap
 
+    # ---- the process loop's Navigator protocol (cuv_hil.autopilot.process)
+
+    def update(self, measurement: Measurement) -> None:
+        self.on_measurement(measurement)
+
+    def inputs(self, t_ns: int) -> ModeInputs:
+        """What the mode machine may steer by: heading and position need a healthy estimate."""
+        health = self.estimator.health(t_ns)
+        steerable = self.estimator.estimate() is not None and health.healthy
+        return ModeInputs(heading=steerable, depth=health.depth_ok, position=steerable,
+                          mission=self._auto_reference is not None)
+
+    def thrust_demand_n(self, mode: Mode, t_ns: int) -> allocation.Thrusts:
+        """``command``'s thrusts; its snapshot is kept in ``last_snapshot`` for the loop to log."""
+        thrust, self.last_snapshot = self.command(t_ns, mode)
+        return thrust
+
+    # ---- the modes
+
     def _surface(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
         v = self.params.control.surface_vertical_thrust_n
         return (0.0, 0.0, v, v, v, v)
 
     def _depth_hold(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
-        verticals = self._verticals(dt_s, est, None, snap)
-        return (0.0, 0.0, *verticals)
+        assert est is not None and self._engaged_heading_rad is not None  # can_engage checked
+        yaw_error = wrap_pi(self._engaged_heading_rad - est.heading_rad)
+        yaw = self._yaw_step(yaw_error, dt_s, est)
+        hl, hr = allocation.allocate_horizontal(0.0, yaw.output, self.params.allocation)
+        snap.update({"heading_demand_rad": self._engaged_heading_rad, "heading_error_rad": yaw_error,
+                     "yaw_moment_nm": yaw.output})
+        return (hl, hr, *self._verticals(dt_s, est, None, snap))
 
     def _position_hold(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
         assert est is not None and self._engaged_hold is not None  # can_engage checked both
@@ -152,15 +177,13 @@ class Navigator:
         return self._track(t_ns, dt_s, est, self._auto_reference, snap)
 
     def _track(self, t_ns: int, dt_s: float, est: NavEstimate, ref: Reference, snap: dict) -> allocation.Thrusts:
-        ctl, alloc = self.params.control, self.params.allocation
+        alloc = self.params.allocation
         target: Target = ref.target(t_ns * 1e-9, est.north_m, est.east_m)
         g = self._los.step(est.north_m, est.east_m, est.heading_rad, target)
         yaw_error = wrap_pi(g.heading_demand_rad - est.heading_rad)
-        yaw_limit = allocation.max_yaw_nm(alloc)
-        yaw = pid_step(ctl.yaw, self._yaw, yaw_error, dt_s, rate=est.yaw_rate_rads, lo=-yaw_limit, hi=yaw_limit)
-        self._yaw = yaw.state
+        yaw = self._yaw_step(yaw_error, dt_s, est)
         headroom = allocation.surge_headroom_n(yaw.output, alloc)
-        surge = pid_step(ctl.surge, self._surge, g.along_track_error_m, dt_s, lo=-headroom, hi=headroom)
+        surge = pid_step(self.params.control.surge, self._surge, g.along_track_error_m, dt_s, lo=-headroom, hi=headroom)
         self._surge = surge.state
         hl, hr = allocation.allocate_horizontal(surge.output, yaw.output, alloc)
         verticals = self._verticals(dt_s, est, target.depth_m, snap)
@@ -174,6 +197,12 @@ class Navigator:
             "position_sigma_m": est.position_sigma_m,
         })
         return (hl, hr, *verticals)
+
+    def _yaw_step(self, yaw_error: float, dt_s: float, est: NavEstimate) -> PidResult:
+        limit = allocation.max_yaw_nm(self.params.allocation)
+        yaw = pid_step(self.params.control.yaw, self._yaw, yaw_error, dt_s, rate=est.yaw_rate_rads, lo=-limit, hi=limit)
+        self._yaw = yaw.state
+        return yaw
 
     def _verticals(
         self, dt_s: float, est: NavEstimate | None, depth_target_m: float | None, snap: dict
