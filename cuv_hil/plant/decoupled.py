@@ -11,6 +11,10 @@ thrusters' roll and pitch moments are dropped, as eq. (21) does. Sway is kept: n
 thruster drives it and without current v stays exactly 0 (eq. 22-24 as printed),
 but a cross current must carry the vehicle along, and only a sway DOF can do that.
 
+Surface: the vehicle cannot rise above z = 0 (``constrain`` after every RK4 step). At
+z <= 0 it floats: the emerged part of the hull carries the net buoyancy, so W - B is
+dropped there and a vehicle at rest stays at rest.
+
 Current: the drag acts on the water-relative velocity ν_r = ν - ν_c (ν_c the current
 in body axes); the added-mass force of a time-varying or rotating current,
 M_A·dν_c/dt, is neglected (the Gauss-Markov current varies over tens of seconds).
@@ -60,7 +64,7 @@ class DecoupledDynamics:
 
     @staticmethod
     def constrain_rate(x: State, xdot: State) -> State:
-        """At rest on the surface the water line carries the net buoyancy: no upward acceleration."""
+        """Pushed up against the surface (thrust) the vehicle does not accelerate through it."""
         if x[2] > 0.0 or x[6] > 0.0 or xdot[6] >= 0.0:
             return xdot
         return (*xdot[:6], 0.0, xdot[7])
@@ -78,7 +82,7 @@ def _make_derivative(params: VehicleParams):
     cos, sin = math.cos, math.sin
 
     def derivative(x: State, tau: tuple[float, float, float, float], current_ned: tuple[float, float, float]) -> State:
-        _, _, _, psi, u, v, w, r = x
+        _, _, z, psi, u, v, w, r = x
         fu, fv, fw, fn = tau
         cn, ce, cd = current_ned
         c = cos(psi)
@@ -93,7 +97,7 @@ def _make_derivative(params: VehicleParams):
             r,
             (fu - (xu + xuu * abs(ur)) * ur) * inv_mu,
             (fv - (yv + yvv * abs(vr)) * vr) * inv_mv,
-            (fw + weight_minus_buoyancy_n - (zw + zww * abs(wr)) * wr) * inv_mw,
+            (fw + (weight_minus_buoyancy_n if z > 0.0 else 0.0) - (zw + zww * abs(wr)) * wr) * inv_mw,
             (fn - (nr + nrr * abs(r)) * r) * inv_iz,
         )
 

@@ -9,7 +9,8 @@
 - D(ν_r)ν_r = D_lin·ν_r + diag(quadratic)·|ν_r|·ν_r (eq. 12-15, erratum 1; the
   off-diagonal quadratic terms of eq. 15 are taken as zero: no data, and they are of
   second order in the already small couplings).
-- g(η) of eq. (16) (erratum 3: of η), CG at the origin, W = m·g, B = W + net buoyancy.
+- g(η) of eq. (16) (erratum 3: of η), CG at the origin, W = m·g, B = W + net buoyancy;
+  floating at z <= 0 the emerged hull carries B - W, so only the righting moments remain.
 - J(η): ZYX Euler angles (singular at θ = ±90°, which an upright-stable vehicle never reaches).
 - Current: ν_r = ν - (R^T·v_c, 0, 0, 0); drag and the added-mass Coriolis act on ν_r; the
   added-mass force of the current's own acceleration, M_A·dν_c/dt, is neglected (as in
@@ -67,7 +68,7 @@ class SixDofDynamics:
 
     @staticmethod
     def constrain_rate(x: State, xdot: State) -> State:
-        """Floating at z = 0 and not moving vertically: the upward acceleration is carried by the water line."""
+        """Pushed up against the surface (thrust) the vehicle does not accelerate through it."""
         if x[2] > 0.0:
             return xdot
         r20, r21, r22 = _down_row(x[3], x[4])
@@ -122,6 +123,7 @@ def _make_derivative(params: VehicleParams):
         "_x, _y, _z, phi, theta, psi, u, v, w, p, q, r = x",
         "f0, f1, f2, f3, f4, f5 = tau",
         "cn, ce, cd = current_ned",
+        f"wb = {const(w_minus_b)} if _z > 0.0 else 0.0",  # floating at the surface, the water line carries B - W
         "cph = cos(phi); sph = sin(phi); cth = cos(theta); sth = sin(theta); cps = cos(psi); sps = sin(psi)",
         # R(Θ) body -> NED, ZYX (eq. 1, J(η))
         "r00 = cps * cth; r01 = cps * sth * sph - sps * cph; r02 = cps * sth * cph + sps * sph",
@@ -134,9 +136,9 @@ def _make_derivative(params: VehicleParams):
     ]
     # g(η), eq. (16)
     g = [
-        f"{const(w_minus_b)} * sth",
-        f"{const(-w_minus_b)} * cth * sph",
-        f"{const(-w_minus_b)} * cth * cph",
+        "wb * sth",
+        "-wb * cth * sph",
+        "-wb * cth * cph",
         sparse_sum([(yb, "cth * cph"), (-zb, "cth * sph")]),
         sparse_sum([(-zb, "sth"), (-xb, "cth * cph")]),
         sparse_sum([(xb, "cth * sph"), (yb, "sth")]),
