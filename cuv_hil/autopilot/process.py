@@ -97,8 +97,8 @@ class AutopilotProcess:
         self._encode = ENCODERS[params.output.message]
         self._handlers: dict[int, Callable] = {
             hil.ID_HIL_SENSOR: self._on_sensor,
-            hil.ID_VISION_SPEED_ESTIMATE: lambda m: self._feed(self.decoder.velocity(m)),
-            hil.ID_HIL_GPS: lambda m: self._feed(self.decoder.position(m)),
+            hil.ID_VISION_SPEED_ESTIMATE: lambda m: self._feed_fresh(m, m.usec, self.decoder.velocity),
+            hil.ID_HIL_GPS: lambda m: self._feed_fresh(m, m.time_usec, self.decoder.position),
             hil.ID_HIL_STATE_QUATERNION: self._on_truth,
             hil.ID_MANUAL_CONTROL: self._on_manual_control,
         }
@@ -187,6 +187,13 @@ class AutopilotProcess:
                 self.t_ns,
                 {"mode": self.mode.name, "thrust_n": list(self.thrust_n), "duty_pct": list(duty)},
             )
+
+    def _feed_fresh(self, msg, time_usec: int, decode: Callable) -> None:
+        """A measurement of a tick not yet stepped; one of a re-sent tick is a duplicate."""
+        if time_usec <= self._last_sensor_usec:
+            self.counters.duplicates += 1
+            return
+        self._feed(decode(msg))
 
     def _feed(self, measurement: Measurement) -> None:
         self.counters.measurements += 1

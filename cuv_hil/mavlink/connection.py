@@ -16,6 +16,7 @@ Both are dropped; receiving never raises because of a peer's bytes.
 from __future__ import annotations
 
 import select
+import socket
 from dataclasses import asdict, dataclass
 from typing import Iterable
 
@@ -26,8 +27,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from cuv_hil.errors import UserError
 
 MAVLinkMessage = mavlink2.MAVLink_message
-UDP_MAX_DATAGRAM = 65535
 _STREAM_READ = 65536
+_UDP_RCVBUF_BYTES = 4 << 20
 
 
 @dataclass
@@ -69,6 +70,10 @@ class Link:
         except (OSError, ValueError) as exc:
             raise UserError(f"link {name}: cannot open {url!r}: {exc}") from None
         self._datagrams = isinstance(self._conn, mavutil.mavudp)
+        if self._datagrams:
+            # A burst beyond the receive buffer is lost silently by the kernel; ask for
+            # room for a few thousand datagrams (the kernel caps it at net.core.rmem_max).
+            self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_RCVBUF_BYTES)
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
 

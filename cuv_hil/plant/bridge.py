@@ -7,7 +7,10 @@ tick (``physics_substeps`` RK4 steps). Nothing here reads the wall clock except 
 I/O timeout on the blocking receive (``io_clock``).
 
 Start-up handshake: until the first answer arrives, tick 0 is re-sent every
-``handshake_resend_s`` (a UDP peer may not be listening yet). PX4's rule is to
+``resend_s`` (a UDP peer may not be listening yet); later ticks are re-sent the
+same way when their answer is late (a datagram lost to a full socket buffer).
+The autopilot answers a re-sent tick with its previous answer and never uses
+the tick's measurements twice, so a re-send changes nothing. PX4's rule is to
 send without waiting before the first actuator message; free-running until the
 autopilot happens to be up would let its start-up time (wall time) decide the
 trajectory, so tick 0 waits, the way a TCP simulator waits for PX4 to connect.
@@ -80,6 +83,7 @@ class ActuatorCounters:
     other: int = 0  # accepted messages that are no actuator message (heartbeats, ...)
     clamped_channels: int = 0  # PWM outside [min, max] (or 0) / controls outside −1…1
     rejected: int = 0  # non-finite controls: the whole message dropped
+    resent_ticks: int = 0  # a tick's messages sent again while waiting for its answer
     failsafe_entries: int = 0
     failsafe_ticks: int = 0
 
@@ -212,7 +216,8 @@ class PlantBridge:
         p = self.params
         timeout_ns = int((p.startup_timeout_s if first else p.peer_timeout_s) * 1e9)
         deadline_ns = self.io_clock.now_ns() + timeout_ns
-        slice_s = min(p.handshake_resend_s, _STOP_CHECK_S) if first else _STOP_CHECK_S
+        slice_s = min(p.resend_s, _STOP_CHECK_S)
+        resend_ns = self.io_clock.now_ns() + int(p.resend_s * 1e9)
         while True:
             if self._take_answer(self.link.receive(), time_usec, t_ns):
                 return True
@@ -225,8 +230,11 @@ class PlantBridge:
                 )
             if should_stop():
                 return False
-            if not self.link.wait(min(slice_s, remaining_s)) and first:
+            self.link.wait(min(slice_s, remaining_s))
+            if self.io_clock.now_ns() >= resend_ns:  # the peer starting up, or a datagram lost
                 self.link.send_many(self._last_msgs)
+                self.counters.resent_ticks += 1
+                resend_ns = self.io_clock.now_ns() + int(p.resend_s * 1e9)
 
     def _take_answer(self, msgs: list, time_usec: int, t_ns: int) -> bool:
         answered = False

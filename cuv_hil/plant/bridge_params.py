@@ -23,7 +23,7 @@ class BridgeParams(Model):
     failsafe_timeout_s: float = Field(default=0.5, gt=0)  # simulated time without a usable command → zero thrust
     peer_timeout_s: float = Field(default=5.0, gt=0)  # wall time a lockstep tick waits for its answer
     startup_timeout_s: float = Field(default=30.0, gt=0)  # wall time for the first answer (peer starting up)
-    handshake_resend_s: float = Field(default=0.1, gt=0)  # tick 0 is re-sent this often until answered
+    resend_s: float = Field(default=0.2, gt=0)  # wall time: a tick still unanswered after this is sent again
 
     @property
     def tick_ns(self) -> int:

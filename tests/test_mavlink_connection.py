@@ -1,0 +1,136 @@
+"""The MAVLink link: real UDP/TCP sockets on 127.0.0.1, MAVLink 2 framing, counters for what a peer gets wrong."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from cuv_hil.errors import UserError
+from cuv_hil.launch import free_udp_port
+from cuv_hil.mavlink import hil
+from cuv_hil.mavlink.connection import Link
+
+PLANT = (1, 51)
+AUTOPILOT = (1, 1)
+
+
+@pytest.fixture()
+def pair():
+    port = free_udp_port()
+    server = Link(f"udpin:127.0.0.1:{port}", name="ap", source_system=1, source_component=1, peer=PLANT)
+    client = Link(f"udpout:127.0.0.1:{port}", name="plant", source_system=1, source_component=51, peer=AUTOPILOT)
+    yield server, client
+    client.close()
+    server.close()
+
+
+def drain(link: Link, want: int, timeout_s: float = 2.0) -> list:
+    got: list = []
+    deadline = time.monotonic() + timeout_s
+    while len(got) < want and time.monotonic() < deadline:
+        link.wait(0.05)
+        got += link.receive()
+    time.sleep(0.02)  # anything extra would have arrived by now
+    return got + link.receive()
+
+
+def raw_frame(msg, system: int, component: int) -> bytes:
+    return bytes(msg.pack(mavlink2.MAVLink(None, system, component)))
+
+
+def test_messages_cross_both_ways_as_mavlink2_frames(pair):
+    server, client = pair
+    # GIVEN a tick's messages sent in one write
+    client.send_many([hil.vision_speed_estimate(4000, (0.5, 0.0, 0.0), 0.01), hil.hil_sensor(4000, accel_mps2=(0.0, 0.0, -9.81))])
+    got = drain(server, 2)
+    # THEN both arrive in order
+    assert [m.get_type() for m in got] == ["VISION_SPEED_ESTIMATE", "HIL_SENSOR"]
+    assert got[1].get_header().mlen > 0 and got[1].get_srcComponent() == 51
+    # AND the wire format is MAVLink 2 (magic 0xFD)
+    assert got[1].get_msgbuf()[0] == 0xFD
+    # WHEN the listening side answers, the answer reaches the sender
+    server.send(hil.servo_output_raw(4000, [1500] * 6))
+    back = drain(client, 1)
+    assert back[0].get_type() == "SERVO_OUTPUT_RAW" and back[0].servo6_raw == 1500
+    assert client.counters.sent == 2 and server.counters.received == 2
+    assert server.counters.sent == 1 and client.counters.received == 1
+
+
+def test_receive_never_blocks(pair):
+    server, _ = pair
+    t0 = time.monotonic()
+    assert server.receive() == []
+    assert not server.wait(0.0)
+    assert time.monotonic() - t0 < 1.0
+
+
+def test_garbage_and_truncated_datagrams_are_counted_and_dropped(pair):
+    server, client = pair
+    good = hil.hil_sensor(8000, gyro_rads=(0.1, 0.0, 0.0))
+    frame = raw_frame(good, *PLANT)
+    # GIVEN garbage, a frame cut in half, a frame with a broken CRC, then a good frame
+    client.write_bytes(b"\x00\x01garbage bytes\xff" * 3)
+    client.write_bytes(frame[: len(frame) // 2])
+    broken = bytearray(frame)
+    broken[-1] ^= 0xFF
+    client.write_bytes(bytes(broken))
+    client.write_bytes(frame)
+    got = drain(server, 1)
+    # THEN only the good frame comes through, and every bad datagram is counted
+    assert [m.time_usec for m in got] == [8000]
+    assert server.counters.bad >= 3
+    assert server.counters.received == 1
+
+
+def test_messages_from_an_unexpected_source_are_counted_and_dropped(pair):
+    server, client = pair
+    client.write_bytes(raw_frame(hil.hil_sensor(12000), 7, 7))
+    client.write_bytes(raw_frame(hil.hil_sensor(16000), *PLANT))
+    got = drain(server, 1)
+    assert [m.time_usec for m in got] == [16000]
+    assert server.counters.unexpected_source == 1
+
+
+def test_a_burst_of_10k_messages_is_received_or_counted(pair):
+    server, client = pair
+    # GIVEN 10,000 messages, 50 per datagram (fits the default UDP receive buffer)
+    for k in range(200):
+        client.send_many([hil.hil_sensor(1000 * (50 * k + i)) for i in range(50)])
+        if k % 20 == 19:
+            server.receive()  # a reader that keeps up now and then, as the loops do
+    time.sleep(0.05)
+    server.receive()
+    # THEN everything that arrived parsed, nothing was miscounted, the link still works
+    c = server.counters
+    assert c.bad == 0 and c.unexpected_source == 0
+    assert 0 < c.received <= 10_000
+    client.send(hil.hil_sensor(99))
+    assert [m.time_usec for m in drain(server, 1)] == [99]
+
+
+def test_tcp_links_work_too():
+    port = free_udp_port()
+    listener = Link(f"tcpin:127.0.0.1:{port}", name="ap", source_system=1, source_component=1, peer=PLANT)
+    client = Link(f"tcp:127.0.0.1:{port}", name="plant", source_system=1, source_component=51, peer=AUTOPILOT)
+    try:
+        client.send(hil.hil_sensor(4000))
+        got = drain(listener, 1)
+        assert [m.time_usec for m in got] == [4000]
+        listener.send(hil.servo_output_raw(4000, [1600] * 6))
+        assert drain(client, 1)[0].servo1_raw == 1600
+    finally:
+        client.close()
+        listener.close()
+
+
+def test_a_connection_string_that_cannot_open_is_a_user_error():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        port = busy.getsockname()[1]
+        with pytest.raises(UserError, match="link x: cannot open"):
+            Link(f"tcp:127.0.0.1:{port}", name="x", source_system=1, source_component=1)
+    with pytest.raises(UserError):
+        Link("udpin:not-a-port", name="x", source_system=1, source_component=1)
