@@ -31,8 +31,8 @@ def rig(request):
 def exchange(process, plant, msgs, *, answers: int = 1) -> list:
     plant.send_many(msgs)
     got: list = []
-    deadline = time.monotonic() + 2.0
-    while len(got) < answers and time.monotonic() < deadline:
+    deadline = time.monotonic() + (2.0 if answers else 0.2)  # expecting none: listen briefly
+    while (len(got) < answers or not answers) and time.monotonic() < deadline:
         process.serve_once(0.05)
         plant.wait(0.01)
         got += plant.receive()
