@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import multiprocessing
+import subprocess
+import sys
 
 import orjson
 import pytest
 
 from cuv_hil.cli import main
 from cuv_hil.errors import UserError
-from cuv_hil.log.merge import merge
+from cuv_hil.log.merge import merge, segment_path
 from cuv_hil.log.reader import open_log
 from log_fixtures import official_counts, write_flight
 
@@ -84,3 +86,17 @@ def test_merge_refuses_to_overwrite_or_to_write_onto_an_input(tmp_path, capsys):
     assert main(["log", "merge", str(tmp_path / "m.mcap"), str(tmp_path / "a.mcap")]) == 2
     assert "File exists" in capsys.readouterr().err
     assert main(["log", "merge", "--force", str(tmp_path / "m.mcap"), str(tmp_path / "a.mcap")]) == 0
+
+
+def test_segments_are_named_after_the_flight_log():
+    assert str(segment_path("runs/a/flight.mcap", "plant")) == "runs/a/flight.plant.mcap"
+
+
+def test_the_log_package_imports_no_component_package():
+    code = (
+        "import sys, cuv_hil.log, cuv_hil.log.export, cuv_hil.log.tlog; "
+        "bad = [m for m in sys.modules if m.split('.')[:2] in "
+        "[['cuv_hil', p] for p in ('plant', 'autopilot', 'esc', 'mission', 'analysis')]]; print(bad)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.strip() == "[]", done.stderr

@@ -47,6 +47,12 @@ class MergeReport:
         return any(s.damage for s in self.segments)
 
 
+def segment_path(log_path: str | os.PathLike, segment: str) -> Path:
+    """Where process ``segment`` writes its part of ``log_path``: ``flight.mcap`` -> ``flight.plant.mcap``."""
+    log_path = Path(log_path)
+    return log_path.with_name(f"{log_path.stem}.{segment}{log_path.suffix or '.mcap'}")
+
+
 def merge(
     segments: Sequence[str | os.PathLike],
     out_path: str | os.PathLike,
@@ -58,7 +64,8 @@ def merge(
     if not segments:
         raise UserError("merge needs at least one segment")
     logs = [open_log(p) for p in segments]
-    return write_combined(logs, out_path, progress=progress, overwrite=overwrite, note={"merged_from": [str(p) for p in segments]})
+    note = {"merged_from": [str(p) for p in segments]}
+    return write_combined(logs, out_path, progress=progress, overwrite=overwrite, note=("cuv-hil.merge", note))
 
 
 class _Remap:
@@ -104,9 +111,10 @@ def write_combined(
     *,
     progress: Progress | None,
     overwrite: bool,
-    note: dict,
+    note: tuple[str, dict],
 ) -> MergeReport:
-    """Write every readable message, metadata and attachment of ``logs`` into one new file."""
+    """Write every readable message, metadata and attachment of ``logs`` into one new file,
+    with a metadata record ``note = (name, data)`` that also lists the inputs' damage."""
     out_path = Path(out_path)
     if any(Path(log.path).resolve() == out_path.resolve() for log in logs):
         raise UserError(f"output {out_path} is one of the inputs")
@@ -130,7 +138,8 @@ def write_combined(
                         seen_attachments.add(key)
                         writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
             damage = {str(log.path): [f"byte {d.offset}: {d.reason}" for d in log.damage] for log in logs if log.damage}
-            writer.add_metadata("cuv-hil.merge", {k: orjson.dumps(v).decode() for k, v in {**note, "damage": damage}.items()})
+            note_name, note_data = note
+            writer.add_metadata(note_name, {k: orjson.dumps(v).decode() for k, v in {**note_data, "damage": damage}.items()})
             remap = _Remap(writer)
             ids: dict[tuple[int, int], int] = {}
             for done, (log_time, i, channel, raw) in enumerate(_ordered(logs), start=1):

@@ -39,6 +39,6 @@ def recover(
 ) -> RecoverReport:
     log = open_log(in_path)
     report = write_combined(
-        [log], out_path, progress=progress, overwrite=overwrite, note={"recovered_from": str(Path(in_path))}
+        [log], out_path, progress=progress, overwrite=overwrite, note=("cuv-hil.recover", {"recovered_from": str(Path(in_path))})
     )
     return RecoverReport(str(in_path), str(out_path), report.messages, report.per_topic, log.damage)
