@@ -16,7 +16,6 @@
 
 #define ESC_DUTY_MAX 8191               /* duty_raw in -8191..8191 <-> -100..100 % */
 #define ESC_NODE_PRIORITY 16u           /* every frame the node sends */
-#define ESC_NODE_MAX_SOURCES 16u        /* size of the command source allow-list */
 #define ESC_NODE_MAX_FRAMES_PER_POLL 4u /* Status (3 frames) + NodeStatus (1) */
 
 enum {
@@ -42,15 +41,19 @@ typedef struct {
 } esc_hardware;
 
 typedef struct {
-    uint8_t node_id;              /* 1..127 */
-    uint8_t esc_index;            /* which cmd[] element is ours, 0..19 */
-    uint8_t command_source_count; /* 0: accept RawCommand from any other node */
-    uint8_t command_source_node_ids[ESC_NODE_MAX_SOURCES];
-    uint32_t command_timeout_us;    /* > 0 */
-    uint32_t ramp_rate_raw_per_s;
-    uint32_t status_period_us;      /* > 0 */
-    uint32_t node_status_period_us; /* > 0 */
+    uint8_t node_id;   /* 1..127 */
+    uint8_t esc_index; /* which cmd[] element is ours, 0..19 */
+    /* Allow-list of command sources as a bitmap, bit (id % 8) of byte (id / 8); all zero:
+     * accept RawCommand from any other node. A bitmap has no length limit to disagree on. */
+    uint8_t command_sources[16];
+    uint64_t command_timeout_us;    /* > 0 */
+    uint64_t ramp_rate_raw_per_s;
+    uint64_t status_period_us;      /* > 0 */
+    uint64_t node_status_period_us; /* > 0 */
 } esc_node_config;
+
+/* Add `node_id` (1..127) to config's allow-list. */
+void esc_node_allow_source(esc_node_config *config, uint8_t node_id);
 
 /* What the node itself counts, on top of its receiver's dc_rx_counters. */
 typedef struct {

@@ -14,7 +14,7 @@
 
 /* Bumped whenever a struct the host mirrors (dc_frame, esc_node_config, esc_telemetry,
  * escfw_transfer) or a signature here changes; the binding refuses a mismatch. */
-#define ESCFW_ABI_VERSION 2u
+#define ESCFW_ABI_VERSION 3u
 
 uint32_t escfw_abi_version(void);
 size_t escfw_sizeof_node(void);
@@ -23,6 +23,7 @@ size_t escfw_sizeof_rx(void);
 /* Counters as one flat array: the receiver's (dc_rx_counter_names), then the node's
  * (esc_node_counter_names). */
 size_t escfw_counter_count(void);
+size_t escfw_rx_counter_count(void); /* the first DC_RX_COUNTER_COUNT of them */
 const char *escfw_counter_name(size_t index); /* NULL beyond the count */
 void escfw_node_counters(const esc_node *node, uint32_t *out);     /* escfw_counter_count() values */
 void escfw_rx_counters(const dc_rx *rx, uint32_t *out);            /* DC_RX_COUNTER_COUNT values */

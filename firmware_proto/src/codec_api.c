@@ -7,6 +7,7 @@ size_t escfw_sizeof_node(void) { return sizeof(esc_node); }
 size_t escfw_sizeof_rx(void) { return sizeof(dc_rx); }
 
 size_t escfw_counter_count(void) { return DC_RX_COUNTER_COUNT + ESC_NODE_COUNTER_COUNT; }
+size_t escfw_rx_counter_count(void) { return DC_RX_COUNTER_COUNT; }
 
 const char *escfw_counter_name(size_t index)
 {

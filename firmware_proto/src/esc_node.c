@@ -26,11 +26,15 @@ esc_node_config esc_node_default_config(uint8_t node_id, uint8_t esc_index)
     return c;
 }
 
+void esc_node_allow_source(esc_node_config *config, uint8_t node_id)
+{
+    config->command_sources[(node_id & DC_NODE_ID_MAX) / 8u] |= (uint8_t)(1u << (node_id % 8u));
+}
+
 static bool config_valid(const esc_node_config *c)
 {
     return c->node_id >= 1u && c->node_id <= DC_NODE_ID_MAX && c->esc_index < ESC_RAW_COMMAND_MAX_CMDS &&
-           c->command_source_count <= ESC_NODE_MAX_SOURCES && c->command_timeout_us > 0u &&
-           c->status_period_us > 0u && c->node_status_period_us > 0u;
+           c->command_timeout_us > 0u && c->status_period_us > 0u && c->node_status_period_us > 0u;
 }
 
 int esc_node_init(esc_node *node, const esc_node_config *config, const esc_hardware *hardware,
@@ -55,15 +59,11 @@ int esc_node_init(esc_node *node, const esc_node_config *config, const esc_hardw
 
 static bool source_allowed(const esc_node_config *c, uint8_t source)
 {
-    if (c->command_source_count == 0u) {
-        return true;
+    bool any_listed = false;
+    for (size_t i = 0; i < sizeof c->command_sources; i++) {
+        any_listed = any_listed || c->command_sources[i] != 0u;
     }
-    for (size_t i = 0; i < c->command_source_count; i++) {
-        if (c->command_source_node_ids[i] == source) {
-            return true;
-        }
-    }
-    return false;
+    return !any_listed || (c->command_sources[source / 8u] & (1u << (source % 8u))) != 0u;
 }
 
 static void apply_command(esc_node *node, uint64_t now_us, const dc_transfer *t)
@@ -122,11 +122,18 @@ static void check_timeout(esc_node *node, uint64_t now_us)
 static void ramp(esc_node *node, uint64_t now_us)
 {
     const uint64_t dt_us = node->polled && now_us > node->last_poll_us ? now_us - node->last_poll_us : 0u;
-    node->ramp_accumulator += (uint64_t)node->config.ramp_rate_raw_per_s * dt_us;
-    const uint64_t step = node->ramp_accumulator / US_PER_S;
-    node->ramp_accumulator %= US_PER_S; /* keep the fraction: the average rate is exact */
+    const uint64_t rate = node->config.ramp_rate_raw_per_s;
     const int32_t gap = node->target_raw - node->duty_raw;
     const uint64_t distance = (uint64_t)(gap < 0 ? -gap : gap);
+    uint64_t step;
+    if (rate != 0u && dt_us > (UINT64_MAX - node->ramp_accumulator) / rate) {
+        step = UINT64_MAX; /* the exact sum would not fit in 64 bits; it covers any distance */
+        node->ramp_accumulator = 0u;
+    } else {
+        node->ramp_accumulator += rate * dt_us;
+        step = node->ramp_accumulator / US_PER_S;
+        node->ramp_accumulator %= US_PER_S; /* keep the fraction: the average rate is exact */
+    }
     const int32_t move = (int32_t)(step < distance ? step : distance);
     node->duty_raw += gap < 0 ? -move : move;
     if (node->duty_raw == node->target_raw) {

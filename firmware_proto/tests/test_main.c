@@ -381,8 +381,8 @@ static void test_node_command_rules(void)
     static esc_node node;
     fake_motor motor = {0, 0, 0, 0};
     esc_node_config cfg = esc_node_default_config(NODE_ID, 5u);
-    cfg.command_source_count = 1u;
-    cfg.command_source_node_ids[0] = GATEWAY;
+    esc_node_allow_source(&cfg, GATEWAY);
+    esc_node_allow_source(&cfg, 127u);
     CHECK_EQ(esc_node_init(&node, &cfg, &motor_hw, &motor, 0u), ESC_NODE_OK);
     const int16_t four[4] = {100, 100, 100, 100};
     command(&node, 10u, GATEWAY, four, 4u, 0u); /* no element 5 */
