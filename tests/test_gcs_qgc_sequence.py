@@ -1,0 +1,43 @@
+"""QGroundControl's first minute, step by step, over real UDP: heartbeat ->
+AUTOPILOT_VERSION -> PROTOCOL_VERSION -> AVAILABLE_MODES / component metadata ->
+parameter list -> mission -> fence -> rally, with QGroundControl's timeouts; no step
+may need a retry."""
+
+from __future__ import annotations
+
+from gcs_support import SimpleStore, SimpleVehicle, default_defs, gcs_params, running
+
+from cuv_hil.analysis.benchmarks.gcs import QgcLikeClient, mission_items
+from cuv_hil.mavlink.gcs.dialect import mavlink
+from cuv_hil.mavlink.gcs.server import GcsServer
+
+
+def test_qgroundcontrol_like_connect_needs_no_retry():
+    # GIVEN a vehicle with 40 parameters and a 12-item mission
+    vehicle = SimpleVehicle()
+    store = SimpleStore(vehicle, default_defs(40))
+    client = QgcLikeClient()
+    try:
+        server = GcsServer(gcs_params(client.port), vehicle, store)
+        with running(server):
+            client.await_vehicle()
+            assert client.upload(mission_items(12)) == mavlink.MAV_MISSION_ACCEPTED
+            client.drain()
+            # WHEN a QGroundControl-like client connects
+            report = client.connect()
+        # THEN every step finished without a single retry
+        assert [s.name for s in report.steps] == [
+            "heartbeat", "AUTOPILOT_VERSION", "PROTOCOL_VERSION", "modes+metadata",
+            "parameters", "mission", "fence", "rally",
+        ]  # fmt: skip
+        assert {s.name: s.retries for s in report.steps} == {s.name: 0 for s in report.steps}
+        # AND it learned what QGroundControl needs
+        assert report.protocol_version == 200
+        assert report.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        assert not report.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        assert report.params == store.values
+        assert [m.seq for m in report.mission] == list(range(12))
+        assert report.counts == {0: 12, 1: 0, 2: 0}
+        assert server.missions.counters.rerequests == 0 and server.counters.bad == 0
+    finally:
+        client.close()
