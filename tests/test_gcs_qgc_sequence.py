@@ -5,6 +5,8 @@ may need a retry."""
 
 from __future__ import annotations
 
+import math
+
 from gcs_support import SimpleStore, SimpleVehicle, default_defs, gcs_params, running
 
 from cuv_hil.analysis.benchmarks.gcs import QgcLikeClient, mission_items
@@ -35,7 +37,8 @@ def test_qgroundcontrol_like_connect_needs_no_retry():
         assert report.protocol_version == 200
         assert report.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
         assert not report.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-        assert report.params == store.values
+        assert report.params.keys() == store.values.keys()
+        assert all(math.isclose(report.params[k], v, rel_tol=1e-6) for k, v in store.values.items())  # float32
         assert [m.seq for m in report.mission] == list(range(12))
         assert report.counts == {0: 12, 1: 0, 2: 0}
         assert server.missions.counters.rerequests == 0 and server.counters.bad == 0
