@@ -53,6 +53,7 @@ class SimpleVehicle:
     speed_mps: float = 0.5
     manual: list[ManualInput] = field(default_factory=list)
     gcs_alive: bool = False
+    hil_timeout_ns: int = HIL_TIMEOUT_NS
 
     def modes(self) -> Sequence[ModeInfo]:
         return [ModeInfo(m.name, int(m)) for m in Mode]
@@ -73,7 +74,7 @@ class SimpleVehicle:
         )
 
     def _hil_alive(self, now_ns: int) -> bool:
-        return self.hil_seen_ns is not None and now_ns - self.hil_seen_ns <= HIL_TIMEOUT_NS
+        return self.hil_seen_ns is not None and now_ns - self.hil_seen_ns <= self.hil_timeout_ns
 
     def arm(self, force: bool, now_ns: int) -> Outcome:
         if self.mode is not Mode.DISARMED:
