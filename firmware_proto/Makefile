@@ -31,8 +31,9 @@ $(BUILD)/c11/%.o: src/%.c $(HDRS) | $(BUILD)/c11
 	$(CC) -std=c11 $(WARN) $(OPT) $(INC) -c $< -o $@
 
 # No sanitizers here: the library is loaded into a Python process that has no ASan runtime.
+# Built under a temporary name and renamed, so a process loading it never sees half a file.
 $(LIB): $(SRCS) src/codec_api.c $(HDRS) | $(BUILD)
-	$(CC) -std=c99 $(WARN) $(OPT) $(INC) -fPIC -shared $(SRCS) src/codec_api.c -o $@
+	$(CC) -std=c99 $(WARN) $(OPT) $(INC) -fPIC -shared $(SRCS) src/codec_api.c -o $@.$$$$.tmp && mv -f $@.$$$$.tmp $@
 
 # The vectors as a C include, regenerated when any vector file changes.
 $(BUILD)/vectors.inc: tools/vectors_to_c.py $(VECTORS) | $(BUILD)

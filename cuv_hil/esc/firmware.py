@@ -98,6 +98,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "escfw_node_armed": (ctypes.c_int, [p]),
         "escfw_rx_init": (ctypes.c_int, [p, ctypes.c_uint8, ctypes.POINTER(ctypes.c_uint16), size]),
         "escfw_rx_accept": (ctypes.c_int, [p, u64, ctypes.POINTER(CFrame), ctypes.POINTER(CTransfer)]),
+        "dc_rx_expire": (None, [p, u64]),
         "escfw_raw_command_to_frames": (
             ctypes.c_int,
             [ctypes.POINTER(ctypes.c_int16), size, ctypes.c_uint8, ctypes.c_uint8, ctypes.c_uint8,
@@ -281,6 +282,9 @@ class FirmwareCodec:
         t = self._transfer
         return CTransferResult(t.start_us, t.priority, t.source_node_id, t.data_type_id, t.transfer_id,
                                bytes(t.payload[: t.len]))
+
+    def expire(self, now_us: int) -> None:
+        self._lib.dc_rx_expire(self._rx, _check_time(now_us))
 
     @property
     def counters(self) -> dict[str, int]:
