@@ -139,7 +139,7 @@ def run_single_process(config: RunConfig, *, should_stop: StopFlag, log_path: st
         close_all(plant_closers + ap_closers)
         if recorder is not None:
             recorder.close()
-    return _combine(plant, autopilot, {"plant": 0, "autopilot": 0}, log_path, [])
+    return _combine(plant, autopilot, {"plant": 0, "autopilot": 0}, log_path, [], [])
 
 
 # ------------------------------------------------------------- two processes
@@ -174,6 +174,7 @@ class Child:
     summary_path: Path
     proc: subprocess.Popen | None = None
     returncode: int | None = None
+    terminated: bool = False  # the launcher stopped it (SIGTERM/SIGKILL)
 
     def start(self) -> None:
         self.proc = subprocess.Popen(
@@ -190,6 +191,7 @@ class Child:
         if self.proc is None or self.poll() is not None:
             return self.returncode
         self.proc.send_signal(signal.SIGTERM)
+        self.terminated = True
         try:
             self.returncode = self.proc.wait(timeout=grace_s)
         except subprocess.TimeoutExpired:
@@ -197,10 +199,19 @@ class Child:
             self.returncode = self.proc.wait()
         return self.returncode
 
+    @property
+    def failed(self) -> bool:
+        """Exited non-zero, except by the SIGTERM the launcher sent (a stop before its handler was set)."""
+        if self.returncode in (0, None):
+            return False
+        return not (self.terminated and self.returncode == -signal.SIGTERM)
+
     def summary(self) -> dict:
         try:
             return json.loads(self.summary_path.read_text())
         except (OSError, ValueError):
+            if not self.failed:
+                return {"stopped": True, "note": f"{self.name} was stopped before it wrote a summary"}
             return {"error": f"{self.name} wrote no summary (exit code {self.returncode})"}
 
 
@@ -253,19 +264,21 @@ def launch_run(
             plant.stop(supervisor.grace_s)  # ends by itself when done; SIGTERM only if we stop early
             autopilot.stop(supervisor.grace_s)
         codes = {c.name: c.returncode for c in children}
-        return _combine(plant.summary(), autopilot.summary(), codes, log_path, segments)
+        failed = [c.name for c in children if c.failed]
+        return _combine(plant.summary(), autopilot.summary(), codes, log_path, segments, failed)
     finally:
         shutil.rmtree(workdir, ignore_errors=True)
 
 
-def _combine(plant: dict, autopilot: dict, codes: dict, log_path: str | None, segments: list[str]) -> dict:
+def _combine(
+    plant: dict, autopilot: dict, codes: dict, log_path: str | None, segments: list[str], failed: list[str]
+) -> dict:
     out = {"plant": plant, "autopilot": autopilot, "exit_codes": codes}
     if log_path is not None and segments:
         out["log"] = _merge_segments(segments, log_path)
     elif log_path is not None:
         out["log"] = {"path": log_path}
-    failed = [k for k, v in codes.items() if v not in (0, None)]
-    failed += [k for k, s in (("plant", plant), ("autopilot", autopilot)) if "error" in s and k not in failed]
+    failed = failed + [k for k, s in (("plant", plant), ("autopilot", autopilot)) if "error" in s and k not in failed]
     out["ok"] = not failed
     out["failed"] = failed
     return out

@@ -156,7 +156,13 @@ def _run(args: argparse.Namespace) -> int:
         progress = None if args.json else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
         result = launch_run(config, should_stop=stop, log_path=log_path, progress=progress)
     _report(result, args.json, "cuv-hil run")
-    return 0 if result["ok"] else 1
+    return _exit_code(result, stop)
+
+
+def _exit_code(result: dict, stop: _StopOnSignal) -> int:
+    if not result["ok"]:
+        return 1
+    return 130 if stop.stopped else 0  # stopped by a signal: the shell's convention
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -171,7 +177,7 @@ def _demo(args: argparse.Namespace) -> int:
         progress(f"demo: {config.duration_s:g} s simulated, lockstep, plant and autopilot processes, log {log_path}")
     result = launch_run(config, should_stop=stop, log_path=log_path, progress=progress)
     _report(result, args.json, "cuv-hil demo")
-    return 0 if result["ok"] else 1
+    return _exit_code(result, stop)
 
 
 def _report(result: dict, as_json: bool, title: str) -> None:

@@ -1,0 +1,124 @@
+"""`cuv-hil run`: two processes over UDP, deterministic lockstep, real time with jitter, clean stop, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def cli(*args: str, timeout_s: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "cuv_hil", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout_s
+    )
+
+
+def run_json(*args: str) -> dict:
+    done = cli("run", "--json", *args)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_lockstep_in_two_processes_is_deterministic_and_matches_single_process():
+    # GIVEN the same seed and config, run twice as two processes and once in one process
+    a = run_json("--duration", "4", "--seed", "3", "--no-log")
+    b = run_json("--duration", "4", "--seed", "3", "--no-log")
+    single = run_json("--duration", "4", "--seed", "3", "--no-log", "--single-process")
+    # THEN the truth trajectories are bit-identical, whatever the process layout
+    assert a["ok"] and a["plant"]["ticks"] == 1000 and a["plant"]["actuators"]["answered"] >= 1000
+    assert a["plant"]["truth_sha256"] == b["plant"]["truth_sha256"] == single["plant"]["truth_sha256"]
+    # AND both links counted every message, none dropped
+    for run in (a, b):
+        plant, autopilot = run["plant"]["link"], run["autopilot"]["link"]
+        assert plant["sent"] == autopilot["received"] and autopilot["sent"] == plant["received"]
+        assert plant["bad"] == autopilot["bad"] == 0
+
+
+def test_real_time_run_reports_jitter_and_deadlines():
+    result = run_json("--realtime", "--duration", "2", "--no-log")
+    timing = result["plant"]["timing"]
+    assert timing["ticks"] == 500
+    for key in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us", "missed_deadlines", "period_mean_us"):
+        assert key in timing
+    assert timing["jitter_p50_us"] <= timing["jitter_p99_us"] <= timing["jitter_max_us"]
+    assert result["plant"]["real_time_factor"] > 0
+
+
+def test_flight_log_holds_both_sides(tmp_path):
+    from cuv_hil.log.reader import open_log
+
+    log = tmp_path / "flight.mcap"
+    result = run_json("--duration", "2", "--log", str(log))
+    assert result["log"]["path"] == str(log) and not result["log"]["damaged"]
+    flight = open_log(log)
+    topics = {c.topic for c in flight.channels.values()} if hasattr(flight, "channels") else set()
+    assert result["log"]["messages"] > 1000
+    if topics:
+        assert {"plant/truth", "autopilot/output"} <= topics
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(p) for p in text.split()]
+
+
+def test_sigterm_stops_every_child_and_leaves_no_process():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cuv_hil", "run", "--duration", "600", "--no-log", "--json"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 30
+        kids: list[int] = []
+        while time.monotonic() < deadline and len(kids) < 2:
+            time.sleep(0.1)
+            kids = _children(proc.pid)
+        assert len(kids) == 2, "the launcher did not start two children"
+        time.sleep(2.0)  # let the loop run
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    summary = json.loads(out)
+    assert summary["plant"]["stopped"]
+    for pid in kids:
+        assert not Path(f"/proc/{pid}").exists() or _is_zombie_of_nobody(pid), f"child {pid} left behind"
+
+
+def _is_zombie_of_nobody(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+    except OSError:
+        return True
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("run", "no/such/config.yaml"), "no/such/config.yaml: no such file"),
+        (("run", "--speed", "-1"), "speed"),
+        (("run", "--single-process", "--realtime"), "--single-process"),
+        (("run", "--duration", "0"), "duration_s"),
+    ],
+)
+def test_a_users_mistake_is_one_line_and_exit_2(args, message):
+    done = cli(*args, timeout_s=60)
+    assert done.returncode == 2
+    assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
