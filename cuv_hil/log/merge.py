@@ -17,14 +17,15 @@ from pathlib import Path
 
 import orjson
 from mcap.records import Channel
-from mcap.writer import CompressionType, Writer
 
 from cuv_hil.errors import UserError
 from cuv_hil.log.reader import FlightLog, open_log
 from cuv_hil.log.recorder import PROFILE, package_versions
 from cuv_hil.log.scan import Damage, Progress, RawMessage
+from cuv_hil.log.segment_writer import SegmentWriter
 
 _REPORT_EVERY = 5000
+_CHUNK_BYTES = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,7 @@ def merge(
 class _Remap:
     """New schema and channel ids in the output, deduplicated across inputs."""
 
-    def __init__(self, writer: Writer) -> None:
+    def __init__(self, writer: SegmentWriter) -> None:
         self._writer = writer
         self._schemas: dict[tuple[str, str, bytes], int] = {}
         self._channels: dict[tuple, int] = {}
@@ -126,7 +127,7 @@ def write_combined(
     per_topic: Counter[str] = Counter()
     try:
         with f:
-            writer = Writer(f, compression=CompressionType.ZSTD)
+            writer = SegmentWriter(f)
             writer.start(profile=PROFILE, library=f"cuv-hil/{package_versions()['cuv-hil']}")
             seen_attachments = set()
             for log in logs:
@@ -148,6 +149,8 @@ def write_combined(
                 if new_id is None:
                     new_id = ids[key] = remap.channel(logs[i], channel)
                 writer.add_message(new_id, log_time, raw.data, raw.publish_time, raw.sequence)
+                if writer.pending_bytes >= _CHUNK_BYTES:
+                    writer.flush()
                 per_topic[channel.topic] += 1
                 if progress is not None and done % _REPORT_EVERY == 0:
                     progress(done, total)

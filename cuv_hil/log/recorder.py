@@ -1,13 +1,12 @@
 """The flight recorder: one process, one MCAP segment, JSON channels, zstd chunks.
 
 Durability: every ``flush_period_ns`` of the injected clock (checked on each write and on
-:meth:`Recorder.poll`) the chunk in progress is closed with ``mcap.writer.Writer.flush()``
-(mcap >= 1.6, foxglove/mcap#1839: it finalises the current chunk and writes it with its
-message indexes). The file object under the Writer has no user-space buffer, so those
-bytes are in the kernel at once and survive a SIGKILL of the process; there is no fsync,
-so a power cut may lose more. Chunks also close when ``chunk_size`` bytes of messages are
-pending, through the same flush. After a failed flush the file is cut back to the end of
-the last whole chunk, so the written/dropped counters are exact.
+:meth:`Recorder.poll`) and whenever ``chunk_size`` bytes are pending, the chunk in progress
+is closed and written with its message indexes (:class:`SegmentWriter`, the same layout
+as ``mcap.writer.Writer`` with a cheaper per-message path). The file object has no
+user-space buffer, so those bytes are in the kernel at once and survive a SIGKILL of the
+process; there is no fsync, so a power cut may lose more. After a failed write the file
+is cut back to the end of the last whole chunk, so the written/dropped counters are exact.
 
 Failure: a file that cannot be created or written at start is a :class:`UserError`
 naming the path and the reason. A write error in flight (disk full, I/O error) never
@@ -30,12 +29,12 @@ from pathlib import Path
 from typing import Any
 
 import orjson
-from mcap.writer import CompressionType, Writer
 
 from cuv_hil.clock import Clock, wall_time_ns
 from cuv_hil.errors import UserError
 from cuv_hil.log.errors import LogSchemaError
 from cuv_hil.log.schemas import KNOWN_SCHEMAS, LINK_BYTES, JsonSchema, infer_schema
+from cuv_hil.log.segment_writer import SegmentWriter
 
 PROFILE = "cuv-hil"
 METADATA_NAME = "cuv-hil"
@@ -73,7 +72,7 @@ def _as_text(value: Any) -> str:
 class _DirectFile:
     """A file with no user-space buffer: each write reaches the kernel or raises, so the
     file can be cut back to the end of the last whole chunk after a failed write, and a
-    SIGKILL loses nothing that was written. The mcap Writer writes a few times per chunk."""
+    SIGKILL loses nothing that was written. The writer writes once per chunk."""
 
     def __init__(self, path: Path, *, overwrite: bool) -> None:
         flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL)
@@ -90,9 +89,6 @@ class _DirectFile:
 
     def tell(self) -> int:
         return self._pos
-
-    def flush(self) -> None:  # nothing is buffered here
-        pass
 
     def cut(self, size: int) -> None:
         """Drop the torn tail after a failed write (a device such as /dev/full cannot be cut)."""
@@ -158,7 +154,6 @@ class Recorder:
         self._written: Counter[str] = Counter()  # flushed to the file
         self._pending: Counter[str] = Counter()  # in the open chunk
         self._dropped: Counter[str] = Counter()
-        self._pending_bytes = 0
         self._chunks_flushed = 0
         self._error: str | None = None
         self._closed = False
@@ -166,7 +161,7 @@ class Recorder:
             self._file = _DirectFile(self.path, overwrite=overwrite)
         except OSError as exc:
             raise UserError(f"cannot create flight log {self.path}: {exc.strerror or exc}") from exc
-        self._writer = Writer(self._file, chunk_size=1 << 62, compression=CompressionType.ZSTD)
+        self._writer = SegmentWriter(self._file)
         self._last_flush_ns = clock.now_ns()
         record = {key: _as_text(value) for key, value in metadata.items()}
         record.setdefault("versions", _as_text(package_versions()))
@@ -292,12 +287,11 @@ class Recorder:
         if self._error is not None or self._closed:
             self._dropped[topic] += 1
             return False
-        # with chunking, add_message only appends to the chunk in memory: I/O happens in _flush
+        # add_message only appends to the chunk in memory: I/O happens in _flush
         self._writer.add_message(channel_id, t_ns, data, t_ns if publish_ns is None else publish_ns)
         self._pending[topic] += 1
-        self._pending_bytes += len(data) + 31  # record header + message header
         now_ns = self._clock.now_ns()
-        if now_ns - self._last_flush_ns >= self._flush_period_ns or self._pending_bytes >= self._chunk_size:
+        if now_ns - self._last_flush_ns >= self._flush_period_ns or self._writer.pending_bytes >= self._chunk_size:
             self._flush(now_ns)
         return self._error is None
 
@@ -355,7 +349,6 @@ class Recorder:
             return
         self._written.update(self._pending)
         self._pending.clear()
-        self._pending_bytes = 0
         self._chunks_flushed += 1
 
     def _degrade(self, exc: OSError) -> None:
@@ -363,7 +356,6 @@ class Recorder:
         self._error = f"{self.path}: {exc.strerror or exc}"
         self._dropped.update(self._pending)
         self._pending.clear()
-        self._pending_bytes = 0
 
     # -- state ------------------------------------------------------------------------
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import tempfile
 import time
@@ -10,12 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import orjson
+from mcap.writer import Writer
 
 from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
 from cuv_hil.clock import SimClock
 from cuv_hil.log.merge import merge
 from cuv_hil.log.reader import open_log
 from cuv_hil.log.recorder import Recorder
+from cuv_hil.log.segment_writer import SegmentWriter
 
 HELP = "flight log: us per write(), bytes per flight-minute, merge and read throughput"
 
@@ -94,12 +97,23 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         rec.close()
         orjson_ns = time_per_call_ns(lambda: orjson.dumps(msg))
         json_ns = time_per_call_ns(lambda: json.dumps(msg))
+        encoded = orjson.dumps(msg)
+        ours = SegmentWriter(io.BytesIO())
+        ours_id = ours.register_channel("/bench", "json", 0)
+        theirs = Writer(io.BytesIO(), chunk_size=1 << 40)
+        theirs.start()
+        theirs_id = theirs.register_channel("/bench", "json", 0)
+        ours_ns = time_per_call_ns(lambda: ours.add_message(ours_id, 1, encoded, 1))
+        theirs_ns = time_per_call_ns(lambda: theirs.add_message(theirs_id, 1, encoded, 1))
         rows += [
             Row("write() 20-field message", write_ns / 1000, "us", "<= 10 us", write_ns <= 10_000, "incl. amortised 1 s flush"),
             Row("write() rate", 1e9 / write_ns, "msg/s"),
             Row("write_raw() 40-byte datagram", raw_ns / 1000, "us", "<= 10 us", raw_ns <= 10_000),
             Row("of which orjson.dumps", orjson_ns / 1000, "us", note="the JSON encoding inside write()"),
             Row("json.dumps instead", json_ns / 1000, "us", note=f"{json_ns / orjson_ns:.1f}x orjson: why orjson"),
+            Row("of which SegmentWriter.add_message", ours_ns / 1000, "us", note="in memory; chunk written at flush"),
+            Row("mcap Writer.add_message instead", theirs_ns / 1000, "us",
+                note=f"{theirs_ns / ours_ns:.1f}x ours: why SegmentWriter"),
         ]
 
         progress(f"a {minutes:g}-minute flight of the representative mix")

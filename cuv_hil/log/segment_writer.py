@@ -1,0 +1,231 @@
+"""An MCAP writer whose per-message cost is one struct pack: the recorder's hot path.
+
+``mcap.writer.Writer`` spends ~4 us of pure Python per ``add_message`` (a dataclass, five
+``struct.pack`` calls and seeks into a BytesIO, per-message statistics): most of a
+``Recorder.write``. This writer keeps the same file layout -- chunked, zstd, a message
+index per channel after each chunk, and at the end a summary with schemas, channels,
+statistics, chunk/attachment/metadata indexes, summary offsets and a CRC'd footer -- but
+appends each message record to the open chunk with a single precompiled ``Struct.pack``
+and packs each chunk's message indexes at once. Every other record is encoded by
+``mcap.records``; the official reader (with CRC
+validation) reads every file the tests write.
+
+The stream needs only ``write`` and ``tell``; the writer never seeks.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections import defaultdict
+from itertools import chain
+from typing import Protocol
+
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    McapRecord,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+from cuv_hil.log.scan import MAGIC
+
+_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+_MESSAGE_FIELDS = 2 + 4 + 8 + 8
+_MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, records' byte length
+_FOOTER_PREFIX = struct.Struct("<BQQQ")
+
+
+class _Stream(Protocol):
+    def write(self, data: bytes, /) -> int: ...
+    def tell(self) -> int: ...
+
+
+def _message_index(channel_id: int, records: list[tuple[int, int]]) -> bytes:
+    """A Message Index record, packed at once (``mcap.records.MessageIndex.write`` packs
+    each number on its own: ~3 us per message at every flush)."""
+    n_bytes = 16 * len(records)
+    head = _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + n_bytes, channel_id, n_bytes)
+    return head + struct.pack(f"<{2 * len(records)}Q", *chain.from_iterable(records))
+
+
+def _encode(*records: McapRecord) -> bytes:
+    builder = RecordBuilder()
+    for record in records:
+        record.write(builder)
+    return builder.end()
+
+
+class SegmentWriter:
+    def __init__(self, stream: _Stream, *, zstd_level: int = 3) -> None:
+        self._stream = stream
+        self._compressor = zstandard.ZstdCompressor(level=zstd_level)
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
+        self._chunk = bytearray()
+        self._chunk_indices: list[ChunkIndex] = []
+        self._message_index: dict[int, list[tuple[int, int]]] = {}
+        self._chunk_messages = 0
+        self._chunk_start_ns = 0
+        self._chunk_end_ns = 0
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: defaultdict[int, int] = defaultdict(int)
+        self._start_ns: int | None = None
+        self._end_ns = 0
+
+    def start(self, profile: str, library: str) -> None:
+        self._stream.write(MAGIC + _encode(Header(profile=profile, library=library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas[schema.id] = schema
+        self._chunk += _encode(schema)  # in the data, before any message that needs it
+        return schema.id
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None) -> int:
+        channel = Channel(
+            id=len(self._channels) + 1,
+            topic=topic,
+            message_encoding=message_encoding,
+            schema_id=schema_id,
+            metadata=dict(metadata or {}),
+        )
+        self._channels[channel.id] = channel
+        self._chunk += _encode(channel)
+        return channel.id
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+        chunk = self._chunk
+        index = self._message_index.get(channel_id)
+        if index is None:
+            index = self._message_index[channel_id] = []
+        index.append((log_time, len(chunk)))
+        chunk += _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
+        chunk += data
+        if self._chunk_messages == 0:
+            self._chunk_start_ns = self._chunk_end_ns = log_time
+        elif log_time < self._chunk_start_ns:
+            self._chunk_start_ns = log_time
+        elif log_time > self._chunk_end_ns:
+            self._chunk_end_ns = log_time
+        self._chunk_messages += 1
+        self._counts[channel_id] += 1
+
+    @property
+    def pending_bytes(self) -> int:
+        return len(self._chunk)
+
+    def flush(self) -> None:
+        """Write the open chunk (if it holds a message) and its message indexes."""
+        if self._chunk_messages == 0:
+            return
+        data = bytes(self._chunk)
+        compressed = self._compressor.compress(data)
+        chunk = Chunk(
+            message_start_time=self._chunk_start_ns,
+            message_end_time=self._chunk_end_ns,
+            uncompressed_size=len(data),
+            uncompressed_crc=zlib.crc32(data),
+            compression="zstd",
+            data=compressed,
+        )
+        chunk_bytes = _encode(chunk)
+        chunk_offset = self._stream.tell()
+        index_offset = chunk_offset + len(chunk_bytes)
+        offsets: dict[int, int] = {}
+        index_bytes = bytearray()
+        for channel_id, records in self._message_index.items():
+            offsets[channel_id] = index_offset + len(index_bytes)
+            index_bytes += _message_index(channel_id, records)
+        self._stream.write(chunk_bytes + index_bytes)  # one write: a failure leaves a torn tail only
+        self._chunk_indices.append(
+            ChunkIndex(
+                message_start_time=chunk.message_start_time,
+                message_end_time=chunk.message_end_time,
+                chunk_start_offset=chunk_offset,
+                chunk_length=len(chunk_bytes),
+                message_index_offsets=offsets,
+                message_index_length=len(index_bytes),
+                compression="zstd",
+                compressed_size=len(compressed),
+                uncompressed_size=len(data),
+            )
+        )
+        if self._start_ns is None or chunk.message_start_time < self._start_ns:
+            self._start_ns = chunk.message_start_time
+        self._end_ns = max(self._end_ns, chunk.message_end_time)
+        self._chunk = bytearray()
+        self._message_index = {}
+        self._chunk_messages = 0
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        record = _encode(Metadata(name=name, metadata=dict(data)))
+        self._metadata_indexes.append(MetadataIndex(offset=self._stream.tell(), length=len(record), name=name))
+        self._stream.write(record)
+
+    def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str, data: bytes) -> None:
+        record = _encode(Attachment(create_time=create_time, log_time=log_time, name=name, media_type=media_type, data=data))
+        self._attachment_indexes.append(
+            AttachmentIndex(
+                offset=self._stream.tell(),
+                length=len(record),
+                create_time=create_time,
+                log_time=log_time,
+                data_size=len(data),
+                name=name,
+                media_type=media_type,
+            )
+        )
+        self._stream.write(record)
+
+    def finish(self) -> None:
+        """Close the data section and write the summary, the footer and the closing magic."""
+        self.flush()
+        self._stream.write(_encode(DataEnd(data_section_crc=0)))
+        summary_start = self._stream.tell()
+        summary = bytearray()
+        offsets: list[SummaryOffset] = []
+        statistics = Statistics(
+            message_count=sum(self._counts.values()),
+            schema_count=len(self._schemas),
+            channel_count=len(self._channels),
+            attachment_count=len(self._attachment_indexes),
+            metadata_count=len(self._metadata_indexes),
+            chunk_count=len(self._chunk_indices),
+            message_start_time=self._start_ns or 0,
+            message_end_time=self._end_ns,
+            channel_message_counts=dict(self._counts),
+        )
+        groups: list[tuple[Opcode, list]] = [
+            (Opcode.SCHEMA, list(self._schemas.values())),
+            (Opcode.CHANNEL, list(self._channels.values())),
+            (Opcode.STATISTICS, [statistics]),
+            (Opcode.CHUNK_INDEX, self._chunk_indices),
+            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ]
+        for opcode, records in groups:
+            if records:
+                group = _encode(*records)
+                offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + len(summary), group_length=len(group)))
+                summary += group
+        summary_offset_start = summary_start + len(summary)
+        summary += _encode(*offsets)
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(_FOOTER_PREFIX.pack(Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start), crc)
+        footer = _encode(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc))
+        self._stream.write(bytes(summary) + footer + MAGIC)
