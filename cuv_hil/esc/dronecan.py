@@ -11,7 +11,9 @@ The reassembly rules (what is dropped, and which counter it lands in) are writte
 
 from __future__ import annotations
 
+import binascii
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable, Iterable, Mapping
 
 CAN_EFF_FLAG = 0x8000_0000
@@ -51,25 +53,12 @@ ERROR_COUNTERS = frozenset(COUNTER_NAMES) - {"transfers", "service", "anonymous"
 # --------------------------------------------------------------------------- CRC
 
 
-def _crc_table() -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
-
-
-_CRC_TABLE = _crc_table()
-
-
 def crc16_ccitt(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16-CCITT (poly 0x1021, no reflection, no final xor); check '123456789' → 0x29B1."""
-    table = _CRC_TABLE
-    for byte in data:
-        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ byte]
-    return crc
+    """CRC-16-CCITT (poly 0x1021, no reflection, no final xor); check '123456789' → 0x29B1.
+
+    ``binascii.crc_hqx`` is exactly this CRC (the XMODEM/CCITT one) with a given start value.
+    """
+    return binascii.crc_hqx(data, crc)
 
 
 def signature_crc(data_type_signature: int) -> int:
@@ -90,7 +79,7 @@ class DataType:
     max_payload_bytes: int
     length_ok: Callable[[int], bool]  # is a payload of this many bytes decodable?
 
-    @property
+    @cached_property
     def crc_seed(self) -> int:
         return signature_crc(self.signature)
 

@@ -91,6 +91,8 @@ class EscBank:
         self._faults = [NO_FAULT] * N_ESC
         self._temperature_k = [params.motor.ambient_temperature_k] * N_ESC
         self._last_poll_ns = start_ns
+        self._currents_a = (params.motor.idle_current_a,) * N_ESC
+        self._total_current_a = sum(self._currents_a)
         start_us = start_ns // 1000
         self.nodes: list[EscNodeBackend] = [
             factory(params.node, index, node_id, self._telemetry_reader(index), start_us)
@@ -145,9 +147,9 @@ class EscBank:
         def read(duty_raw: int) -> tuple[float, float, float, int]:
             seen = self._motor_duty_raw(index, duty_raw)
             thrust = self._thrust(index, seen)
-            total = sum(self._current(i, d) for i, d in enumerate(self.duty_raw) if i != index)
-            current = self._current(index, seen)
-            voltage = motor.pack_voltage_v(total + current, self.params.motor)
+            current = motor.current_a(thrust, self._full_thrust_n, self.params.motor)
+            # the other motors' currents as they were when this poll began (one sum per poll, not per read)
+            voltage = motor.pack_voltage_v(self._total_current_a - self._currents_a[index] + current, self.params.motor)
             return voltage, current, self._temperature_k[index], motor.rpm(thrust, seen, self._full_thrust_n, self.params.motor)
 
         return read
@@ -164,6 +166,8 @@ class EscBank:
             can_id, data = can_id_of(message), bytes(message.data)
             for node in live:
                 node.on_frame(now_us, can_id, data)
+        self._currents_a = self.current_a
+        self._total_current_a = sum(self._currents_a)
         for node, fault in zip(self.nodes, self._faults):
             frames = node.poll(now_us)
             if fault.dead:
@@ -176,5 +180,5 @@ class EscBank:
                     self.counters["send_errors"] += 1
         dt_s = max(0, now_ns - self._last_poll_ns) * 1e-9
         self._last_poll_ns = now_ns
-        for i, current in enumerate(self.current_a):
+        for i, current in enumerate(self._currents_a):
             self._temperature_k[i] = motor.winding_temperature_k(self._temperature_k[i], current, dt_s, self.params.motor)

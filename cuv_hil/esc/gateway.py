@@ -43,20 +43,19 @@ class StatusReading:
 
 def pwm_to_fraction(pwm_us: float, params: GatewayParams) -> tuple[float, bool]:
     """PWM → −1…1 about the neutral (each side scaled on its own); whether it was clamped."""
-    clamped = min(max(pwm_us, params.pwm_min_us), params.pwm_max_us)
-    if clamped >= params.pwm_neutral_us:
-        fraction = (clamped - params.pwm_neutral_us) / (params.pwm_max_us - params.pwm_neutral_us)
-    else:
-        fraction = (clamped - params.pwm_neutral_us) / (params.pwm_neutral_us - params.pwm_min_us)
-    return fraction, clamped != pwm_us
+    low, neutral, high = params.pwm_min_us, params.pwm_neutral_us, params.pwm_max_us
+    clamped = low if pwm_us < low else high if pwm_us > high else pwm_us
+    if clamped >= neutral:
+        return (clamped - neutral) / (high - neutral), clamped != pwm_us
+    return (clamped - neutral) / (neutral - low), clamped != pwm_us
 
 
 def fractions_to_command(fractions: Sequence[float], params: GatewayParams) -> tuple[int, ...]:
     """Per-channel −1…1 → RawCommand values in ESC-index order (mapping and reversal applied)."""
     cmd = [0] * N_ESC
-    for channel, fraction in enumerate(fractions):
+    for fraction, esc, flip in zip(fractions, params.channel_to_esc, params.reversed):
         value = round(fraction * DUTY_RAW_MAX)
-        cmd[params.channel_to_esc[channel]] = -value if params.reversed[channel] else value
+        cmd[esc] = -value if flip else value
     return tuple(cmd)
 
 

@@ -38,6 +38,10 @@ DATA_TYPES = {t.data_type_id: t for t in (RAW_COMMAND, ESC_STATUS, NODE_STATUS)}
 # --------------------------------------------------------------------------- float16
 
 
+_F32 = struct.Struct("<f")
+_U32 = struct.Struct("<I")
+
+
 def float16_bits(value: float) -> int:
     """IEEE half bits of ``value`` exactly as libcanard/libuavcan/pydronecan compute them.
 
@@ -46,15 +50,14 @@ def float16_bits(value: float) -> int:
     ties away from zero, gives 0x7C00 for overflow and infinity and 0x7FFF for NaN, with
     the sign bit kept. No saturation here: that is the DSDL cast (:func:`float16_saturated`).
     """
-    u = struct.unpack("<I", struct.pack("<f", value))[0]
+    u = _U32.unpack(_F32.pack(value))[0]
     sign = u & 0x8000_0000
     u ^= sign
     if u >= 0x7F80_0000:
         out = 0x7FFF if u > 0x7F80_0000 else 0x7C00
     else:
-        u &= 0xFFFF_F000
-        scaled = struct.unpack("<f", struct.pack("<I", u))[0] * 2.0**-112  # exact in float64
-        u = (struct.unpack("<I", struct.pack("<f", scaled))[0] + 0x1000) & 0xFFFF_FFFF  # float32 rounding as C
+        scaled = _F32.unpack(_U32.pack(u & 0xFFFF_F000))[0] * 2.0**-112  # exact in float64
+        u = (_U32.unpack(_F32.pack(scaled))[0] + 0x1000) & 0xFFFF_FFFF  # rounded to float32 as C does
         out = (min(u, 0x0F80_0000) >> 13) & 0xFFFF
     return out | (sign >> 16)
 
@@ -70,70 +73,21 @@ def float16_saturated(value: float) -> int:
 
 def float16_value(bits: int) -> float:
     """The float of half ``bits`` (libcanard's ``canardConvertFloat16ToNativeFloat``)."""
-    u = (bits & 0x7FFF) << 13
-    f = struct.unpack("<f", struct.pack("<I", u))[0] * 2.0**112
-    u = struct.unpack("<I", struct.pack("<f", f))[0]
+    f = _F32.unpack(_U32.pack((bits & 0x7FFF) << 13))[0] * 2.0**112
+    u = _U32.unpack(_F32.pack(f))[0]
     if f >= 65536.0:
         u |= 0x7F80_0000
     u |= (bits & 0x8000) << 16
-    return struct.unpack("<f", struct.pack("<I", u))[0]
+    return _F32.unpack(_U32.pack(u))[0]
 
 
 # --------------------------------------------------------------------------- bit packing
+# Fields are serialised little-endian with a partial last byte's bits at the top, bytes
+# filled MSB first. Where fields are whole bytes and byte-aligned that is plain
+# little-endian (struct); the sub-byte fields at the ends are packed by hand below.
 
-
-def _field_bits(value: int, bitlen: int) -> int:
-    """An unsigned field in stream order: its bytes little-endian, the partial byte last."""
-    out = 0
-    while bitlen > 8:
-        out = (out << 8) | (value & 0xFF)
-        value >>= 8
-        bitlen -= 8
-    return (out << bitlen) | value
-
-
-def _field_value(stream: int, bitlen: int) -> int:
-    full, rem = divmod(bitlen, 8)
-    if rem == 0:
-        full, rem = full - 1, 8
-    value = stream & ((1 << rem) - 1)
-    stream >>= rem
-    for _ in range(full):
-        value = (value << 8) | (stream & 0xFF)
-        stream >>= 8
-    return value
-
-
-class _Writer:
-    __slots__ = ("acc", "nbits")
-
-    def __init__(self) -> None:
-        self.acc = 0
-        self.nbits = 0
-
-    def put(self, value: int, bitlen: int) -> None:
-        self.acc = (self.acc << bitlen) | _field_bits(value & ((1 << bitlen) - 1), bitlen)
-        self.nbits += bitlen
-
-    def to_bytes(self) -> bytes:
-        n_bytes = (self.nbits + 7) // 8
-        return (self.acc << (8 * n_bytes - self.nbits)).to_bytes(n_bytes, "big")
-
-
-class _Reader:
-    __slots__ = ("acc", "left")
-
-    def __init__(self, payload: bytes) -> None:
-        self.acc = int.from_bytes(payload, "big")
-        self.left = 8 * len(payload)
-
-    def unsigned(self, bitlen: int) -> int:
-        self.left -= bitlen
-        return _field_value((self.acc >> self.left) & ((1 << bitlen) - 1), bitlen)
-
-    def signed(self, bitlen: int) -> int:
-        value = self.unsigned(bitlen)
-        return value - (1 << bitlen) if value >> (bitlen - 1) else value
+_STATUS_HEAD = struct.Struct("<IHHHBB")  # error_count, 3 x float16, rpm bits 0-7, rpm bits 8-15
+_NODE_STATUS = struct.Struct("<IBH")  # uptime, health(2) mode(3) sub_mode(3), vendor code
 
 
 def _clamp(value: int, low: int, high: int) -> int:
@@ -209,47 +163,49 @@ def decode_raw_command(payload: bytes) -> RawCommand:
 
 
 def encode_esc_status(status: EscStatus) -> bytes:
-    w = _Writer()
-    w.put(_clamp(status.error_count, 0, 0xFFFF_FFFF), 32)
-    w.put(float16_saturated(status.voltage), 16)
-    w.put(float16_saturated(status.current), 16)
-    w.put(float16_saturated(status.temperature), 16)
-    w.put(_clamp(status.rpm, INT18_MIN, INT18_MAX), 18)
-    w.put(_clamp(status.power_rating_pct, 0, 127), 7)
-    w.put(_clamp(status.esc_index, 0, 31), 5)
-    return w.to_bytes()
+    rpm = _clamp(status.rpm, INT18_MIN, INT18_MAX) & 0x3FFFF
+    # after the 80 aligned bits: rpm low byte, rpm middle byte, then 16 bits in stream order:
+    # rpm bits 16-17 (2), power_rating_pct (7), esc_index (5), padding (2)
+    tail = ((rpm >> 16) << 14) | (_clamp(status.power_rating_pct, 0, 127) << 7) | (_clamp(status.esc_index, 0, 31) << 2)
+    head = _STATUS_HEAD.pack(
+        _clamp(status.error_count, 0, 0xFFFF_FFFF),
+        float16_saturated(status.voltage),
+        float16_saturated(status.current),
+        float16_saturated(status.temperature),
+        rpm & 0xFF,
+        (rpm >> 8) & 0xFF,
+    )
+    return head + tail.to_bytes(2, "big")
 
 
 def decode_esc_status(payload: bytes) -> EscStatus:
     if len(payload) != 14:
         raise ValueError(f"esc.Status payload of {len(payload)} bytes, not 14")
-    r = _Reader(payload)
+    error_count, voltage, current, temperature, rpm_low, rpm_mid = _STATUS_HEAD.unpack_from(payload)
+    tail = (payload[12] << 8) | payload[13]
+    rpm = ((tail >> 14) << 16) | (rpm_mid << 8) | rpm_low
     return EscStatus(
-        error_count=r.unsigned(32),
-        voltage=float16_value(r.unsigned(16)),
-        current=float16_value(r.unsigned(16)),
-        temperature=float16_value(r.unsigned(16)),
-        rpm=r.signed(18),
-        power_rating_pct=r.unsigned(7),
-        esc_index=r.unsigned(5),
+        error_count=error_count,
+        voltage=float16_value(voltage),
+        current=float16_value(current),
+        temperature=float16_value(temperature),
+        rpm=rpm - (1 << 18) if rpm & (1 << 17) else rpm,
+        power_rating_pct=(tail >> 7) & 0x7F,
+        esc_index=(tail >> 2) & 0x1F,
     )
 
 
 def encode_node_status(status: NodeStatus) -> bytes:
-    w = _Writer()
-    w.put(_clamp(status.uptime_sec, 0, 0xFFFF_FFFF), 32)
-    w.put(_clamp(status.health, 0, 3), 2)
-    w.put(_clamp(status.mode, 0, 7), 3)
-    w.put(_clamp(status.sub_mode, 0, 7), 3)
-    w.put(_clamp(status.vendor_specific_status_code, 0, 0xFFFF), 16)
-    return w.to_bytes()
+    packed = (_clamp(status.health, 0, 3) << 6) | (_clamp(status.mode, 0, 7) << 3) | _clamp(status.sub_mode, 0, 7)
+    return _NODE_STATUS.pack(_clamp(status.uptime_sec, 0, 0xFFFF_FFFF), packed,
+                             _clamp(status.vendor_specific_status_code, 0, 0xFFFF))
 
 
 def decode_node_status(payload: bytes) -> NodeStatus:
     if len(payload) != 7:
         raise ValueError(f"NodeStatus payload of {len(payload)} bytes, not 7")
-    r = _Reader(payload)
-    return NodeStatus(r.unsigned(32), r.unsigned(2), r.unsigned(3), r.unsigned(3), r.unsigned(16))
+    uptime, packed, vendor = _NODE_STATUS.unpack(payload)
+    return NodeStatus(uptime, packed >> 6, (packed >> 3) & 0x7, packed & 0x7, vendor)
 
 
 DECODERS = {

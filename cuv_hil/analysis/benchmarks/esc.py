@@ -1,0 +1,153 @@
+"""The DroneCAN path: RawCommand encode/decode (Python, and C through the firmware binding when
+it is built), frames per second through one emulated ESC, and one control step's CAN traffic.
+
+The control step is the plant's: the gateway sends one RawCommand (6 commands, 2 frames),
+the six ESC nodes take it and each publish an esc.Status (3 frames each), the gateway reads
+the six statuses, all on a python-can virtual bus. Its budget is 200 µs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Callable
+
+import can
+
+from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
+from cuv_hil.errors import UserError
+from cuv_hil.esc import messages as msg
+from cuv_hil.esc.dronecan import Receiver, Transmitter, message_can_id, transfer_frames
+from cuv_hil.esc.emulator import EscBank
+from cuv_hil.esc.gateway import EscGateway
+from cuv_hil.esc.node import EscNode
+from cuv_hil.esc.params import EscBankParams, EscNodeParams, GatewayParams
+
+HELP = "DroneCAN: RawCommand encode/decode (Python, C), frames/s through one ESC, one control step's CAN path"
+
+STEP_BUDGET_US = 200.0
+CMD = (4096, -4096, 0, 8191, -8191, 123)
+_STEP_US = 10_000  # 100 Hz actuator rate; statuses due every step in the step benchmark
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-firmware", action="store_true", help="skip the C rows even if the library is built")
+
+
+def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
+    rows = _python_codec_rows(progress)
+    if not getattr(args, "no_firmware", False):
+        rows += _firmware_rows(progress, rows)
+    rows += _node_rows(progress)
+    rows += _step_rows(progress)
+    return rows
+
+
+def _python_codec_rows(progress: Progress) -> list[Row]:
+    progress("Python RawCommand encode and decode")
+    tx = Transmitter(10)
+    encode_ns = time_per_call_ns(lambda: tx.frames(msg.RAW_COMMAND, msg.encode_raw_command(CMD)))
+    frames = tx.frames(msg.RAW_COMMAND, msg.encode_raw_command(CMD))
+    rx = Receiver([msg.RAW_COMMAND])
+
+    def decode() -> None:
+        for can_id, data in frames:
+            transfer = rx.accept(0, can_id, data)
+        msg.decode_raw_command(transfer.payload)
+
+    decode_ns = time_per_call_ns(decode)
+    return [
+        Row("Python RawCommand encode (6 cmds → 2 frames)", encode_ns / 1e3, "us"),
+        Row("Python RawCommand decode (2 frames → 6 cmds)", decode_ns / 1e3, "us"),
+    ]
+
+
+def _firmware_rows(progress: Progress, python_rows: list[Row]) -> list[Row]:
+    try:
+        from cuv_hil.esc.firmware import library
+
+        lib = library()
+    except (ImportError, UserError) as exc:
+        return [Row("C RawCommand encode/decode", float("nan"), "us", note=f"firmware not available: {exc}")]
+    progress("C RawCommand encode and decode (firmware_proto, one ctypes call per batch)")
+    iterations = 200_000
+
+    def per_iteration_ns(fn: Callable[[int, int], int]) -> float:
+        best = float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter_ns()
+            fn(iterations, len(CMD))
+            best = min(best, (time.perf_counter_ns() - t0) / iterations)
+        return best
+
+    encode_ns = per_iteration_ns(lib.escfw_bench_encode)
+    decode_ns = per_iteration_ns(lib.escfw_bench_decode)
+    py_encode, py_decode = python_rows[0].value * 1e3, python_rows[1].value * 1e3
+    return [
+        Row("C RawCommand encode (6 cmds → 2 frames)", encode_ns / 1e3, "us", note=f"Python/C = {py_encode / encode_ns:.0f}x"),
+        Row("C RawCommand decode (2 frames → 6 cmds)", decode_ns / 1e3, "us", note=f"Python/C = {py_decode / decode_ns:.0f}x"),
+    ]
+
+
+def _node_rows(progress: Progress) -> list[Row]:
+    progress("frames through one emulated ESC node (on_frame + poll per RawCommand)")
+    node = EscNode(EscNodeParams(), 0, 21, lambda duty: (14.8, 1.0, 300.0, 0), 0)
+    can_id = message_can_id(16, 1030, 10)
+    sequences = [transfer_frames(msg.encode_raw_command(CMD), msg.RAW_COMMAND.crc_seed, tid) for tid in range(32)]
+    clock = {"t_us": 0, "k": 0}
+
+    def one_command() -> None:
+        clock["t_us"] += 1000
+        clock["k"] += 1
+        t_us = clock["t_us"]
+        for data in sequences[clock["k"] & 31]:
+            node.on_frame(t_us, can_id, data)
+        node.poll(t_us)
+
+    ns = time_per_call_ns(one_command)
+    return [Row("frames through one Python ESC node", 2 / (ns * 1e-9), "frames/s", note=f"{ns / 1e3:.1f} us per RawCommand")]
+
+
+def _step_rows(progress: Progress) -> list[Row]:
+    progress("one control step on a virtual bus: RawCommand out, six statuses in")
+    node = EscNodeParams(status_period_us=_STEP_US, node_status_period_us=1_000_000_000)
+    esc_bus = can.Bus(interface="virtual", channel="bench-esc-step")
+    gw_bus = can.Bus(interface="virtual", channel="bench-esc-step")
+    try:
+        bank = EscBank(EscBankParams(node=node), esc_bus, lambda duty_pct: 0.4 * duty_pct)
+        gateway = EscGateway(GatewayParams(), gw_bus)
+        pwm = (1900, 1100, 1500, 1700, 1300, 1600)
+        state = {"t_ns": 0}
+
+        def step() -> None:
+            t = state["t_ns"]
+            gateway.send_pwm(pwm, t)
+            bank.poll(t)
+            gateway.poll(t)
+            state["t_ns"] = t + _STEP_US * 1000
+
+        step_ns = time_per_call_ns(step)
+        statuses_per_step = gateway.counters["statuses"] / max(1, gateway.counters["commands_sent"])
+        floor_ns = _virtual_frame_floor_ns()
+    finally:
+        esc_bus.shutdown()
+        gw_bus.shutdown()
+    step_us = step_ns / 1e3
+    return [
+        Row("CAN path of one control step (1 RawCommand out, 6 Status in)", step_us, "us",
+            target=f"<= {STEP_BUDGET_US:.0f} us", ok=step_us <= STEP_BUDGET_US,
+            note=f"{statuses_per_step:.2f} statuses per step, 20 frames"),
+        Row("virtual bus floor: send + recv of one frame", floor_ns / 1e3, "us",
+            note=f"20 frames = {20 * floor_ns / 1e3:.0f} us of the step"),
+    ]
+
+
+def _virtual_frame_floor_ns() -> float:
+    a = can.Bus(interface="virtual", channel="bench-esc-floor")
+    b = can.Bus(interface="virtual", channel="bench-esc-floor")
+    frame = can.Message(arbitration_id=0x1004060A, is_extended_id=True, data=bytes(8), check=False)
+    try:
+        return time_per_call_ns(lambda: (a.send(frame), b.recv(timeout=0)))
+    finally:
+        a.shutdown()
+        b.shutdown()
