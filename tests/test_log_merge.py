@@ -100,3 +100,17 @@ def test_the_log_package_imports_no_component_package():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0 and done.stdout.strip() == "[]", done.stderr
+
+
+def test_a_topic_with_two_schemas_across_segments_is_a_reported_conflict(tmp_path):
+    from cuv_hil.clock import SimClock
+    from cuv_hil.log.recorder import Recorder
+
+    for name, value in (("a", 1.0), ("b", "text")):
+        with Recorder(tmp_path / f"{name}.mcap", metadata={}, clock=SimClock()) as rec:
+            rec.write("/shared", 0, {"v": value})
+    progress = []
+    report = merge([tmp_path / "a.mcap", tmp_path / "b.mcap"], tmp_path / "m.mcap", progress=lambda d, t: progress.append((d, t)))
+    assert report.conflicts == ("/shared",) and report.messages == 2
+    assert progress[-1] == (2, 2)
+    assert sorted((m.data["v"] for m in open_log(tmp_path / "m.mcap").messages("/shared")), key=str) == [1.0, "text"]

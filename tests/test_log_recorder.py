@@ -213,3 +213,55 @@ def test_disk_full_mid_flight_degrades_without_raising_and_counts_every_drop(tmp
     log = open_log(tmp_path / "copy.mcap")
     assert log.damage  # never finished: a truncated segment
     assert [m.data["i"] for m in log.messages(allow_damaged=True)] == list(range(written))
+
+
+def test_messages_filter_by_topic_and_half_open_time_range(tmp_path):
+    write_flight(tmp_path / "f.mcap", seconds=2.0)
+    log = open_log(tmp_path / "f.mcap")
+    window = list(log.messages(["/plant/truth", "/plant/status"], start_ns=400_000_000, end_ns=800_000_000))
+    assert {m.topic for m in window} == {"/plant/truth", "/plant/status"}
+    assert min(m.t_ns for m in window) == 400_000_000 and max(m.t_ns for m in window) < 800_000_000
+    assert sum(m.topic == "/plant/truth" for m in window) == 100  # 0.4 s at 250 Hz
+    assert list(log.messages("/no/such/topic")) == []
+
+
+def test_publish_time_is_kept_when_given(tmp_path):
+    with Recorder(tmp_path / "f.mcap", metadata={}, clock=SimClock()) as rec:
+        rec.write("/a", 1_000, {"x": 1}, publish_ns=900)
+    (message,) = open_log(tmp_path / "f.mcap").messages()
+    assert (message.t_ns, message.publish_ns) == (1_000, 900)
+
+
+def test_poll_flushes_a_quiet_recorder_after_one_period(tmp_path):
+    clock = SimClock()
+    rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=clock)
+    rec.write("/a", 0, {"x": 1})
+    rec.poll()
+    assert rec.stats().written == {}  # not yet due
+    clock.advance(1_000_000_000)
+    rec.poll()
+    assert rec.stats().written == {"/a": 1} and rec.stats().chunks_flushed == 1
+    shutil.copy(tmp_path / "f.mcap", tmp_path / "copy.mcap")
+    assert open_log(tmp_path / "copy.mcap").message_count == 1
+    rec.close()
+
+
+def test_a_writer_thread_and_a_reader_of_counters_do_not_corrupt_the_log(tmp_path):
+    import threading
+
+    clock = SimClock()
+    rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=clock, flush_period_ns=10_000_000)
+
+    def writer() -> None:
+        for i in range(5000):
+            rec.write("/a", i * 1_000_000, {"i": i})
+
+    thread = threading.Thread(target=writer)
+    thread.start()
+    while thread.is_alive():
+        rec.stats()
+        rec.poll()
+        clock.advance(1_000_000)
+    thread.join(timeout=30)
+    stats = rec.close()
+    assert stats.written == {"/a": 5000} == official_counts(tmp_path / "f.mcap")

@@ -76,7 +76,7 @@ class _Remap:
         self._writer = writer
         self._schemas: dict[tuple[str, str, bytes], int] = {}
         self._channels: dict[tuple, int] = {}
-        self.topic_schemas: dict[str, set[str]] = {}
+        self.topic_schemas: dict[str, set[int]] = {}  # topic -> output schema ids
 
     def channel(self, log: FlightLog, channel: Channel) -> int:
         name, encoding, data = log.schema_of(channel)
@@ -91,7 +91,7 @@ class _Remap:
             self._channels[ckey] = self._writer.register_channel(
                 channel.topic, channel.message_encoding, schema_id, dict(channel.metadata)
             )
-            self.topic_schemas.setdefault(channel.topic, set()).add(name)
+            self.topic_schemas.setdefault(channel.topic, set()).add(schema_id)
         return self._channels[ckey]
 
 
@@ -164,5 +164,5 @@ def write_combined(
         messages=sum(per_topic.values()),
         per_topic=dict(per_topic),
         segments=tuple(SegmentReport(str(log.path), log.message_count, log.damage) for log in logs),
-        conflicts=tuple(sorted(t for t, names in remap.topic_schemas.items() if len(names) > 1)),
+        conflicts=tuple(sorted(t for t, ids in remap.topic_schemas.items() if len(ids) > 1)),
     )
