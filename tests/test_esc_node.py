@@ -150,3 +150,30 @@ def test_bad_commands_are_counted_and_never_stick_the_node() -> None:
     assert node.duty_raw == -8191  # the clamped command was applied
     node.poll(600_000)
     assert node.duty_raw == 0  # and the timeout still stops it
+
+
+def test_fuzz_random_frames_between_commands_never_crash_or_stick_the_node() -> None:
+    # GIVEN 50k random and mutated frames mixed with valid commands WHEN fed to a node
+    # THEN no exception, the duty stays within ±8191, and once commands stop the timeout zeroes it
+    import numpy as np
+
+    rng = np.random.default_rng(7)
+    node = _node()
+    valid_id = can.message_can_id(16, 1030, GATEWAY)
+    t_us = 0
+    node.poll(0)
+    for k in range(50_000):
+        t_us += int(rng.integers(0, 200))
+        pick = rng.random()
+        if pick < 0.05:
+            _command(node, t_us, [int(v) for v in rng.integers(-8192, 8192, 6)], tid=k % 32)
+        elif pick < 0.5:
+            data = bytes(rng.integers(0, 256, int(rng.integers(0, 9)), dtype=np.uint8))
+            node.on_frame(t_us, valid_id, data)
+        else:
+            node.on_frame(t_us, int(rng.integers(0, 1 << 32)), rng.bytes(int(rng.integers(0, 9))))
+        if k % 10 == 0:
+            node.poll(t_us)
+            assert -8191 <= node.duty_raw <= 8191
+    node.poll(t_us + 500_000)
+    assert node.duty_raw == 0 and not node.armed
