@@ -12,6 +12,9 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[test,campaign]'
+	@# MAVProxy for the GCS tests, headless: its declared dependencies pull a 3-D map stack (vtk, opencv-python)
+	@# that extras cannot leave out, so it goes in without them; what it needs is in the test extra.
+	$(BIN)/python -m pip install -q --no-deps mavproxy==1.8.75
 	@touch $@
 
 firmware:
