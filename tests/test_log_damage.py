@@ -10,6 +10,8 @@ import textwrap
 from pathlib import Path
 
 import pytest
+import zstandard
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -78,10 +80,10 @@ def test_a_corrupted_chunk_is_skipped_and_the_chunks_after_it_are_read(tmp_path,
     assert "chunk" in log.damage[0].reason
     seen = truth_indices(log)
     assert seen[-1] == 999  # the chunks after the bad one were read
-    gaps = [b for a, b in zip(seen, seen[1:]) if b != a + 1]
+    gaps = [b for a, b in zip(seen, seen[1:], strict=False) if b != a + 1]
     assert len(gaps) == 1  # exactly one chunk's run of messages is missing
     assert 0 < n_total - log.message_count < n_total // 2
-    with pytest.raises(Exception):  # the official reader agrees the file is bad
+    with pytest.raises((McapError, ValueError, zstandard.ZstdError)):  # the official reader agrees the file is bad
         with open(path, "rb") as f:
             list(make_reader(f, validate_crcs=True).iter_messages())
 
@@ -225,3 +227,16 @@ def test_a_sigkilled_writer_leaves_a_segment_that_recovers(tmp_path, mode):
         assert report.messages_saved == 1001
     else:
         assert report.messages_saved > 0
+
+
+def test_an_unchunked_mcap_is_read_in_time_order(tmp_path):
+    with open(tmp_path / "flat.mcap", "wb") as f:
+        writer = Writer(f, use_chunking=False)
+        writer.start(profile="cuv-hil", library="test")
+        channel = writer.register_channel("/a", "json", 0)
+        for t in (30, 10, 20):
+            writer.add_message(channel, t, b'{"t": %d}' % t, t)
+        writer.finish()
+    log = open_log(tmp_path / "flat.mcap")
+    assert not log.damage and not log.summary().foreign
+    assert [m.data["t"] for m in log.messages()] == [10, 20, 30]

@@ -163,11 +163,12 @@ class Recorder:
             raise UserError(f"cannot create flight log {self.path}: {exc.strerror or exc}") from exc
         self._writer = SegmentWriter(self._file)
         self._last_flush_ns = clock.now_ns()
+        versions = package_versions()
         record = {key: _as_text(value) for key, value in metadata.items()}
-        record.setdefault("versions", _as_text(package_versions()))
+        record.setdefault("versions", _as_text(versions))
         record.setdefault("start_wall_ns", str(wall_time_ns()))
-        try:  # start and flush now so a full disk or a dead device is an error at start
-            self._writer.start(profile=profile, library=f"cuv-hil/{package_versions()['cuv-hil']}")
+        try:  # unbuffered: a full disk or a dead device is an error here, at start
+            self._writer.start(profile=profile, library=f"cuv-hil/{versions['cuv-hil']}")
             self._writer.add_metadata(METADATA_NAME, record)
         except OSError as exc:
             self._abandon_at_start()
