@@ -1,0 +1,178 @@
+"""The Navigator: engagement rules, modes, the process loop's protocol, and the Fig. 6/7 comparison."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cuv_hil.autopilot.ekf import EkfEstimator
+from cuv_hil.autopilot.guidance import PointTarget, Waypoint
+from cuv_hil.autopilot.measurements import DepthMeasurement, HeadingMeasurement, ImuMeasurement, VelocityMeasurement
+from cuv_hil.autopilot.modes import Mode, ModeInputs
+from cuv_hil.autopilot.navigation import ZERO, Navigator
+from cuv_hil.autopilot.params import NavigationParams
+from cuv_hil.autopilot.raw_estimator import RawEstimator
+from cuv_hil.config import load
+from surge_yaw_plant import PAPER_NOISE, SurgeYawPlant, fly
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "autopilot"
+IMU_NS = 4_000_000
+
+
+@pytest.fixture(scope="module")
+def params() -> NavigationParams:
+    return load(CONFIGS / "default.yaml", NavigationParams)
+
+
+@pytest.fixture(scope="module")
+def tuned() -> NavigationParams:
+    return load(CONFIGS / "tuned_q.yaml", NavigationParams)
+
+
+def ekf_navigator(params: NavigationParams) -> Navigator:
+    return Navigator(params, EkfEstimator(params.ekf, params.depth_filter))
+
+
+def feed(nav: Navigator, steps: int, *, t0_ns: int = 0, depth_m: float | None = None, heading: float = 0.0) -> int:
+    t = t0_ns
+    for k in range(steps):
+        t = t0_ns + k * IMU_NS
+        nav.on_measurement(ImuMeasurement(t, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0)))
+        nav.on_measurement(HeadingMeasurement(t, heading))
+        if k % 25 == 0:
+            nav.on_measurement(VelocityMeasurement(t, (0.0, 0.0, 0.0)))
+        if depth_m is not None and k % 5 == 0:
+            nav.on_measurement(DepthMeasurement(t, depth_m))
+    return t
+
+
+# --------------------------------------------------------------------------- engagement
+
+
+def test_modes_refuse_without_their_inputs_and_say_why(params):
+    nav = ekf_navigator(params)
+    # GIVEN nothing measured THEN only SURFACE engages; the others name the missing estimate
+    for mode in (Mode.DEPTH_HOLD, Mode.POSITION_HOLD, Mode.AUTO):
+        ok, reason = nav.can_engage(mode)
+        assert not ok and "no estimate" in reason
+    assert nav.can_engage(Mode.SURFACE) == (True, "ok")
+    assert not nav.can_engage(Mode.MANUAL)[0] and "not served" in nav.can_engage(Mode.MANUAL)[1]
+    # GIVEN heading, IMU and DVL but no depth and no mission
+    t = feed(nav, 50)
+    assert nav.can_engage(Mode.POSITION_HOLD, t) == (True, "ok")
+    ok, reason = nav.can_engage(Mode.DEPTH_HOLD, t)
+    assert not ok and "depth" in reason
+    ok, reason = nav.can_engage(Mode.AUTO, t)
+    assert not ok and "mission" in reason
+    # AND the mode machine sees the same through the process loop's protocol
+    assert nav.inputs(t) == ModeInputs(heading=True, depth=False, position=True, mission=False)
+    # WHEN a mission is set and depth measured THEN AUTO and DEPTH_HOLD engage
+    nav.set_mission((Waypoint(5.0, 0.0),))
+    t = feed(nav, 10, t0_ns=t + IMU_NS, depth_m=2.0)
+    assert nav.can_engage(Mode.AUTO, t) == (True, "ok") and nav.can_engage(Mode.DEPTH_HOLD, t) == (True, "ok")
+    assert nav.inputs(t) == ModeInputs(heading=True, depth=True, position=True, mission=True)
+    # WHEN the IMU stops THEN the estimate is stale: refused, and inputs say so
+    later = t + 2_000_000_000
+    ok, reason = nav.can_engage(Mode.POSITION_HOLD, later)
+    assert not ok and "no IMU" in reason
+    assert not nav.inputs(later).heading
+
+
+def test_engaged_mode_whose_inputs_vanish_commands_zero_and_says_why(params):
+    # GIVEN AUTO engaged towards a point 20 m ahead, thrusting forward
+    nav = ekf_navigator(params)
+    nav.set_reference(PointTarget(20.0, 0.0))
+    t = feed(nav, 50)
+    thrust, snap = nav.command(t, Mode.AUTO)
+    assert thrust[0] > 10.0 and thrust[1] > 10.0 and "inhibited" not in snap
+    # WHEN no IMU arrives for a second THEN zero thrust, the snapshot names the reason
+    thrust, snap = nav.command(t + 1_000_000_000, Mode.AUTO)
+    assert thrust == ZERO and "no IMU" in snap["inhibited"]
+    assert snap["thrust_hl_n"] == 0.0
+
+
+def test_surface_pushes_verticals_up_and_horizontals_off(params):
+    nav = ekf_navigator(params)
+    thrust, snap = nav.command(0, Mode.SURFACE)
+    up = params.control.surface_vertical_thrust_n
+    assert up < 0.0  # negative = up (positive vertical thrust pushes +z, down)
+    assert thrust == (0.0, 0.0, up, up, up, up) and snap["mode"] == "SURFACE"
+    # AND through the process loop's protocol the same, with the snapshot kept for logging
+    assert nav.thrust_demand_n(Mode.SURFACE, IMU_NS) == thrust and nav.last_snapshot["mode"] == "SURFACE"
+
+
+def test_depth_hold_holds_the_depth_at_engagement_against_buoyancy(params):
+    # GIVEN the vehicle measured at 3 m, still
+    nav = ekf_navigator(params)
+    t = feed(nav, 50, depth_m=3.0)
+    # WHEN DEPTH_HOLD engages THEN the verticals push down by the buoyancy feed-forward (no error yet)
+    thrust, snap = nav.command(t, Mode.DEPTH_HOLD)
+    assert snap["depth_target_m"] == 3.0
+    assert sum(thrust[2:]) == pytest.approx(params.control.net_buoyancy_n)
+    assert thrust[:2] == (0.0, 0.0)  # heading on target: no yaw moment
+    # WHEN it reads 2.5 m (too shallow; a jump the depth gate first rejects, then re-initialises to)
+    t = feed(nav, 250, t0_ns=t + IMU_NS, depth_m=2.5)
+    thrust, snap = nav.command(t, Mode.DEPTH_HOLD)
+    # THEN it pushes down harder: the feed-forward plus kp · 0.5 m
+    assert snap["depth_m"] == pytest.approx(2.5, abs=0.01)
+    assert sum(thrust[2:]) > params.control.net_buoyancy_n + 0.9 * params.control.depth.kp * 0.5
+    # WHEN a depth target is set THEN it is held instead
+    nav.set_depth_target(5.0)
+    _, snap = nav.command(t + IMU_NS, Mode.DEPTH_HOLD)
+    assert snap["depth_target_m"] == 5.0
+
+
+def test_position_hold_returns_to_the_point_of_engagement(params):
+    # GIVEN the vehicle cruising north at 0.5 m/s when POSITION_HOLD engages at the origin
+    nav = ekf_navigator(params)
+    plant = SurgeYawPlant(u=0.5)
+    nav.on_measurement(VelocityMeasurement(0, (0.5, 0.0, 0.0)))
+    nav.estimator.filter.x[4, 0] = 0.5  # the speed it already had (the test starts mid-cruise)
+    flight = fly(nav, plant, 90.0, mode=Mode.POSITION_HOLD, alloc=params.allocation, imu_hz=50, control_every=1,
+                 dvl_every=5)
+    t, n, e = flight.arrays()
+    # THEN it overshoots by its stopping distance, comes back, and holds within 0.5 m
+    assert n.max() > 0.2
+    assert math.hypot(n[-1], e[-1]) < 0.5
+    assert np.hypot(n[t > 60], e[t > 60]).max() < 1.0
+
+
+def test_auto_flies_a_mission_and_reports_each_waypoint(params):
+    # GIVEN three waypoints WHEN AUTO flies them on the paper's surge/yaw model
+    nav = ekf_navigator(params)
+    nav.set_mission((Waypoint(10.0, 0.0), Waypoint(10.0, 10.0), Waypoint(0.0, 5.0)))
+    flight = fly(nav, SurgeYawPlant(), 150.0, alloc=params.allocation, imu_hz=50, control_every=1, dvl_every=5)
+    # THEN each is reached in order and it ends at the last one
+    assert nav.mission.reached == [0, 1, 2]
+    assert math.hypot(flight.north_m[-1] - 0.0, flight.east_m[-1] - 5.0) < 1.0
+    assert [s["target_index"] for s in flight.snapshots][-1] == 2
+
+
+# --------------------------------------------------------------------------- Fig. 6/7
+
+
+def excitation(flight, after_s: float) -> float:
+    """Total variation of the two horizontal thrust demands after ``after_s`` (N): how hard they are worked."""
+    t = np.array(flight.t_s)
+    hl, hr = np.array(flight.thrust_hl_n)[t > after_s], np.array(flight.thrust_hr_n)[t > after_s]
+    return float(np.abs(np.diff(hl)).sum() + np.abs(np.diff(hr)).sum())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fig6_thrusters_are_less_excited_with_the_ekf(params, tuned, seed):
+    # GIVEN Fig. 6/7's run, origin → (−30, −30), the paper's sensor noise (eq. 27), one noise seed,
+    # the vehicle holding at the target from 100 s on
+    def run(nav: Navigator) -> float:
+        nav.set_reference(PointTarget(-30.0, -30.0))
+        return excitation(fly(nav, SurgeYawPlant(), 150.0, noise=PAPER_NOISE, seed=seed, alloc=params.allocation), 100.0)
+
+    raw = run(Navigator(params, RawEstimator(params.ekf.health.imu_timeout_s, params.depth_filter.timeout_s)))
+    paper_q = run(Navigator(params, EkfEstimator(params.ekf, params.depth_filter)))
+    tuned_q = run(Navigator(tuned, EkfEstimator(tuned.ekf, tuned.depth_filter)))
+    # THEN with the EKF the thruster demands vary less than fed raw (measured 1.3-1.8x with eq. 28's Q),
+    # and "much less" with Q tuned (measured ~10x)
+    assert paper_q < raw
+    assert tuned_q < raw / 5.0
