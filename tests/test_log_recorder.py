@@ -265,3 +265,13 @@ def test_a_writer_thread_and_a_reader_of_counters_do_not_corrupt_the_log(tmp_pat
     thread.join(timeout=30)
     stats = rec.close()
     assert stats.written == {"/a": 5000} == official_counts(tmp_path / "f.mcap")
+
+
+def test_a_time_that_is_not_integer_ns_is_refused_and_the_log_stays_valid(tmp_path):
+    with Recorder(tmp_path / "f.mcap", metadata={}, clock=SimClock()) as rec:
+        rec.write("/a", 0, {"x": 1})
+        for bad in (-1, 1.5, 2**64):
+            with pytest.raises(LogSchemaError, match="integer ns"):
+                rec.write("/a", bad, {"x": 2})
+        rec.write("/a", 5, {"x": 3})
+    assert official_counts(tmp_path / "f.mcap") == {"/a": 2}

@@ -155,8 +155,11 @@ def write_combined(
                 if progress is not None and done % _REPORT_EVERY == 0:
                     progress(done, total)
             writer.finish()
-    except OSError as exc:
-        raise UserError(f"cannot write {out_path}: {exc.strerror or exc}") from exc
+    except BaseException as exc:
+        out_path.unlink(missing_ok=True)  # we created it: leave no half-written log behind
+        if isinstance(exc, OSError):
+            raise UserError(f"cannot write {out_path}: {exc.strerror or exc}") from exc
+        raise
     if progress is not None:
         progress(total, total)
     return MergeReport(

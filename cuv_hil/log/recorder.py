@@ -20,6 +20,7 @@ from __future__ import annotations
 import base64
 import os
 import platform
+import struct
 import threading
 from collections import Counter
 from collections.abc import Mapping
@@ -289,7 +290,10 @@ class Recorder:
             self._dropped[topic] += 1
             return False
         # add_message only appends to the chunk in memory: I/O happens in _flush
-        self._writer.add_message(channel_id, t_ns, data, t_ns if publish_ns is None else publish_ns)
+        try:
+            self._writer.add_message(channel_id, t_ns, data, t_ns if publish_ns is None else publish_ns)
+        except struct.error as exc:
+            raise LogSchemaError(f"message on {topic!r}: times must be integer ns in [0, 2**64): {exc}") from exc
         self._pending[topic] += 1
         now_ns = self._clock.now_ns()
         if now_ns - self._last_flush_ns >= self._flush_period_ns or self._writer.pending_bytes >= self._chunk_size:

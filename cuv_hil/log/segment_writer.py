@@ -109,12 +109,14 @@ class SegmentWriter:
         return channel.id
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+        # pack first: a bad time (negative, not an int) raises before anything changes
+        header = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
         chunk = self._chunk
         index = self._message_index.get(channel_id)
         if index is None:
             index = self._message_index[channel_id] = []
         index.append((log_time, len(chunk)))
-        chunk += _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
+        chunk += header
         chunk += data
         if self._chunk_messages == 0:
             self._chunk_start_ns = self._chunk_end_ns = log_time
