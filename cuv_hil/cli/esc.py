@@ -93,18 +93,19 @@ def _run_esc(args: argparse.Namespace) -> int:
             _esc_loop(bank, clock, args, live)
         finally:
             if live is not None:
+                live.update(_table(bank, clock.now_ns() / 1e9))
                 live.stop()
     finally:
         bus.shutdown()
     summary = _esc_summary(bank, params.bus)
     if args.json:
         print_json(summary)
-    else:
+    elif live is None:  # the live table already shows the final state
         print_table(f"cuv-hil esc on {params.bus.interface}:{params.bus.channel}", _COLUMNS, _rows(bank))
     return 0
 
 
-_COLUMNS = ("ESC", "node", "duty %", "thrust N", "current A", "commands", "timeouts", "errors")
+_COLUMNS = ("ESC", "node", "duty %", "thrust N", "rpm", "current A", "commands", "timeouts", "errors")
 
 
 def _rows(bank) -> list[tuple]:
@@ -115,7 +116,7 @@ def _rows(bank) -> list[tuple]:
         counters = node.counters
         errors = sum(counters[k] for k in ERROR_COUNTERS) + counters["unexpected_source"] + counters["out_of_range"]
         rows.append((index, bank.params.node_ids[index], round(bank.duty_pct[index], 1), round(bank.thrust_n[index], 2),
-                     round(bank.current_a[index], 2), counters["commands"], counters["timeouts"], errors))
+                     bank.rpm[index], round(bank.current_a[index], 2), counters["commands"], counters["timeouts"], errors))
     return rows
 
 
@@ -167,6 +168,7 @@ def _esc_summary(bank, bus) -> dict:
         "backend": bank.backend,
         "duty_pct": list(bank.duty_pct),
         "thrust_n": list(bank.thrust_n),
+        "rpm": list(bank.rpm),
         "bank": dict(bank.counters),
         "nodes": [dict(node.counters, esc_index=i, node_id=bank.params.node_ids[i]) for i, node in enumerate(bank.nodes)],
     }

@@ -143,6 +143,11 @@ class EscBank:
     def current_a(self) -> tuple[float, ...]:
         return tuple(self._current(i, d) for i, d in enumerate(self.duty_raw))
 
+    @property
+    def rpm(self) -> tuple[int, ...]:
+        return tuple(motor.rpm(self._thrust(i, d), d, self._full_thrust_n, self.params.motor)
+                     for i, d in enumerate(self.duty_raw))
+
     def _telemetry_reader(self, index: int) -> ReadTelemetry:
         def read(duty_raw: int) -> tuple[float, float, float, int]:
             seen = self._motor_duty_raw(index, duty_raw)
