@@ -15,7 +15,6 @@ sensors: sensors/default.yaml
 bridge:
   link: udpout:127.0.0.1:14560 # PX4's simulator port (FIELD_NOTES); the plant sends first, the autopilot listens
   tick_hz: 250.0               # Hz; PX4 HIL_SENSOR cadence, 4000 us (FIELD_NOTES)
-  physics_substeps: 4          # 4 x 1 ms RK4 per tick; vehicle integrator dt_s is 1 ms
   failsafe_timeout_s: 0.5      # s of simulated time without a usable actuator message -> zero thrust (issue 4)
   peer_timeout_s: 5.0          # s wall time a lockstep tick waits; *assumed*: far above any scheduling hiccup
   startup_timeout_s: 30.0      # s wall time for the autopilot to start; *assumed*: a cold Python start on a busy host

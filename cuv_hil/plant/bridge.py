@@ -3,7 +3,7 @@
 Lockstep (the plant is the clock): for each tick at simulated ``t`` the bridge sends
 the tick's sensor messages stamped ``t``, waits for the actuator message answering
 ``t``, hands it to the PWM→DroneCAN gateway, then advances ESCs and vehicle by one
-tick (``physics_substeps`` RK4 steps). Nothing here reads the wall clock except the
+tick (the vehicle integrates it in 1 ms RK4 steps). Nothing here reads the wall clock except the
 I/O timeout on the blocking receive (``io_clock``).
 
 Start-up handshake: until the first answer arrives, tick 0 is re-sent every
@@ -118,7 +118,6 @@ class PlantBridge:
         self.ticks = 0
         self.t_ns = 0  # simulated time of the next tick
         self._tick_ns = params.tick_ns
-        self._substep_ns = self._tick_ns // params.physics_substeps
         self._channels = params.esc_channels
         self._command: tuple[bool, tuple] | None = None  # (is PWM, sanitized values) of the last usable one
         self._command_t_ns: int | None = None
@@ -127,8 +126,6 @@ class PlantBridge:
         self._hash = hashlib.sha256()
         self._wall_start_ns = 0
         self._wall_end_ns = 0
-        if self._substep_ns * params.physics_substeps != self._tick_ns:
-            raise ValueError(f"tick of {self._tick_ns} ns does not split into {params.physics_substeps} whole-ns steps")
 
     # ------------------------------------------------------------------ loops
 
@@ -280,11 +277,14 @@ class PlantBridge:
             self._event(t_ns, "failsafe_end")
 
     def _advance(self, t_ns: int) -> None:
+        """Command → CAN → ESCs at ``t_ns``; the vehicle holds their thrust over the tick.
+
+        The vehicle splits the tick into its own RK4 steps (``integrator.dt_s``, 1 ms:
+        4 per tick); the ESCs move once per tick, as often as they get a command.
+        """
         self._send_command(t_ns)
-        dt = self._substep_ns
-        for k in range(self.params.physics_substeps):
-            self.escs.poll(t_ns + k * dt)
-            self.vehicle.step(tuple(self.escs.thrust_n), dt)
+        self.escs.poll(t_ns)
+        self.vehicle.step(self.escs.thrust_n, self._tick_ns)
         self.gateway.poll(t_ns + self._tick_ns)
         self.ticks += 1
 

@@ -14,7 +14,6 @@ class BridgeParams(Model):
     autopilot_system_id: int = Field(default=1, ge=1, le=254)  # only its actuator messages are accepted
     autopilot_component_id: int = Field(default=1, ge=1, le=254)
     tick_hz: float = Field(default=250.0, gt=0, le=1000)  # HIL_SENSOR rate; one lockstep exchange per tick
-    physics_substeps: int = Field(default=4, ge=1, le=100)  # RK4 steps of the vehicle per tick
     send_truth: bool = True  # HIL_STATE_QUATERNION every tick
     # The actuator message's channels (1-based) that are the gateway's PWM channels 0..5, in that order.
     esc_channels: tuple[int, ...] = Field(default=(1, 2, 3, 4, 5, 6), min_length=6, max_length=6)
