@@ -16,7 +16,7 @@ from cuv_hil.log.export import export_csv, flatten
 from cuv_hil.log.reader import open_log
 from cuv_hil.log.recorder import Recorder
 from cuv_hil.log.tlog import export_tlog, start_wall_us
-from log_fixtures import write_flight
+from log_fixtures import official_counts, write_flight
 
 
 def test_flatten_names_nested_fields_by_path():
@@ -74,6 +74,7 @@ def test_tlog_export_is_read_back_by_pymavlink_with_its_timestamps(tmp_path):
     """GIVEN logged MAVLink datagrams WHEN exported as a tlog THEN mavutil reads every packet at its time."""
     expected = _mavlink_flight(tmp_path / "f.mcap")
     log = open_log(tmp_path / "f.mcap")
+    assert sum(official_counts(tmp_path / "f.mcap").values()) == 42
     report = export_tlog(log, tmp_path / "f.tlog", topics=["/autopilot/gcs", "/plant/hil"])
     assert report.packets == len(expected) and report.bad_datagrams == 1
     t0_us = start_wall_us(log)

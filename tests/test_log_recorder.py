@@ -65,7 +65,7 @@ def test_a_topic_keeps_its_schema(tmp_path):
             rec.channel("/c", "cuv_hil.Unknown")
         with pytest.raises(LogSchemaError, match="JSON"):
             rec.write("/d", 3, {"raw": b"bytes"})
-    assert open_log(tmp_path / "f.mcap").summary().message_count == 1
+    assert open_log(tmp_path / "f.mcap").summary().message_count == 1 == sum(official_counts(tmp_path / "f.mcap").values())
 
 
 def test_inferred_schema_describes_the_first_message_and_numpy_values_are_written(tmp_path):
@@ -82,6 +82,7 @@ def test_inferred_schema_describes_the_first_message_and_numpy_values_are_writte
     assert props["sub"]["properties"]["a"] == {"type": "array", "items": {"type": "integer"}}
     (message,) = log.messages()
     assert message.data == {"depth_m": 1.5, "n": 3, "v": [1.0, 2.0], "ok": True, "tag": "x", "sub": {"a": [1]}}
+    assert official_counts(tmp_path / "f.mcap") == {"/plant/x": 1}
 
 
 def test_raw_link_bytes_round_trip_exactly(tmp_path):
@@ -93,6 +94,7 @@ def test_raw_link_bytes_round_trip_exactly(tmp_path):
     assert [base64.b64decode(m.data["data"]) for m in messages] == frames
     assert [m.data["ids"]["can_id"] for m in messages] == [0x1401 + i for i in range(4)]
     assert messages[3].data["size"] == 280 and messages[0].schema_name == schemas.LINK_BYTES
+    assert official_counts(tmp_path / "f.mcap") == {"/esc/can": 4}
 
 
 def test_chunks_reach_the_file_every_simulated_second_while_recording(tmp_path):
@@ -230,6 +232,7 @@ def test_publish_time_is_kept_when_given(tmp_path):
         rec.write("/a", 1_000, {"x": 1}, publish_ns=900)
     (message,) = open_log(tmp_path / "f.mcap").messages()
     assert (message.t_ns, message.publish_ns) == (1_000, 900)
+    assert official_counts(tmp_path / "f.mcap") == {"/a": 1}
 
 
 def test_poll_flushes_a_quiet_recorder_after_one_period(tmp_path):
