@@ -9,6 +9,7 @@ the six statuses, all on a python-can virtual bus. Its budget is 200 µs.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from typing import Callable
 
@@ -36,10 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     rows = _python_codec_rows(progress)
-    if not getattr(args, "no_firmware", False):
-        rows += _firmware_rows(progress, rows)
+    firmware = not getattr(args, "no_firmware", False)
+    if firmware:
+        firmware_rows = _firmware_rows(progress, rows)
+        firmware = not math.isnan(firmware_rows[0].value)
+        rows += firmware_rows
     rows += _node_rows(progress)
-    rows += _step_rows(progress)
+    rows += _step_rows(progress, firmware)
     return rows
 
 
@@ -108,13 +112,33 @@ def _node_rows(progress: Progress) -> list[Row]:
     return [Row("frames through one Python ESC node", 2 / (ns * 1e-9), "frames/s", note=f"{ns / 1e3:.1f} us per RawCommand")]
 
 
-def _step_rows(progress: Progress) -> list[Row]:
+def _step_rows(progress: Progress, firmware: bool) -> list[Row]:
     progress("one control step on a virtual bus: RawCommand out, six statuses in")
-    node = EscNodeParams(status_period_us=_STEP_US, node_status_period_us=1_000_000_000)
-    esc_bus = can.Bus(interface="virtual", channel="bench-esc-step")
-    gw_bus = can.Bus(interface="virtual", channel="bench-esc-step")
+    floor_ns = _virtual_frame_floor_ns()
+    every_step = EscNodeParams(status_period_us=_STEP_US, node_status_period_us=1_000_000_000)
+    worst_ns, statuses = _step_ns(every_step, "python")
+    rows = [
+        Row("CAN path of one control step (1 RawCommand out, 6 Status in)", worst_ns / 1e3, "us",
+            target=f"<= {STEP_BUDGET_US:.0f} us", ok=worst_ns / 1e3 <= STEP_BUDGET_US,
+            note=f"Python nodes; {statuses:.2f} statuses per step, 20 frames"),
+        Row("virtual bus floor: send + recv of one frame", floor_ns / 1e3, "us",
+            note=f"20 frames = {20 * floor_ns / 1e3:.0f} us of the step"),
+    ]
+    if firmware:
+        fw_ns, _ = _step_ns(every_step, "firmware")
+        rows.append(Row("the same step with the C firmware nodes", fw_ns / 1e3, "us",
+                        target=f"<= {STEP_BUDGET_US:.0f} us", ok=fw_ns / 1e3 <= STEP_BUDGET_US))
+    typical_ns, statuses = _step_ns(EscNodeParams(), "python")
+    rows.append(Row("average control step at default rates (Status 10 Hz, steps 100 Hz)", typical_ns / 1e3, "us",
+                    note=f"Python nodes; {statuses:.2f} statuses per step"))
+    return rows
+
+
+def _step_ns(node: EscNodeParams, backend: str) -> tuple[float, float]:
+    esc_bus = can.Bus(interface="virtual", channel=f"bench-esc-step-{backend}")
+    gw_bus = can.Bus(interface="virtual", channel=f"bench-esc-step-{backend}")
     try:
-        bank = EscBank(EscBankParams(node=node), esc_bus, lambda duty_pct: 0.4 * duty_pct)
+        bank = EscBank(EscBankParams(node=node), esc_bus, lambda duty_pct: 0.4 * duty_pct, backend)
         gateway = EscGateway(GatewayParams(), gw_bus)
         pwm = (1900, 1100, 1500, 1700, 1300, 1600)
         state = {"t_ns": 0}
@@ -127,19 +151,10 @@ def _step_rows(progress: Progress) -> list[Row]:
             state["t_ns"] = t + _STEP_US * 1000
 
         step_ns = time_per_call_ns(step)
-        statuses_per_step = gateway.counters["statuses"] / max(1, gateway.counters["commands_sent"])
-        floor_ns = _virtual_frame_floor_ns()
+        return step_ns, gateway.counters["statuses"] / max(1, gateway.counters["commands_sent"])
     finally:
         esc_bus.shutdown()
         gw_bus.shutdown()
-    step_us = step_ns / 1e3
-    return [
-        Row("CAN path of one control step (1 RawCommand out, 6 Status in)", step_us, "us",
-            target=f"<= {STEP_BUDGET_US:.0f} us", ok=step_us <= STEP_BUDGET_US,
-            note=f"{statuses_per_step:.2f} statuses per step, 20 frames"),
-        Row("virtual bus floor: send + recv of one frame", floor_ns / 1e3, "us",
-            note=f"20 frames = {20 * floor_ns / 1e3:.0f} us of the step"),
-    ]
 
 
 def _virtual_frame_floor_ns() -> float:
