@@ -278,3 +278,22 @@ def test_a_time_that_is_not_integer_ns_is_refused_and_the_log_stays_valid(tmp_pa
                 rec.write("/a", bad, {"x": 2})
         rec.write("/a", 5, {"x": 3})
     assert official_counts(tmp_path / "f.mcap") == {"/a": 2}
+
+
+def test_log_params_load_from_the_shipped_config_and_drive_the_recorder(tmp_path):
+    from pathlib import Path
+
+    from cuv_hil.config import ConfigError, from_mapping, load
+    from cuv_hil.log.log_params import LogParams
+
+    params = load(Path(__file__).parent.parent / "configs" / "log.yaml", LogParams)
+    assert params.recorder_options() == {"flush_period_ns": 1_000_000_000, "chunk_size": 1 << 20}
+    clock = SimClock()
+    fast = from_mapping({"flush_period_s": 0.1}, LogParams, source="test")
+    with Recorder(tmp_path / "f.mcap", metadata={}, clock=clock, **fast.recorder_options()) as rec:
+        for i in range(100):
+            clock.set(i * 10_000_000)
+            rec.write("/a", i * 10_000_000, {"i": i})
+        assert rec.stats().chunks_flushed == 9  # every 0.1 s over 0.99 s
+    with pytest.raises(ConfigError):
+        from_mapping({"flush_period_s": 0}, LogParams, source="test")
