@@ -221,6 +221,16 @@ def _report(result: dict, as_json: bool, title: str) -> None:
             )
         )
         rows.append(("missed deadlines", timing.get("missed_deadlines"), ""))
+    final = plant.get("final")
+    if final:
+        rows.append(
+            (
+                "vehicle at the end: north / east / depth",
+                f"{final['north_m']:.2f} / {final['east_m']:.2f} / {final['depth_m']:.2f}",
+                "m",
+            )
+        )
+        rows.append(("vehicle at the end: heading, speed", f"{final['heading_deg']:.1f} deg, {final['speed_mps']:.2f} m/s", ""))
     rows.append(("autopilot mode at the end", autopilot.get("mode", "-"), ""))
     rows.append(("truth sha256", (plant.get("truth_sha256") or "-")[:16], ""))
     if "log" in result:

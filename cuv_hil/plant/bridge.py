@@ -28,6 +28,7 @@ ends it.
 from __future__ import annotations
 
 import hashlib
+import math
 import struct
 from dataclasses import asdict, dataclass
 from typing import Callable, Protocol, Sequence
@@ -323,10 +324,22 @@ class PlantBridge:
             "gateway": dict(getattr(self.gateway, "counters", {})),
             "escs": dict(getattr(self.escs, "counters", {})),
             "truth_sha256": self._hash.hexdigest(),
+            "final": _final_state(self.vehicle.truth()),
         }
         if self.timing is not None:
             out["timing"] = self.timing.summary()
         return out
+
+
+def _final_state(truth: Truth) -> dict:
+    x, y, z, _, _, psi = truth.eta
+    return {
+        "north_m": x,
+        "east_m": y,
+        "depth_m": z,
+        "heading_deg": math.degrees(psi),
+        "speed_mps": math.hypot(truth.nu[0], truth.nu[1]),
+    }
 
 
 def _truth_record(truth: Truth) -> dict:
