@@ -256,9 +256,13 @@ def test_bad_arguments_are_refused() -> None:
         FirmwareEscNode(EscNodeParams(), 20, NODE_ID, telemetry, 0)  # RawCommand has 20 elements at most
     with pytest.raises(ValueError, match="configuration"):
         FirmwareEscNode(EscNodeParams(), 0, 0, telemetry, 0)  # node ID 0 is anonymous
+    with pytest.raises(ValueError, match="status_period_us"):
+        FirmwareEscNode(EscNodeParams(status_period_us=1 << 64), 0, NODE_ID, telemetry, 0)
     node = FirmwareEscNode(EscNodeParams(), 0, NODE_ID, telemetry, 0)
     with pytest.raises(ValueError, match="uint64"):
         node.poll(-1)
+    with pytest.raises(ValueError, match="uint64"):
+        node.on_frame(1 << 64, 0, b"")
 
 
 def test_a_missing_library_is_a_one_line_user_error(tmp_path) -> None:

@@ -27,7 +27,7 @@ from cuv_hil.esc.params import EscNodeParams
 
 FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware_proto"
 LIBRARY_PATH = FIRMWARE_DIR / "build" / "libescfw.so"
-ABI_VERSION = 3  # escfw_api.h ESCFW_ABI_VERSION: the structs mirrored below
+ABI_VERSION = 4  # escfw_api.h ESCFW_ABI_VERSION: the structs mirrored below
 MAX_FRAMES_PER_POLL = 4  # ESC_NODE_MAX_FRAMES_PER_POLL
 FRAME_DATA_MAX = 8
 RX_PAYLOAD_MAX = 35
@@ -97,7 +97,8 @@ def _declare(lib: ctypes.CDLL) -> None:
         "escfw_node_duty_raw": (ctypes.c_int32, [p]),
         "escfw_node_armed": (ctypes.c_int, [p]),
         "escfw_rx_init": (ctypes.c_int, [p, ctypes.c_uint8, ctypes.POINTER(ctypes.c_uint16), size]),
-        "escfw_rx_accept": (ctypes.c_int, [p, u64, ctypes.POINTER(CFrame), ctypes.POINTER(CTransfer)]),
+        "escfw_rx_accept": (ctypes.c_int, [p, u64, ctypes.c_uint32, ctypes.c_char_p, size, ctypes.POINTER(CTransfer)]),
+        "escfw_node_on_frame": (ctypes.c_int, [p, u64, ctypes.c_uint32, ctypes.c_char_p, size]),
         "dc_rx_expire": (None, [p, u64]),
         "escfw_raw_command_to_frames": (
             ctypes.c_int,
@@ -107,7 +108,6 @@ def _declare(lib: ctypes.CDLL) -> None:
         "escfw_bench_encode": (ctypes.c_uint32, [size, size]),
         "escfw_bench_decode": (ctypes.c_uint32, [size, size]),
         "esc_node_init": (ctypes.c_int, [p, ctypes.POINTER(CConfig), ctypes.POINTER(CHardware), p, u64]),
-        "esc_node_on_frame": (ctypes.c_int, [p, u64, ctypes.POINTER(CFrame)]),
         "esc_node_poll": (ctypes.c_int, [p, u64, ctypes.POINTER(CFrame), size]),
         "escfw_ignore_duty": (None, [p, ctypes.c_int32]),
         "f16_from_f32": (ctypes.c_uint16, [ctypes.c_float]),
@@ -145,22 +145,23 @@ def _aligned_buffer(size: int) -> ctypes.Array:
     return (ctypes.c_uint64 * ((size + 7) // 8))()
 
 
-def _fill_frame(frame: CFrame, can_id: int, data: bytes) -> None:
-    frame.id = can_id & 0xFFFF_FFFF
-    # A longer (CAN FD) frame keeps its true length, capped to the field: the firmware
-    # counts it bad_length without reading the data, as the Python receiver does.
-    frame.len = min(len(data), 255)
-    ctypes.memmove(frame.data, data, min(len(data), FRAME_DATA_MAX))
-
-
 def _frame_tuple(frame: CFrame) -> Frame:
-    return frame.id, bytes(frame.data[: frame.len])
+    return frame.id, ctypes.string_at(ctypes.addressof(frame.data), frame.len)
 
 
 def _as_float32(value: float) -> float:
     """What an IEEE double → float conversion gives, without C's undefined overflow."""
     if math.isfinite(value) and abs(value) > FLOAT32_MAX:
         return math.copysign(math.inf, value)
+    return value
+
+
+TIME_LIMIT_US = 1 << 62  # far beyond any flight; keeps start + k * period inside the firmware's uint64
+
+
+def _check_config_time(name: str, value: int) -> int:
+    if not 0 <= value < TIME_LIMIT_US:
+        raise ValueError(f"{name} {value} outside the firmware's range 0…2^62 us")
     return value
 
 
@@ -181,7 +182,6 @@ class FirmwareEscNode:
         self._read_telemetry = read_telemetry
         self._callback_error: BaseException | None = None
         self._node = _aligned_buffer(lib.escfw_sizeof_node())
-        self._frame_in = CFrame()
         self._frames_out = (CFrame * MAX_FRAMES_PER_POLL)()
         self._counter_values = (ctypes.c_uint32 * lib.escfw_counter_count())()
         self._counter_names = counter_names(lib)
@@ -191,14 +191,15 @@ class FirmwareEscNode:
         cfg = CConfig(
             node_id=node_id,
             esc_index=esc_index,
-            command_timeout_us=config.command_timeout_us,
-            ramp_rate_raw_per_s=config.ramp_rate_raw_per_s,
-            status_period_us=config.status_period_us,
-            node_status_period_us=config.node_status_period_us,
+            command_timeout_us=_check_config_time("command_timeout_us", config.command_timeout_us),
+            ramp_rate_raw_per_s=config.ramp_rate_raw_per_s,  # <= 2^32 (EscNodeParams)
+            status_period_us=_check_config_time("status_period_us", config.status_period_us),
+            node_status_period_us=_check_config_time("node_status_period_us", config.node_status_period_us),
         )
         for source in config.command_source_node_ids:
             cfg.command_sources[source // 8] |= 1 << (source % 8)
-        if lib.esc_node_init(self._node, ctypes.byref(cfg), ctypes.byref(self._hardware), None, _check_time(start_us)):
+        start_us = _check_config_time("start_us", start_us)
+        if lib.esc_node_init(self._node, ctypes.byref(cfg), ctypes.byref(self._hardware), None, start_us):
             raise ValueError(f"firmware refused the node configuration: node_id {node_id}, esc_index {esc_index}, {config}")
 
     def _on_read_telemetry(self, _user: int | None, duty_raw: int, out: ctypes.POINTER(CTelemetry)) -> None:
@@ -229,8 +230,8 @@ class FirmwareEscNode:
         return dict(zip(self._counter_names, self._counter_values))
 
     def on_frame(self, now_us: int, can_id: int, data: bytes) -> None:
-        _fill_frame(self._frame_in, can_id, data)
-        self._lib.esc_node_on_frame(self._node, _check_time(now_us), self._frame_in)
+        # The bytes go to C as they are; a CAN FD frame (> 8 bytes) is counted bad_length there.
+        self._lib.escfw_node_on_frame(self._node, _check_time(now_us), can_id & 0xFFFF_FFFF, bytes(data), len(data))
 
     def poll(self, now_us: int) -> list[Frame]:
         n = self._lib.esc_node_poll(self._node, _check_time(now_us), self._frames_out, MAX_FRAMES_PER_POLL)
@@ -261,7 +262,6 @@ class FirmwareCodec:
         ids = (ctypes.c_uint16 * max(1, len(subscribed)))(*subscribed)
         if self._lib.escfw_rx_init(self._rx, own_node_id, ids, len(subscribed)):
             raise ValueError(f"firmware receiver refused subscriptions {subscribed}")
-        self._frame = CFrame()
         self._transfer = CTransfer()
         self._frames = (CFrame * 6)()
         self._counter_values = (ctypes.c_uint32 * self._lib.escfw_rx_counter_count())()
@@ -276,8 +276,8 @@ class FirmwareCodec:
         return [_frame_tuple(self._frames[i]) for i in range(n)]
 
     def accept(self, t_us: int, can_id: int, data: bytes) -> CTransferResult | None:
-        _fill_frame(self._frame, can_id, data)
-        if self._lib.escfw_rx_accept(self._rx, _check_time(t_us), self._frame, self._transfer) != 1:
+        if self._lib.escfw_rx_accept(self._rx, _check_time(t_us), can_id & 0xFFFF_FFFF, bytes(data), len(data),
+                                     self._transfer) != 1:
             return None
         t = self._transfer
         return CTransferResult(t.start_us, t.priority, t.source_node_id, t.data_type_id, t.transfer_id,

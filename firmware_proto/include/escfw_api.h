@@ -14,7 +14,7 @@
 
 /* Bumped whenever a struct the host mirrors (dc_frame, esc_node_config, esc_telemetry,
  * escfw_transfer) or a signature here changes; the binding refuses a mismatch. */
-#define ESCFW_ABI_VERSION 3u
+#define ESCFW_ABI_VERSION 4u
 
 uint32_t escfw_abi_version(void);
 size_t escfw_sizeof_node(void);
@@ -30,6 +30,11 @@ void escfw_rx_counters(const dc_rx *rx, uint32_t *out);            /* DC_RX_COUN
 
 int32_t escfw_node_duty_raw(const esc_node *node);
 int escfw_node_armed(const esc_node *node);
+
+/* esc_node_on_frame / dc_rx_accept taking the frame as (id, bytes, length), so a host
+ * passes its buffer without filling a dc_frame: `len` may exceed 8 (CAN FD), then only
+ * the length is looked at (bad_length). */
+int escfw_node_on_frame(esc_node *node, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len);
 
 /* A set_duty for hosts that read the duty back with escfw_node_duty_raw instead. */
 void escfw_ignore_duty(void *user, int32_t duty_raw);
@@ -48,8 +53,9 @@ typedef struct {
     uint8_t payload[DC_RX_PAYLOAD_MAX];
 } escfw_transfer;
 
-/* dc_rx_accept with the transfer copied out (the host cannot hold a borrowed pointer). */
-int escfw_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, escfw_transfer *out);
+/* dc_rx_accept with the frame as (id, bytes, length) and the transfer copied out (the
+ * host cannot hold a borrowed pointer). */
+int escfw_rx_accept(dc_rx *rx, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len, escfw_transfer *out);
 
 /* RawCommand cmd[0..n) -> frames, as a command source sends it. Returns the frame count
  * or DC_ERR_ARGUMENT (n > 20, NULL) / DC_ERR_CAPACITY. O(n). */

@@ -31,6 +31,24 @@ void escfw_node_counters(const esc_node *node, uint32_t *out)
 int32_t escfw_node_duty_raw(const esc_node *node) { return node->duty_raw; }
 int escfw_node_armed(const esc_node *node) { return node->armed ? 1 : 0; }
 
+static dc_frame frame_of(uint32_t id, const uint8_t *data, size_t len)
+{
+    dc_frame frame;
+    frame.id = id;
+    frame.len = (uint8_t)(len > 255u ? 255u : len);
+    memset(frame.data, 0, sizeof frame.data);
+    if (data != NULL && len <= DC_FRAME_DATA_MAX) {
+        memcpy(frame.data, data, len);
+    }
+    return frame;
+}
+
+int escfw_node_on_frame(esc_node *node, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len)
+{
+    const dc_frame frame = frame_of(id, data, len);
+    return esc_node_on_frame(node, now_us, &frame);
+}
+
 void escfw_ignore_duty(void *user, int32_t duty_raw)
 {
     (void)user;
@@ -63,13 +81,14 @@ int escfw_rx_init(dc_rx *rx, uint8_t own_node_id, const uint16_t *subscribed_ids
     return dc_rx_init(rx, own_node_id, types, count, known, sizeof known / sizeof known[0]);
 }
 
-int escfw_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, escfw_transfer *out)
+int escfw_rx_accept(dc_rx *rx, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len, escfw_transfer *out)
 {
     if (out == NULL) {
         return DC_ERR_ARGUMENT;
     }
+    const dc_frame frame = frame_of(id, data, len);
     dc_transfer transfer;
-    const int rc = dc_rx_accept(rx, now_us, frame, &transfer);
+    const int rc = dc_rx_accept(rx, now_us, &frame, &transfer);
     if (rc == DC_TRANSFER_DONE) {
         out->start_us = transfer.start_us;
         out->data_type_id = transfer.data_type_id;

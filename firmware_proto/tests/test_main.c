@@ -343,6 +343,28 @@ static void test_node_arming_and_ramp(void)
     CHECK_EQ(node.duty_raw, 4000 - 327);
 }
 
+/* A ramp rate times a long gap beyond 64 bits reaches the target, as the exact sum would. */
+static void test_node_ramp_overflow(void)
+{
+    static esc_node node;
+    fake_motor motor = {0, 0, 0, 0};
+    esc_node_config cfg = esc_node_default_config(NODE_ID, 0u);
+    cfg.ramp_rate_raw_per_s = UINT64_MAX / 3u;
+    cfg.command_timeout_us = UINT64_MAX;
+    cfg.status_period_us = UINT64_MAX / 2u;
+    cfg.node_status_period_us = UINT64_MAX / 2u;
+    dc_frame out[ESC_NODE_MAX_FRAMES_PER_POLL];
+    CHECK_EQ(esc_node_init(&node, &cfg, &motor_hw, &motor, 0u), ESC_NODE_OK);
+    (void)poll(&node, 0u, out);
+    command_all(&node, 1u, -8191, 0u);
+    CHECK_EQ(poll(&node, 2u, out), 0); /* 2 us x rate: about 1.2e13 raw, no overflow yet */
+    CHECK_EQ(node.duty_raw, -8191);
+    command_all(&node, 3u, 8191, 1u);
+    CHECK_EQ(poll(&node, 1000000003u, out), 0); /* 1e9 us x rate overflows: full step */
+    CHECK_EQ(node.duty_raw, 8191);
+    CHECK_EQ(node.ramp_accumulator, 0u);
+}
+
 static void test_node_timeout(void)
 {
     static esc_node node;
@@ -626,6 +648,7 @@ int main(void)
     test_rx_arguments();
     test_messages_round_trip();
     test_node_arming_and_ramp();
+    test_node_ramp_overflow();
     test_node_timeout();
     test_node_command_rules();
     test_node_publication_schedule();
