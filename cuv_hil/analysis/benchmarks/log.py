@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import orjson
+from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
@@ -117,13 +118,13 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         ]
 
         progress(f"a {minutes:g}-minute flight of the representative mix")
-        t0 = time.perf_counter()
         n_msgs = _flight_mix(tmp_path / "flight.mcap", 60 * minutes, rng)
-        mix_s = time.perf_counter() - t0
         size = (tmp_path / "flight.mcap").stat().st_size
+        with open(tmp_path / "flight.mcap", "rb") as f:
+            raw_bytes = sum(c.uncompressed_size for c in make_reader(f).get_summary().chunk_indexes)
         rows += [
             Row("log size per flight-minute", size / minutes / 1e6, "MB/min", note=f"{n_msgs / minutes:.0f} messages/min, zstd"),
-            Row("mix write cost", mix_s * 1e6 / n_msgs, "us/msg", note="incl. building the messages"),
+            Row("zstd compression ratio", raw_bytes / size, "x", note="random-noise floats: a worst case"),
         ]
 
         progress("merge of two segments")
