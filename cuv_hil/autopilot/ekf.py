@@ -112,6 +112,7 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         self._q_per_s = np.diag(np.array(params.process_noise_diag, dtype=float)) / params.process_noise_period_s
         self._q_dt_s = -1.0  # the dt the current self.Q was built for
         self._dt_s = 0.0
+        self._col, self._gain, self._outer = np.empty(6), np.empty(6), np.empty((6, 6))
 
     def predict_x(self, u: object = 0) -> None:
         self.x = process_model(self.x, self._dt_s)
@@ -133,13 +134,16 @@ class SurgeYawEkf(ExtendedKalmanFilter):
     def update_scalar(self, index: int, y: float, s: float) -> None:
         """Fold in a scalar measurement of state ``index`` with residual ``y`` and innovation variance ``s``.
 
-        H is a unit row, so PHᵀ is a column of P and the gain needs one division; the outer
-        product of that column with itself keeps P exactly symmetric.
+        H is a unit row, so PHᵀ is a column of P and the gain K = PHᵀ/s needs one division;
+        P −= PHᵀ·Kᵀ keeps P symmetric (its outer product is of one column with itself, scaled).
+        The filter's own work buffers are reused: no allocation but the tiny K·y.
         """
-        pht = self.P[:, index].copy()
-        inv_s = 1.0 / s
-        self.x[:, 0] += pht * (y * inv_s)
-        self.P -= np.multiply.outer(pht, pht * inv_s)
+        col, gain, outer = self._col, self._gain, self._outer
+        np.copyto(col, self.P[:, index])
+        np.multiply(col, 1.0 / s, out=gain)
+        self.x[:, 0] += gain * y
+        np.multiply.outer(col, gain, out=outer)
+        np.subtract(self.P, outer, out=self.P)
         if index == PSI:
             self.x[PSI, 0] = wrap_pi(self.x[PSI, 0])
 
