@@ -149,8 +149,8 @@ def test_bad_frames_on_the_bus_are_counted_and_the_escs_keep_working(rig) -> Non
 
 
 def test_unknown_backend_is_a_user_error() -> None:
-    with pytest.raises(UserError, match="backend 'verilog' unknown"):
-        EscBank(EscParams().bank, can.Bus(interface="virtual", channel="unused-backend"), THRUST, backend="verilog")
+    with can.Bus(interface="virtual", channel="unused-backend") as bus, pytest.raises(UserError, match="backend 'verilog' unknown"):
+        EscBank(EscParams().bank, bus, THRUST, backend="verilog")
 
 
 def test_non_finite_or_out_of_range_actuator_values(rig) -> None:

@@ -87,34 +87,11 @@ class DataType:
 # --------------------------------------------------------------------------- identifiers
 
 
-@dataclass(frozen=True)
-class FrameId:
-    """The fields of a 29-bit DroneCAN identifier."""
-
-    priority: int
-    source_node_id: int
-    service: bool
-    data_type_id: int  # message type ID; service type ID for service frames; 2 bits for anonymous
-    request: bool = False  # service frames only
-    dest_node_id: int = 0  # service frames only
-
-
 def message_can_id(priority: int, data_type_id: int, source_node_id: int) -> int:
     """Extended CAN ID (with CAN_EFF_FLAG) of a message frame from a node with an ID."""
     if not (0 <= priority <= 31 and 0 <= data_type_id <= 0xFFFF and 1 <= source_node_id <= 127):
         raise ValueError(f"bad message frame fields: priority {priority}, type {data_type_id}, node {source_node_id}")
     return CAN_EFF_FLAG | (priority << 24) | (data_type_id << 8) | source_node_id
-
-
-def parse_can_id(can_id: int) -> FrameId:
-    ident = can_id & CAN_EFF_MASK
-    priority = (ident >> 24) & 0x1F
-    source = ident & 0x7F
-    if ident & 0x80:
-        return FrameId(priority, source, True, (ident >> 16) & 0xFF, bool(ident & 0x8000), (ident >> 8) & 0x7F)
-    if source == 0:
-        return FrameId(priority, 0, False, (ident >> 8) & 0x3)
-    return FrameId(priority, source, False, (ident >> 8) & 0xFFFF)
 
 
 # --------------------------------------------------------------------------- transmission

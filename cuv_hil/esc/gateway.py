@@ -70,7 +70,6 @@ class EscGateway:
         self._counts = dict.fromkeys(GATEWAY_COUNTERS, 0)
         self.statuses: list[StatusReading | None] = [None] * N_ESC
         self.node_statuses: dict[int, NodeStatus] = {}
-        self.last_command: tuple[int, ...] | None = None
 
     @property
     def counters(self) -> dict[str, int]:
@@ -134,5 +133,4 @@ class EscGateway:
             except can.CanError:
                 self._counts["send_errors"] += 1
         self._counts["commands_sent"] += 1
-        self.last_command = cmd
         return cmd

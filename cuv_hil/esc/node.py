@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Callable, Protocol
 
-from cuv_hil.esc.dronecan import Receiver, Transmitter
+from cuv_hil.esc.dronecan import DEFAULT_PRIORITY, Receiver, Transmitter
 from cuv_hil.esc.messages import (
     DATA_TYPES,
     ESC_STATUS,
@@ -28,7 +28,7 @@ from cuv_hil.esc.messages import (
 from cuv_hil.esc.params import EscNodeParams
 
 DUTY_RAW_MAX = 8191
-FRAME_PRIORITY = 16
+FRAME_PRIORITY = DEFAULT_PRIORITY  # docs/esc_node.md: every frame of the node
 NODE_COUNTERS = ("commands", "unexpected_source", "short_command", "out_of_range", "timeouts")
 
 # read_telemetry(duty_raw) -> (voltage_v, current_a, temperature_k, rpm)
