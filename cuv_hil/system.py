@@ -19,7 +19,11 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from cuv_hil.autopilot.ekf import EkfEstimator
+from cuv_hil.autopilot.navigation import Navigator
+from cuv_hil.autopilot.params import NavigationParams
 from cuv_hil.autopilot.process import AutopilotProcess
+from cuv_hil.autopilot.raw_estimator import RawEstimator
 from cuv_hil.autopilot.process_params import AutopilotProcessParams
 from cuv_hil.config import Model, load
 from cuv_hil.esc.params import EscParams
@@ -77,7 +81,7 @@ def build_plant(config: RunConfig, *, recorder=None) -> tuple[PlantBridge, list]
     sensors = SensorSuite(config.sensors, sensor_seed)
     esc_bus = open_bus(config.esc.bus)
     gateway_bus = open_bus(config.esc.bus)
-    escs = EscBank(config.esc.bank, esc_bus, partial(duty_to_thrust_n, fit=config.vehicle.thrusters.fit))
+    escs = EscBank(config.esc.bank, esc_bus, partial(duty_to_thrust_n, fit=config.vehicle.thrusters.fit), config.esc.backend)
     gateway = EscGateway(config.esc.gateway, gateway_bus)
     b = config.bridge
     link = Link(
@@ -104,6 +108,16 @@ def build_plant(config: RunConfig, *, recorder=None) -> tuple[PlantBridge, list]
 
 # -------------------------------------------------------------- the autopilot side
 
+ESTIMATORS = {
+    "ekf": lambda nav: EkfEstimator(nav.ekf, nav.depth_filter),
+    "raw": lambda nav: RawEstimator(nav.ekf.health.imu_timeout_s, nav.depth_filter.timeout_s),
+}
+
+
+def build_navigator(params: NavigationParams, estimator: str) -> Navigator:
+    return Navigator(params, ESTIMATORS[estimator](params))
+
+
 
 def build_autopilot(config: RunConfig, *, recorder=None) -> tuple[AutopilotProcess, list]:
     a = config.autopilot
@@ -121,7 +135,8 @@ def build_autopilot(config: RunConfig, *, recorder=None) -> tuple[AutopilotProce
         # the link carries MANUAL_CONTROL in and nothing out.
         gcs_link = Link(a.gcs_link, name="gcs", source_system=a.system_id, source_component=a.component_id)
         closers.append(gcs_link)
-    process = AutopilotProcess(a, link=link, gcs_link=gcs_link, recorder=recorder)
+    navigator = build_navigator(a.navigation, a.estimator)
+    process = AutopilotProcess(a, link=link, navigator=navigator, gcs_link=gcs_link, recorder=recorder)
     return process, closers
 
 
