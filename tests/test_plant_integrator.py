@@ -49,7 +49,7 @@ def test_unrolled_stepper_is_the_same_arithmetic():
 
 
 def test_stepper_of_one_state():
-    step = rk4_stepper(1)
+    step = rk4_stepper(1, 0)
     # dx/dt = -x: one RK4 step is the 4th-order Taylor polynomial of exp(-h)
     h = 0.1
     assert step(lambda x: (-x[0],), (1.0,), h)[0] == pytest.approx(1 - h + h**2 / 2 - h**3 / 6 + h**4 / 24, abs=1e-15)

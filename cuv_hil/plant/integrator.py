@@ -4,9 +4,9 @@ The inputs ``args`` (generalised force, current) are held over the step: the veh
 changes them between steps only. Classic fourth-order Runge-Kutta: the global error
 falls 16-fold when the step is halved (tests/test_plant_integrator.py).
 
-``rk4_stepper(n)`` is the same RK4 unrolled for states of length n (built once per n):
-on a 1 ms physics step the loop-and-zip form spends more time combining stages than
-the vehicle model spends computing them.
+``rk4_stepper(n, n_inputs)`` is the same RK4 unrolled for states of length n and a
+fixed number of inputs (built once per shape): on a 1 ms physics step the loop-and-zip
+form, and even ``*args`` passing, cost more than the vehicle model itself.
 """
 
 from __future__ import annotations
@@ -33,9 +33,10 @@ def rk4_step(f: Derivative, x: State, h: float, *args: object) -> State:
 
 
 @lru_cache(maxsize=None)
-def rk4_stepper(n: int) -> Stepper:
-    """``step(f, x, h, *args)``: the arithmetic of :func:`rk4_step`, unrolled for len(x) == n."""
+def rk4_stepper(n: int, n_inputs: int = 2) -> Stepper:
+    """``step(f, x, h, *inputs)``: the arithmetic of :func:`rk4_step`, unrolled for len(x) == n."""
     idx = range(n)
+    inputs = "".join(f", in{i}" for i in range(n_inputs))
 
     def names(prefix: str) -> str:
         return ", ".join(f"{prefix}{i}" for i in idx) + ("," if n == 1 else "")
@@ -46,11 +47,11 @@ def rk4_stepper(n: int) -> Stepper:
     body = [
         f"{names('x')} = x",
         "h2 = 0.5 * h",
-        f"{names('a')} = f(x, *args)",
-        f"{names('b')} = f({stage('a', 'h2')}, *args)",
-        f"{names('c')} = f({stage('b', 'h2')}, *args)",
-        f"{names('d')} = f({stage('c', 'h')}, *args)",
+        f"{names('a')} = f(x{inputs})",
+        f"{names('b')} = f({stage('a', 'h2')}{inputs})",
+        f"{names('c')} = f({stage('b', 'h2')}{inputs})",
+        f"{names('d')} = f({stage('c', 'h')}{inputs})",
         "h6 = h / 6.0",
         "return (" + ", ".join(f"x{i} + h6 * (a{i} + 2.0 * (b{i} + c{i}) + d{i})" for i in idx) + ("," if n == 1 else "") + ")",
     ]
-    return compile_function(f"rk4_step_{n}", ["f", "x", "h", "*args"], body)
+    return compile_function(f"rk4_step_{n}_{n_inputs}", ["f", "x", "h", *(f"in{i}" for i in range(n_inputs))], body)

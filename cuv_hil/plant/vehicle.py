@@ -23,6 +23,9 @@ _ZERO6: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 class Vehicle:
+    __slots__ = ("params", "dynamics", "environment", "_t_ns", "_x", "_thrust", "_limit_n", "_rk4", "_f", "_force",
+                 "_constrain", "_plans", "_truth")
+
     def __init__(
         self,
         params: VehicleParams,
@@ -40,7 +43,8 @@ class Vehicle:
         self._x = self.dynamics.constrain(self.dynamics.state_from(tuple(map(float, eta0)), tuple(map(float, nu0))))
         self._thrust: Vec6 = _ZERO6
         self._limit_n = max_thrust_n(params.thrusters.fit)
-        self._rk4 = rk4_stepper(self.dynamics.n_states)
+        self._rk4 = rk4_stepper(self.dynamics.n_states, 2)
+        self._f, self._force, self._constrain = self.dynamics.derivative, self.dynamics.force, self.dynamics.constrain
         self._plans: dict[int, tuple[int, float, float, float, float]] = {}
         self._truth: Truth | None = None
 
@@ -61,8 +65,7 @@ class Vehicle:
         if max(thrust_demand_n) > lim or min(thrust_demand_n) < -lim:  # a thruster gives no more than full duty
             d0, d1, d2, d3, d4, d5 = (min(max(d, -lim), lim) for d in thrust_demand_n)
         t0, t1, t2, t3, t4, t5 = self._thrust
-        dyn = self.dynamics
-        f, force, constrain, rk4 = dyn.derivative, dyn.force, dyn.constrain, self._rk4
+        f, force, constrain, rk4 = self._f, self._force, self._constrain, self._rk4
         current = self.environment.current_ned_mps
         x = self._x
         for _ in range(n):

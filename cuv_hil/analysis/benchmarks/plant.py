@@ -1,0 +1,90 @@
+"""The plant's physics per step: the decoupled model with its sensors, the 6-DOF model, the batched path.
+
+Each single-vehicle figure is one 1 ms ``Vehicle.step`` (one RK4 step, thrust lag,
+surface boundary) in a turning, depth-holding manoeuvre; the first row also samples the
+sensor suite (configs/sensors/default.yaml) at its rates, as the bridge does every
+step. The batched figure is one RK4 step of K decoupled vehicles divided by K. For
+scale: Fossen's Python Vehicle Simulator takes about 85 µs per step of its REMUS 100
+model. The floor rows (one Python float multiply-add, one numpy multiply over K) say how
+fast this machine is running now: the machine is shared, so compare against them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import timeit
+
+import numpy as np
+
+from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
+from cuv_hil.config import load
+from cuv_hil.errors import UserError
+from cuv_hil.plant.batched import BatchedDecoupled
+from cuv_hil.plant.environment import still_water
+from cuv_hil.plant.params import CONFIG_DIR, load_vehicle
+from cuv_hil.plant.sensor_params import SensorParams
+from cuv_hil.plant.sensors import SensorSuite
+from cuv_hil.plant.vehicle import Vehicle
+
+HELP = "plant physics: µs per 1 ms RK4 step (decoupled + sensors, 6-DOF), ns per vehicle-step batched"
+
+_MS = 1_000_000
+DEMAND = (35.0, 25.0, 1.25, 1.25, 1.25, 1.25)  # turning to starboard, verticals holding the 5 N buoyancy
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--k", type=int, default=10_000, help="vehicles in the batched benchmark (default 10000)")
+
+
+def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
+    k = getattr(args, "k", 10_000)
+    if not 1 <= k <= 1_000_000:
+        raise UserError(f"--k {k}: must be between 1 and 1000000")
+    params = load_vehicle()
+    rows = []
+
+    progress("decoupled model + sensors")
+    vehicle = Vehicle(params, "decoupled", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
+    suite = SensorSuite(load(CONFIG_DIR / "sensors" / "default.yaml", SensorParams), seed=1)
+    produced = [0]
+
+    def with_sensors() -> None:
+        vehicle.step(DEMAND, _MS)
+        produced[0] += len(suite.sample(vehicle.truth()))
+
+    us = time_per_call_ns(with_sensors) / 1e3
+    per_step = produced[0] * _MS / max(1, vehicle.t_ns)
+    rows.append(Row("decoupled: 1 ms step + truth + sensors at their rates", us, "us", "<= 10 us", us <= 10.0,
+                    f"{per_step:.2f} samples per step"))
+    bare = Vehicle(params, "decoupled", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
+    us_bare = time_per_call_ns(lambda: bare.step(DEMAND, _MS)) / 1e3
+    rows.append(Row("decoupled: 1 ms step alone", us_bare, "us", note="RK4 + lag + surface, no truth()"))
+
+    progress("6-DOF model")
+    six = Vehicle(params, "sixdof", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
+    us6 = time_per_call_ns(lambda: six.step(DEMAND, _MS)) / 1e3
+    rows.append(Row("6-DOF: 1 ms step", us6, "us", "<= 30 us", us6 <= 30.0,
+                    "couplings and Coriolis on; Fossen's PVS REMUS 100: ~85 us"))
+
+    progress(f"batched, K = {k}")
+    eta0 = np.zeros((6, k))
+    eta0[2] = 3.0
+    demand = np.tile(np.array(DEMAND).reshape(6, 1), (1, k))
+    fleet = BatchedDecoupled(params, eta0, np.zeros((6, k)), current=False)
+    ns = time_per_call_ns(lambda: fleet.step(demand, _MS), min_time_s=0.5) / k
+    rows.append(Row(f"batched decoupled, still water: per vehicle-step (K = {k})", ns, "ns", "<= 60 ns", ns <= 60.0))
+    drifting = BatchedDecoupled(params, eta0, np.zeros((6, k)), current=True)
+    current = np.tile(np.array([[0.15], [0.05], [0.0]]), (1, k))
+    ns_c = time_per_call_ns(lambda: drifting.step(demand, _MS, current), min_time_s=0.5) / k
+    rows.append(Row(f"batched decoupled, per-vehicle current: per vehicle-step (K = {k})", ns_c, "ns",
+                    note="adds the sway DOF and the water-relative velocity"))
+
+    progress("floors")
+    a = np.random.default_rng(0).random(k)
+    out = np.empty(k)
+    rows.append(Row(f"floor: one numpy multiply over K = {k}, per element",
+                    time_per_call_ns(lambda: np.multiply(a, a, out=out)) / k, "ns"))
+    timer = timeit.Timer("x * y + z", globals={"x": 1.1, "y": 2.2, "z": 3.3})
+    n = 1_000_000
+    rows.append(Row("floor: one Python float multiply-add", min(timer.repeat(5, n)) / n * 1e9, "ns"))
+    return rows
