@@ -1,7 +1,7 @@
 """Duty cycles → the actuator message of the HIL link (pure).
 
-PWM: ``neutral_us + duty/100 · full_scale_us`` (1100…1900 µs ↔ −100…+100 % with the
-shipped map), sign flipped on reversed thrusters; HIL_ACTUATOR_CONTROLS: duty/100
+PWM: ``allocation.duty_pct_to_pwm_us`` (1100…1900 µs ↔ −100…+100 % with the shipped
+map, sign flipped on reversed thrusters); HIL_ACTUATOR_CONTROLS: duty/100
 in −1…1 with ``mode`` bit 128 set while armed. Thruster i goes to output channel
 ``channels[i]``; channels not driven are 0 (no pulse) / 0.0.
 """
@@ -10,16 +10,10 @@ from __future__ import annotations
 
 from typing import Callable, Sequence
 
+from cuv_hil.autopilot.allocation import duty_pct_to_pwm_us
 from cuv_hil.autopilot.params import PwmMapParams
 from cuv_hil.autopilot.process_params import OutputParams
 from cuv_hil.mavlink import hil
-
-
-def duty_to_pwm_us(duty_pct: Sequence[float], pwm: PwmMapParams) -> tuple[int, ...]:
-    return tuple(
-        int(round(pwm.neutral_us + (-d if rev else d) / 100.0 * pwm.full_scale_us))
-        for d, rev in zip(duty_pct, pwm.reversed)
-    )
 
 
 def _by_channel(values: Sequence, channels: Sequence[int], fill) -> list:
@@ -30,7 +24,8 @@ def _by_channel(values: Sequence, channels: Sequence[int], fill) -> list:
 
 
 def _servo_output_raw(time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):
-    values = duty_to_pwm_us(duty_pct if armed else (0.0,) * 6, pwm)
+    duty = duty_pct if armed else (0.0,) * 6
+    values = [duty_pct_to_pwm_us(d, pwm, rev) for d, rev in zip(duty, pwm.reversed)]
     return hil.servo_output_raw(time_usec, _by_channel(values, out.channels, 0))
 
 

@@ -64,6 +64,7 @@ class AutopilotProcessParams(Model):
     plant_system_id: int = Field(default=1, ge=1, le=254)  # only its HIL messages are accepted
     plant_component_id: int = Field(default=51, ge=1, le=254)
     initial_mode: ModeName = "DISARMED"
+    estimator: Literal["ekf", "raw"] = "ekf"  # the paper's EKF, or raw measurements (its "without EKF")
     perfect_sensors: bool = False  # steer by HIL_STATE_QUATERNION (truth) instead of the sensors
     startup_timeout_s: float = Field(default=60.0, gt=0)  # wall time for the first HIL_SENSOR
     peer_timeout_s: float = Field(default=5.0, gt=0)  # wall time without any HIL message → plant lost
