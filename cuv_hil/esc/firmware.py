@@ -27,7 +27,7 @@ from cuv_hil.esc.params import EscNodeParams
 
 FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware_proto"
 LIBRARY_PATH = FIRMWARE_DIR / "build" / "libescfw.so"
-ABI_VERSION = 4  # escfw_api.h ESCFW_ABI_VERSION: the structs mirrored below
+ABI_VERSION = 5  # escfw_api.h ESCFW_ABI_VERSION: the structs mirrored below
 MAX_FRAMES_PER_POLL = 4  # ESC_NODE_MAX_FRAMES_PER_POLL
 FRAME_DATA_MAX = 8
 RX_PAYLOAD_MAX = 35
@@ -88,7 +88,7 @@ def _declare(lib: ctypes.CDLL) -> None:
     signatures = {
         "escfw_abi_version": (ctypes.c_uint32, []),
         "escfw_sizeof_node": (size, []),
-        "escfw_sizeof_rx": (size, []),
+        "escfw_sizeof_receiver": (size, []),
         "escfw_counter_count": (size, []),
         "escfw_rx_counter_count": (size, []),
         "escfw_counter_name": (ctypes.c_char_p, [size]),
@@ -99,7 +99,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "escfw_rx_init": (ctypes.c_int, [p, ctypes.c_uint8, ctypes.POINTER(ctypes.c_uint16), size]),
         "escfw_rx_accept": (ctypes.c_int, [p, u64, ctypes.c_uint32, ctypes.c_char_p, size, ctypes.POINTER(CTransfer)]),
         "escfw_node_on_frame": (ctypes.c_int, [p, u64, ctypes.c_uint32, ctypes.c_char_p, size]),
-        "dc_rx_expire": (None, [p, u64]),
+        "escfw_rx_expire": (None, [p, u64]),
         "escfw_raw_command_to_frames": (
             ctypes.c_int,
             [ctypes.POINTER(ctypes.c_int16), size, ctypes.c_uint8, ctypes.c_uint8, ctypes.c_uint8,
@@ -258,7 +258,7 @@ class FirmwareCodec:
 
     def __init__(self, subscribed: tuple[int, ...] = (1030, 1034, 341), own_node_id: int = 0) -> None:
         self._lib = library()
-        self._rx = _aligned_buffer(self._lib.escfw_sizeof_rx())
+        self._rx = _aligned_buffer(self._lib.escfw_sizeof_receiver())
         ids = (ctypes.c_uint16 * max(1, len(subscribed)))(*subscribed)
         if self._lib.escfw_rx_init(self._rx, own_node_id, ids, len(subscribed)):
             raise ValueError(f"firmware receiver refused subscriptions {subscribed}")
@@ -284,7 +284,7 @@ class FirmwareCodec:
                                bytes(t.payload[: t.len]))
 
     def expire(self, now_us: int) -> None:
-        self._lib.dc_rx_expire(self._rx, _check_time(now_us))
+        self._lib.escfw_rx_expire(self._rx, _check_time(now_us))
 
     @property
     def counters(self) -> dict[str, int]:

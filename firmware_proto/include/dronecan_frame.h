@@ -75,9 +75,7 @@ int dc_encode_transfer(uint32_t can_id, uint8_t transfer_id, uint64_t signature,
 
 /* ---- Reassembly ---- */
 
-#ifndef DC_RX_MAX_SUBSCRIPTIONS
-#define DC_RX_MAX_SUBSCRIPTIONS 3u /* an ESC node needs 1: build with -DDC_RX_MAX_SUBSCRIPTIONS=1 */
-#endif
+#define DC_RX_MAX_SUBSCRIPTIONS 3u
 #define DC_RX_MAX_KNOWN 8u
 #define DC_RX_PAYLOAD_MAX 35u /* RawCommand with 20 commands, the largest type here */
 
@@ -124,11 +122,16 @@ typedef struct {
     uint16_t known_ids[DC_RX_MAX_KNOWN];
     const dc_data_type *subscriptions[DC_RX_MAX_SUBSCRIPTIONS];
     dc_rx_counters counters;
-    /* One transfer in progress per (subscription, source node ID - 1): every source gets
-     * its slot, so no traffic pattern can starve another node's transfers. */
-    dc_rx_session sessions[DC_RX_MAX_SUBSCRIPTIONS][DC_NODE_ID_MAX];
+    /* Caller-owned: one transfer in progress per (subscription, source node ID), at
+     * sessions[subscription * 127 + source - 1]. Every source has its slot, so no traffic
+     * pattern can starve another node's transfers (and the rules stay those of the
+     * Python receiver, whose table is unbounded). */
+    dc_rx_session *sessions;
     uint8_t single_payload[DC_FRAME_CHUNK_MAX];
 } dc_rx;
+
+/* Session slots a receiver with `subscription_count` subscriptions needs. */
+#define DC_RX_SESSIONS_FOR(subscription_count) ((subscription_count) * DC_NODE_ID_MAX)
 
 typedef struct {
     uint64_t start_us;      /* time of its first frame */
@@ -142,10 +145,14 @@ typedef struct {
 
 /* Prepare a receiver listening to `subscriptions` (the descriptors must outlive it);
  * `known_ids` are further type IDs that are counted `not_subscribed` rather than
- * `unknown_type`. own_node_id 0 = no own ID. Returns DC_OK or DC_ERR_ARGUMENT (NULL,
- * more than DC_RX_MAX_SUBSCRIPTIONS / DC_RX_MAX_KNOWN). O(sizeof(dc_rx)). */
+ * `unknown_type`. own_node_id 0 = no own ID. `sessions` is the caller's storage of
+ * `session_capacity` >= DC_RX_SESSIONS_FOR(subscription_count) slots (56 bytes each),
+ * borrowed for the receiver's life, as libcanard borrows its memory arena.
+ * Returns DC_OK or DC_ERR_ARGUMENT (NULL, too little storage, more than
+ * DC_RX_MAX_SUBSCRIPTIONS / DC_RX_MAX_KNOWN). O(storage). */
 int dc_rx_init(dc_rx *rx, uint8_t own_node_id, const dc_data_type *const *subscriptions,
-               size_t subscription_count, const uint16_t *known_ids, size_t known_count);
+               size_t subscription_count, const uint16_t *known_ids, size_t known_count,
+               dc_rx_session *sessions, size_t session_capacity);
 
 /* Take one frame (rules in tests/vectors/README.md; a frame with len > 8 counts
  * `bad_length` right after the `empty_frame` check, and its data is not read). Returns DC_TRANSFER_DONE with *out

@@ -72,6 +72,7 @@ typedef struct {
     esc_hardware hardware;
     void *user;
     dc_rx rx;
+    dc_rx_session rx_sessions[DC_RX_SESSIONS_FOR(1u)]; /* RawCommand from each source: 7 KiB */
     esc_node_counters counters;
     uint64_t start_us;
     uint64_t last_command_us;

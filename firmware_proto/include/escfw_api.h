@@ -14,11 +14,17 @@
 
 /* Bumped whenever a struct the host mirrors (dc_frame, esc_node_config, esc_telemetry,
  * escfw_transfer) or a signature here changes; the binding refuses a mismatch. */
-#define ESCFW_ABI_VERSION 4u
+#define ESCFW_ABI_VERSION 5u
 
 uint32_t escfw_abi_version(void);
 size_t escfw_sizeof_node(void);
-size_t escfw_sizeof_rx(void);
+size_t escfw_sizeof_receiver(void);
+
+/* A receiver with storage for every known type's sessions, as one block for the host. */
+typedef struct {
+    dc_rx rx;
+    dc_rx_session sessions[DC_RX_SESSIONS_FOR(DC_RX_MAX_SUBSCRIPTIONS)];
+} escfw_receiver;
 
 /* Counters as one flat array: the receiver's (dc_rx_counter_names), then the node's
  * (esc_node_counter_names). */
@@ -26,7 +32,7 @@ size_t escfw_counter_count(void);
 size_t escfw_rx_counter_count(void); /* the first DC_RX_COUNTER_COUNT of them */
 const char *escfw_counter_name(size_t index); /* NULL beyond the count */
 void escfw_node_counters(const esc_node *node, uint32_t *out);     /* escfw_counter_count() values */
-void escfw_rx_counters(const dc_rx *rx, uint32_t *out);            /* DC_RX_COUNTER_COUNT values */
+void escfw_rx_counters(const escfw_receiver *r, uint32_t *out); /* DC_RX_COUNTER_COUNT values */
 
 int32_t escfw_node_duty_raw(const esc_node *node);
 int escfw_node_armed(const esc_node *node);
@@ -41,7 +47,8 @@ void escfw_ignore_duty(void *user, int32_t duty_raw);
 
 /* A receiver subscribed to the given known type IDs (1030, 1034, 341); all three are
  * known. Returns DC_OK or DC_ERR_ARGUMENT (unknown ID, too many). */
-int escfw_rx_init(dc_rx *rx, uint8_t own_node_id, const uint16_t *subscribed_ids, size_t count);
+int escfw_rx_init(escfw_receiver *r, uint8_t own_node_id, const uint16_t *subscribed_ids, size_t count);
+void escfw_rx_expire(escfw_receiver *r, uint64_t now_us);
 
 typedef struct {
     uint64_t start_us;
@@ -55,7 +62,8 @@ typedef struct {
 
 /* dc_rx_accept with the frame as (id, bytes, length) and the transfer copied out (the
  * host cannot hold a borrowed pointer). */
-int escfw_rx_accept(dc_rx *rx, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len, escfw_transfer *out);
+int escfw_rx_accept(escfw_receiver *r, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len,
+                    escfw_transfer *out);
 
 /* RawCommand cmd[0..n) -> frames, as a command source sends it. Returns the frame count
  * or DC_ERR_ARGUMENT (n > 20, NULL) / DC_ERR_CAPACITY. O(n). */

@@ -4,7 +4,7 @@
 
 uint32_t escfw_abi_version(void) { return ESCFW_ABI_VERSION; }
 size_t escfw_sizeof_node(void) { return sizeof(esc_node); }
-size_t escfw_sizeof_rx(void) { return sizeof(dc_rx); }
+size_t escfw_sizeof_receiver(void) { return sizeof(escfw_receiver); }
 
 size_t escfw_counter_count(void) { return DC_RX_COUNTER_COUNT + ESC_NODE_COUNTER_COUNT; }
 size_t escfw_rx_counter_count(void) { return DC_RX_COUNTER_COUNT; }
@@ -20,11 +20,11 @@ const char *escfw_counter_name(size_t index)
     return NULL;
 }
 
-void escfw_rx_counters(const dc_rx *rx, uint32_t *out) { memcpy(out, &rx->counters, sizeof rx->counters); }
+void escfw_rx_counters(const escfw_receiver *r, uint32_t *out) { memcpy(out, &r->rx.counters, sizeof r->rx.counters); }
 
 void escfw_node_counters(const esc_node *node, uint32_t *out)
 {
-    escfw_rx_counters(&node->rx, out);
+    memcpy(out, &node->rx.counters, sizeof node->rx.counters);
     memcpy(&out[DC_RX_COUNTER_COUNT], &node->counters, sizeof node->counters);
 }
 
@@ -65,11 +65,11 @@ static const dc_data_type *known_type(uint16_t data_type_id)
     }
 }
 
-int escfw_rx_init(dc_rx *rx, uint8_t own_node_id, const uint16_t *subscribed_ids, size_t count)
+int escfw_rx_init(escfw_receiver *r, uint8_t own_node_id, const uint16_t *subscribed_ids, size_t count)
 {
     static const uint16_t known[] = {ESC_RAW_COMMAND_ID, ESC_STATUS_ID, NODE_STATUS_ID};
     const dc_data_type *types[DC_RX_MAX_SUBSCRIPTIONS];
-    if (count > DC_RX_MAX_SUBSCRIPTIONS || (subscribed_ids == NULL && count > 0u)) {
+    if (r == NULL || count > DC_RX_MAX_SUBSCRIPTIONS || (subscribed_ids == NULL && count > 0u)) {
         return DC_ERR_ARGUMENT;
     }
     for (size_t i = 0; i < count; i++) {
@@ -78,17 +78,21 @@ int escfw_rx_init(dc_rx *rx, uint8_t own_node_id, const uint16_t *subscribed_ids
             return DC_ERR_ARGUMENT;
         }
     }
-    return dc_rx_init(rx, own_node_id, types, count, known, sizeof known / sizeof known[0]);
+    return dc_rx_init(&r->rx, own_node_id, types, count, known, sizeof known / sizeof known[0], r->sessions,
+                      sizeof r->sessions / sizeof r->sessions[0]);
 }
 
-int escfw_rx_accept(dc_rx *rx, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len, escfw_transfer *out)
+void escfw_rx_expire(escfw_receiver *r, uint64_t now_us) { dc_rx_expire(&r->rx, now_us); }
+
+int escfw_rx_accept(escfw_receiver *r, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len,
+                    escfw_transfer *out)
 {
-    if (out == NULL) {
+    if (r == NULL || out == NULL) {
         return DC_ERR_ARGUMENT;
     }
     const dc_frame frame = frame_of(id, data, len);
     dc_transfer transfer;
-    const int rc = dc_rx_accept(rx, now_us, &frame, &transfer);
+    const int rc = dc_rx_accept(&r->rx, now_us, &frame, &transfer);
     if (rc == DC_TRANSFER_DONE) {
         out->start_us = transfer.start_us;
         out->data_type_id = transfer.data_type_id;
@@ -149,9 +153,10 @@ uint32_t escfw_bench_decode(size_t iterations, size_t n)
     int16_t cmd[ESC_RAW_COMMAND_MAX_CMDS];
     dc_frame frames[BENCH_FRAMES];
     dc_rx rx;
+    dc_rx_session sessions[DC_RX_SESSIONS_FOR(1u)];
     uint32_t checksum = 0;
     n = n > ESC_RAW_COMMAND_MAX_CMDS ? ESC_RAW_COMMAND_MAX_CMDS : n;
-    (void)dc_rx_init(&rx, 0u, subscriptions, 1u, NULL, 0u);
+    (void)dc_rx_init(&rx, 0u, subscriptions, 1u, NULL, 0u, sessions, DC_RX_SESSIONS_FOR(1u));
     bench_commands(cmd, n, 0u);
     const int count = escfw_raw_command_to_frames(cmd, n, ESC_NODE_PRIORITY, BENCH_SOURCE, 0u, frames, BENCH_FRAMES);
     for (size_t i = 0; i < iterations; i++) {

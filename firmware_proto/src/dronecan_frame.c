@@ -96,10 +96,12 @@ int dc_encode_transfer(uint32_t can_id, uint8_t transfer_id, uint64_t signature,
 }
 
 int dc_rx_init(dc_rx *rx, uint8_t own_node_id, const dc_data_type *const *subscriptions,
-               size_t subscription_count, const uint16_t *known_ids, size_t known_count)
+               size_t subscription_count, const uint16_t *known_ids, size_t known_count,
+               dc_rx_session *sessions, size_t session_capacity)
 {
     if (rx == NULL || subscription_count > DC_RX_MAX_SUBSCRIPTIONS || known_count > DC_RX_MAX_KNOWN ||
-        (subscriptions == NULL && subscription_count > 0u) || (known_ids == NULL && known_count > 0u)) {
+        (subscriptions == NULL && subscription_count > 0u) || (known_ids == NULL && known_count > 0u) ||
+        (sessions == NULL && subscription_count > 0u) || session_capacity < DC_RX_SESSIONS_FOR(subscription_count)) {
         return DC_ERR_ARGUMENT;
     }
     for (size_t i = 0; i < subscription_count; i++) {
@@ -109,6 +111,10 @@ int dc_rx_init(dc_rx *rx, uint8_t own_node_id, const dc_data_type *const *subscr
         }
     }
     memset(rx, 0, sizeof *rx);
+    if (subscription_count > 0u) {
+        memset(sessions, 0, DC_RX_SESSIONS_FOR(subscription_count) * sizeof sessions[0]);
+    }
+    rx->sessions = sessions;
     rx->own_node_id = own_node_id;
     rx->subscription_count = (uint8_t)subscription_count;
     for (size_t i = 0; i < subscription_count; i++) {
@@ -135,13 +141,12 @@ static void end_session(dc_rx *rx, dc_rx_session *s)
 
 void dc_rx_expire(dc_rx *rx, uint64_t now_us)
 {
-    for (size_t t = 0; t < rx->subscription_count && rx->active_sessions > 0u; t++) {
-        for (size_t n = 0; n < DC_NODE_ID_MAX; n++) {
-            dc_rx_session *s = &rx->sessions[t][n];
-            if (s->active && started_before(now_us, s->start_us)) {
-                end_session(rx, s);
-                rx->counters.timeout++;
-            }
+    const size_t count = DC_RX_SESSIONS_FOR((size_t)rx->subscription_count);
+    for (size_t i = 0; i < count && rx->active_sessions > 0u; i++) {
+        dc_rx_session *s = &rx->sessions[i];
+        if (s->active && started_before(now_us, s->start_us)) {
+            end_session(rx, s);
+            rx->counters.timeout++;
         }
     }
 }
@@ -291,7 +296,7 @@ int dc_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, dc_transfer 
         return drop(&rx->counters.unknown_type);
     }
     const dc_data_type *type = rx->subscriptions[t];
-    dc_rx_session *s = &rx->sessions[t][source - 1u];
+    dc_rx_session *s = &rx->sessions[t * DC_NODE_ID_MAX + source - 1u];
     if (s->active && started_before(now_us, s->start_us)) {
         end_session(rx, s);
         rx->counters.timeout++; /* then the frame is judged as if nothing were in progress */

@@ -50,7 +50,8 @@ int esc_node_init(esc_node *node, const esc_node_config *config, const esc_hardw
     node->config = *config;
     node->hardware = *hardware;
     node->user = user;
-    (void)dc_rx_init(&node->rx, config->node_id, subscriptions, 1u, known, sizeof known / sizeof known[0]);
+    (void)dc_rx_init(&node->rx, config->node_id, subscriptions, 1u, known, sizeof known / sizeof known[0],
+                     node->rx_sessions, sizeof node->rx_sessions / sizeof node->rx_sessions[0]);
     node->start_us = start_us;
     node->next_status_us = start_us;
     node->next_node_status_us = start_us;

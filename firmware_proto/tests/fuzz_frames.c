@@ -116,10 +116,8 @@ static uint32_t counter_sum(const dc_rx_counters *c)
 static unsigned count_active(const dc_rx *rx)
 {
     unsigned n = 0;
-    for (size_t t = 0; t < DC_RX_MAX_SUBSCRIPTIONS; t++) {
-        for (size_t s = 0; s < DC_NODE_ID_MAX; s++) {
-            n += rx->sessions[t][s].active;
-        }
+    for (size_t i = 0; i < DC_RX_SESSIONS_FOR((size_t)rx->subscription_count); i++) {
+        n += rx->sessions[i].active;
     }
     return n;
 }
@@ -136,11 +134,12 @@ int main(int argc, char **argv)
     static const dc_data_type *const types[] = {&esc_raw_command_type, &esc_status_type, &node_status_type};
     static const uint16_t known[] = {ESC_RAW_COMMAND_ID, ESC_STATUS_ID, NODE_STATUS_ID};
     static dc_rx rx;
+    static dc_rx_session sessions[DC_RX_SESSIONS_FOR(3u)];
     static esc_node node;
     int32_t motor_duty = 0;
     const esc_hardware hw = {telemetry, set_duty};
     const esc_node_config cfg = esc_node_default_config(3u, 2u); /* node 3 is also a fuzzed source */
-    if (dc_rx_init(&rx, 40u, types, 3u, known, 3u) != DC_OK || esc_node_init(&node, &cfg, &hw, &motor_duty, 0u) != ESC_NODE_OK) {
+    if (dc_rx_init(&rx, 40u, types, 3u, known, 3u, sessions, DC_RX_SESSIONS_FOR(3u)) != DC_OK || esc_node_init(&node, &cfg, &hw, &motor_duty, 0u) != ESC_NODE_OK) {
         return 1;
     }
     uint64_t now_us = 0;

@@ -101,11 +101,14 @@ static const dc_data_type *type_of(uint16_t id)
                                     : NULL;
 }
 
+/* Session storage for the receivers of these tests (one receiver alive at a time). */
+static dc_rx_session session_pool[DC_RX_SESSIONS_FOR(3u)];
+
 static void rx_all(dc_rx *rx, uint8_t own)
 {
     static const dc_data_type *const types[] = {&esc_raw_command_type, &esc_status_type, &node_status_type};
     static const uint16_t known[] = {ESC_RAW_COMMAND_ID, ESC_STATUS_ID, NODE_STATUS_ID};
-    CHECK_EQ(dc_rx_init(rx, own, types, 3u, known, 3u), DC_OK);
+    CHECK_EQ(dc_rx_init(rx, own, types, 3u, known, 3u, session_pool, COUNT(session_pool)), DC_OK);
 }
 
 /* ---- f16 ---- */
@@ -214,8 +217,12 @@ static void test_rx_arguments(void)
 {
     static dc_rx rx;
     const dc_data_type *too_many[DC_RX_MAX_SUBSCRIPTIONS + 1u] = {0};
-    CHECK_EQ(dc_rx_init(&rx, 0u, too_many, DC_RX_MAX_SUBSCRIPTIONS + 1u, NULL, 0u), DC_ERR_ARGUMENT);
-    CHECK_EQ(dc_rx_init(NULL, 0u, NULL, 0u, NULL, 0u), DC_ERR_ARGUMENT);
+    CHECK_EQ(dc_rx_init(&rx, 0u, too_many, DC_RX_MAX_SUBSCRIPTIONS + 1u, NULL, 0u, session_pool, COUNT(session_pool)),
+             DC_ERR_ARGUMENT);
+    CHECK_EQ(dc_rx_init(NULL, 0u, NULL, 0u, NULL, 0u, NULL, 0u), DC_ERR_ARGUMENT);
+    const dc_data_type *const two[] = {&esc_raw_command_type, &esc_status_type};
+    CHECK_EQ(dc_rx_init(&rx, 0u, two, 2u, NULL, 0u, session_pool, 2u * 127u - 1u), DC_ERR_ARGUMENT); /* too little */
+    CHECK_EQ(dc_rx_init(&rx, 0u, two, 2u, NULL, 0u, session_pool, 2u * 127u), DC_OK);
     rx_all(&rx, 0u);
     dc_transfer t;
     CHECK_EQ(dc_rx_accept(&rx, 0u, NULL, &t), DC_ERR_ARGUMENT);
@@ -604,7 +611,9 @@ static void test_vectors_reassembly(void)
         for (size_t k = 0; k < v->subscribed_count; k++) {
             types[k] = type_of(v->subscribed[k]);
         }
-        CHECK_EQ(dc_rx_init(&rx, v->own_node_id, types, v->subscribed_count, known, 3u), DC_OK);
+        CHECK_EQ(dc_rx_init(&rx, v->own_node_id, types, v->subscribed_count, known, 3u, session_pool,
+                            COUNT(session_pool)),
+                 DC_OK);
         size_t delivered = 0;
         int ok = 1;
         for (size_t f = 0; f < v->frame_count; f++) {
