@@ -108,10 +108,6 @@ class EscBank:
     def clear_fault(self, index: int) -> None:
         self._faults[index] = NO_FAULT
 
-    @property
-    def faults(self) -> tuple[EscFault, ...]:
-        return tuple(self._faults)
-
     # ------------------------------------------------------------------ what the motors do
 
     def _motor_duty_raw(self, index: int, node_duty_raw: int) -> int:
