@@ -80,4 +80,4 @@ def test_mavproxy_fetches_all_parameters_and_loads_a_wpl_mission(tmp_path):
     # the mission, depths as z = -depth, a speed change in the middle
     assert loaded, out[-2000:]
     assert [(i.command, i.depth_m) for i in vehicle.mission] == [(16, 1.5), (16, 2.5), (178, 0.0), (16, 3.5)]
-    assert "ACCEPTED" in out and server.counters.bad == 0
+    assert "ACCEPTED" in out and server.link.counters.bad == 0

@@ -48,4 +48,4 @@ def test_mavsdk_reads_and_sets_params_round_trips_a_mission_and_arms():
     ]
     # armed: MAVSDK read it from the heartbeat's base_mode
     assert seen["armed"] is True and vehicle.mode is Mode.MANUAL
-    assert server.counters.bad == 0 and server.missions.counters.uploads_accepted == 1
+    assert server.link.counters.bad == 0 and server.missions.counters.uploads_accepted == 1

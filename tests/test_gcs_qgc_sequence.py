@@ -41,6 +41,6 @@ def test_qgroundcontrol_like_connect_needs_no_retry():
         assert all(math.isclose(report.params[k], v, rel_tol=1e-6) for k, v in store.values.items())  # float32
         assert [m.seq for m in report.mission] == list(range(12))
         assert report.counts == {0: 12, 1: 0, 2: 0}
-        assert server.missions.counters.rerequests == 0 and server.counters.bad == 0
+        assert server.missions.counters.rerequests == 0 and server.link.counters.bad == 0
     finally:
         client.close()

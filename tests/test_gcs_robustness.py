@@ -27,7 +27,7 @@ def test_garbage_truncated_and_corrupted_frames_are_counted_and_dropped():
         for junk in (b"\x00\x01hello world\xff" * 5, bytes(frame[:9]), bytes(corrupted), b"\xfd" + bytes(300)):
             client.conn.write(junk)
         assert _alive(client)
-        assert server.counters.bad >= 4 and vehicle.mode is Mode.DISARMED  # nothing acted on
+        assert server.link.counters.bad >= 4 and vehicle.mode is Mode.DISARMED  # nothing acted on
         # a good frame right after garbage in the same datagram still gets through
         client.conn.write(b"\x13\x37garbage" + bytes(frame))
         assert client.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM).result == mavlink.MAV_RESULT_ACCEPTED
@@ -37,9 +37,9 @@ def test_duplicate_requests_are_answered_again_without_confusion():
     with vehicle_and_client() as (_v, _s, client, server):
         client.conn.mav.param_request_list_send(1, 1)
         client.conn.mav.param_request_list_send(1, 1)
-        got = [client.recv("PARAM_VALUE") for _ in range(24)]
-        assert all(g is not None for g in got)
-        assert sorted(g.param_index for g in got) == sorted(list(range(12)) * 2)
+        got = [m.param_index for m in client.drain(0.5) if m.get_type() == "PARAM_VALUE"]
+        # every parameter, none more than twice (a value still pending is not queued twice)
+        assert set(got) == set(range(12)) and max(got.count(i) for i in range(12)) <= 2
         for _ in range(2):
             client.conn.mav.mission_request_list_send(1, 1, 0)
             assert client.recv("MISSION_COUNT").count == 0

@@ -81,7 +81,7 @@ def test_a_replayed_signed_packet_is_rejected(signed):
     assert client.ack(mavlink.MAV_CMD_REQUEST_MESSAGE) is not None
     # THEN it is refused and counted, the vehicle stays disarmed
     assert server.signing.counters.replayed == 1 and vehicle.mode.name == "DISARMED"
-    assert server.counters.signature_rejected == 1
+    assert server.link.counters.bad == 1  # the refused frame, nothing else
 
 
 def test_a_wrong_key_is_rejected_and_cannot_lock_out_the_real_gcs(signed):

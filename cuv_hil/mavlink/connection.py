@@ -77,6 +77,16 @@ class Link:
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
 
+    @property
+    def mav(self) -> mavlink2.MAVLink:
+        """The link's packer and parser (its ``signing`` state is set up by the GCS link)."""
+        return self._mav
+
+    @property
+    def local_port(self) -> int | None:
+        """The local UDP port (a ``udpout:`` link's port is chosen by the OS); None otherwise."""
+        return self._conn.port.getsockname()[1] if self._datagrams else None
+
     # ------------------------------------------------------------------ sending
 
     def send(self, msg: MAVLinkMessage) -> None:

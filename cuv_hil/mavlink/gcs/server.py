@@ -5,23 +5,25 @@ every service (timeouts, streams) and writes what they produced. ``run`` repeats
 that with a real clock until a deadline or a stop event. The host (the autopilot
 process) may instead call ``step`` from its own loop.
 
-Peers' garbage never raises: frames that do not parse are counted (``bad``),
-messages addressed to another system or component are counted (``not_for_us``)
-and dropped, and so are unsigned or wrongly signed ones when signing is on.
+The transport is :class:`cuv_hil.mavlink.connection.Link` (the HIL link's too).
+Peers' garbage never raises: frames that do not parse are counted (``link.counters.bad``,
+which also holds frames refused by signing, detailed in ``signing.counters``), and
+messages addressed to another system or component are counted (``not_for_us``) and
+dropped.
 """
 
 from __future__ import annotations
 
 import ipaddress
 import logging
-import select
 import threading
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable, Protocol
 
 from cuv_hil.clock import wall_time_ns
-from cuv_hil.errors import ConfigError, UserError
+from cuv_hil.errors import ConfigError
+from cuv_hil.mavlink.connection import Link
 from cuv_hil.mavlink.gcs.commands import CommandService
 from cuv_hil.mavlink.gcs.dialect import MAVLINK_MSG_ID_PROTOCOL_VERSION, Message, mavlink
 from cuv_hil.mavlink.gcs.ftp import FtpService
@@ -35,10 +37,8 @@ from cuv_hil.mavlink.gcs.status import StatusMonitor
 from cuv_hil.mavlink.gcs.telemetry import TelemetryService
 from cuv_hil.mavlink.gcs.vehicle import ManualInput, ParamStore, VehicleInterface
 
-from pymavlink import mavutil
-
 _log = logging.getLogger(__name__)
-_DATAGRAM_BYTES = 1400  # one write per datagram below a typical MTU
+_MESSAGES_PER_WRITE = 16  # a tick's messages in datagrams of ~1 kB (well under a typical MTU)
 
 
 class Service(Protocol):
@@ -49,13 +49,11 @@ class Service(Protocol):
 
 @dataclass
 class ServerCounters:
-    received: int = 0
-    sent: int = 0
-    bad: int = 0  # bytes that are no MAVLink frame (garbage, CRC, truncated)
-    signature_rejected: int = 0  # frames refused by signing (details in the signing counters)
+    """Routing counters; the link's own (sent, received, bad: garbage, CRC, truncated, and
+    frames refused by signing, detailed in the signing counters) are in ``link.counters``."""
+
     not_for_us: int = 0  # addressed to another system/component
     unhandled: int = 0  # message types no service takes
-    send_errors: int = 0
     handler_errors: int = 0  # a service raised on a message (a bug): logged, the link keeps serving
 
     def as_dict(self) -> dict[str, int]:
@@ -94,8 +92,6 @@ class GcsServer:
         self.params = params
         self._vehicle = vehicle
         self.counters = ServerCounters()
-        self._mav = mavlink.MAVLink(None, srcSystem=params.system_id, srcComponent=params.component_id)
-        self._mav.robust_parsing = True
         self.signing: SigningGuard | None = None
         if params.signing.passphrase_file is not None:
             self.signing = SigningGuard(
@@ -104,7 +100,6 @@ class GcsServer:
                 unsigned_allowed=params.signing.unsigned_allowed,
                 initial_timestamp=timestamp_10us(wall_clock_ns()),
             )
-            self.signing.install(self._mav)
 
         self.heartbeat = HeartbeatService(
             vehicle, period_ns=int(1e9 / params.heartbeat_hz), gcs_timeout_ns=int(params.gcs_timeout_s * 1e9)
@@ -144,20 +139,18 @@ class GcsServer:
         ):  # fmt: skip
             self._routes[name] = self.missions
         self._pollers: tuple[Service, ...] = (self.heartbeat, self.commands, self.parameters, self.missions, self.telemetry)
-
-        try:
-            self._conn = mavutil.mavlink_connection(
-                params.connection, source_system=params.system_id, source_component=params.component_id, retries=0
-            )
-        except (OSError, ValueError) as exc:
-            raise UserError(f"gcs.connection = {params.connection!r}: cannot open: {exc}") from None
-        self._datagrams = isinstance(self._conn, mavutil.mavudp)
+        # Opened last: a config or parameter-file error above leaves no socket behind.
+        self.link = Link(
+            params.connection, name="gcs", source_system=params.system_id, source_component=params.component_id
+        )
+        if self.signing is not None:
+            self.signing.install(self.link.mav)
 
     # --------------------------------------------------------------- the loop
 
     def step(self, now_ns: int) -> None:
         out: list[Message] = []
-        for msg in self._receive():
+        for msg in self.link.receive():
             out += self._route(msg, now_ns)
         for service in self._pollers:
             out += service.poll(now_ns)
@@ -168,13 +161,10 @@ class GcsServer:
         """Serve until ``until_ns`` of ``clock`` or until ``stop`` is set; waits on the socket in between."""
         while (stop is None or not stop.is_set()) and (until_ns is None or clock.now_ns() < until_ns):
             self.step(clock.now_ns())
-            self._wait(0.001)
+            self.link.wait(0.001)
 
     def close(self) -> None:
-        try:
-            self._conn.close()
-        except OSError:
-            pass
+        self.link.close()
 
     def __enter__(self) -> "GcsServer":
         return self
@@ -184,7 +174,8 @@ class GcsServer:
 
     def all_counters(self) -> dict[str, dict[str, int]]:
         out = {
-            "link": self.counters.as_dict(),
+            "link": self.link.counters.as_dict(),
+            "routing": self.counters.as_dict(),
             "missions": asdict(self.missions.counters),
             "commands": {"retries_answered": self.commands.retries_answered, "unsupported": self.commands.unsupported},
             "params": {"refused_sets": self.parameters.refused_sets, "unknown_requests": self.parameters.unknown_requests},
@@ -218,85 +209,14 @@ class GcsServer:
             _log.exception("GCS service failed on %s", kind)
             return []
 
-    # ---------------------------------------------------------------- transport
-
-    def _receive(self) -> list[Message]:
-        msgs: list[Message] = []
-        while True:
-            try:
-                data = self._conn.recv(65536)
-            except OSError:
-                break
-            if not data:
-                break
-            self._parse(bytes(data), msgs)
-        return msgs
-
-    def _parse(self, data: bytes, out: list[Message]) -> None:
-        try:
-            parsed = self._mav.parse_buffer(data) or ()
-        except Exception:  # pymavlink raises on some malformed headers even when robust
-            parsed = ()
-            self.counters.bad += 1
-            self._reset_parser()
-        if self._datagrams and self._mav.buf_len() > 0:
-            self.counters.bad += 1  # a datagram is whole or lost: a cut frame never completes
-            self._reset_parser()
-        for msg in parsed:
-            if isinstance(msg, mavlink.MAVLink_bad_data):
-                if msg.reason == "Invalid signature":
-                    self.counters.signature_rejected += 1
-                else:
-                    self.counters.bad += 1
-            elif isinstance(msg, mavlink.MAVLink_unknown):
-                self.counters.bad += 1
-            else:
-                self.counters.received += 1
-                out.append(msg)
-
-    def _reset_parser(self) -> None:
-        self._mav.buf = bytearray()
-        self._mav.buf_index = 0
-        self._mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-
     def _send(self, msgs: list[Message]) -> None:
-        if not msgs:
-            return
-        chunk = bytearray()
-        for msg in msgs:
-            frame = msg.pack(self._mav)
-            self._mav.seq = (self._mav.seq + 1) & 0xFF
-            if chunk and len(chunk) + len(frame) > _DATAGRAM_BYTES:
-                self._write(bytes(chunk))
-                chunk = bytearray()
-            chunk += frame
-            self.counters.sent += 1
-        self._write(bytes(chunk))
-
-    def _write(self, data: bytes) -> None:
-        try:
-            self._conn.write(data)
-        except OSError:
-            self.counters.send_errors += 1
-
-    def _wait(self, timeout_s: float) -> None:
-        fd = getattr(self._conn, "fd", None)
-        if fd is None:
-            threading.Event().wait(timeout_s)
-            return
-        try:
-            select.select([fd], [], [], timeout_s)
-        except (OSError, ValueError):
-            pass
+        for start in range(0, len(msgs), _MESSAGES_PER_WRITE):
+            self.link.send_many(msgs[start : start + _MESSAGES_PER_WRITE])
 
     @property
     def local_port(self) -> int | None:
         """The UDP port we send from / listen on (for tests that talk to a udpout server)."""
-        port = getattr(self._conn, "port", None)
-        try:
-            return port.getsockname()[1] if port is not None else None
-        except OSError:
-            return None
+        return self.link.local_port
 
 
 class _Clock(Protocol):
