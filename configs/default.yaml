@@ -21,7 +21,6 @@ bridge:
 
 autopilot:
   link: udpin:127.0.0.1:14560
-  gcs_link: null               # udpout:127.0.0.1:14550 once the GCS services are wired in
   initial_mode: MANUAL         # the demo flies the scripted profile below, open loop
   startup_timeout_s: 60.0      # s wall time to the first HIL_SENSOR; *assumed*: the plant may be started by hand
   peer_timeout_s: 5.0          # s wall time of silence counted as "plant lost"

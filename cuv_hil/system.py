@@ -129,14 +129,8 @@ def build_autopilot(config: RunConfig, *, recorder=None) -> tuple[AutopilotProce
         peer=(a.plant_system_id, a.plant_component_id),
     )
     closers = [link]
-    gcs_link = None
-    if a.gcs_link is not None:
-        # The GCS services (cuv_hil/mavlink/gcs/) plug in here once they land; until then
-        # the link carries MANUAL_CONTROL in and nothing out.
-        gcs_link = Link(a.gcs_link, name="gcs", source_system=a.system_id, source_component=a.component_id)
-        closers.append(gcs_link)
     navigator = build_navigator(a.navigation, a.estimator)
-    process = AutopilotProcess(a, link=link, navigator=navigator, gcs_link=gcs_link, recorder=recorder)
+    process = AutopilotProcess(a, link=link, navigator=navigator, recorder=recorder)
     return process, closers
 
 

@@ -127,3 +127,26 @@ def test_a_plant_that_never_speaks_is_a_clear_error(rig):
     process, _ = rig
     with pytest.raises(PeerError, match=r"plant silent on HIL link udpin:127\.0\.0\.1:\d+: no HIL_SENSOR within 0\.3 s"):
         process.run(poll_s=0.05)
+
+
+@pytest.mark.parametrize("rig", [{"autopilot.perfect_sensors": True}], indirect=True)
+def test_perfect_sensors_steer_by_the_truth_message(rig):
+    import math
+
+    process, plant = rig
+    seen = []
+    process.navigator.update = seen.append  # observe what reaches the navigation stack
+    truth = hil.hil_state_quaternion(
+        8000, euler_rad=(0.0, 0.0, math.radians(30)), rates_rads=(0.0, 0.0, 0.05), lat_deg=-43.615,
+        lon_deg=172.730, alt_m=-2.5, vel_ned_mps=(0.5 * math.cos(math.radians(30)), 0.5 * math.sin(math.radians(30)), 0.0),
+        accel_body_mps2=(0.0, 0.0, 0.0),
+    )
+    exchange(process, plant, [truth, hil.vision_speed_estimate(8000, (9.0, 9.0, 9.0), 1.0), sensor(0.008, gyro_rads=(1, 1, 1), accel_mps2=(1, 1, 1))])
+    kinds = {type(m).__name__: m for m in seen}
+    # THEN the truth becomes the measurements and the (noisy) sensors are not used
+    assert len(seen) == 5
+    assert kinds["HeadingMeasurement"].heading_rad == pytest.approx(math.radians(30), abs=1e-6)
+    assert kinds["DepthMeasurement"].depth_m == pytest.approx(2.5)
+    assert kinds["VelocityMeasurement"].velocity_body_mps == pytest.approx((0.5, 0.0, 0.0), abs=0.01)
+    assert kinds["ImuMeasurement"].accel_mps2 == pytest.approx((0.0, 0.0, -9.81), abs=1e-3)
+    assert kinds["PositionFix"].north_m == pytest.approx(0.0, abs=0.01)

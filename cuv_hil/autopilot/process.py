@@ -12,8 +12,10 @@ and never fed to the estimator twice; an older one is dropped. Both are counted.
 Hooks:
 - ``navigator``: the navigation stack (EKF, guidance, control). It is fed every
   measurement and asked for six thrusts (N) in the modes it serves.
-- ``gcs``: the GCS services on their own link (``gcs_link``); the process routes
-  messages to them and sends what they return.
+- ``gcs``: the GCS server (``cuv_hil.mavlink.gcs.server.GcsServer``, its own link on
+  UDP 14550), stepped after every batch of HIL messages and every idle poll. It needs
+  the process as its ``VehicleInterface`` (modes, snapshot, arm, set_mode, manual
+  control): that adapter is the next issue's; until then no GCS is attached.
 """
 
 from __future__ import annotations
@@ -44,8 +46,9 @@ class Navigator(Protocol):
 
 
 class GcsHost(Protocol):
-    def handle(self, msg, now_ns: int) -> list: ...
-    def poll(self, now_ns: int) -> list: ...
+    """The GCS side (``cuv_hil.mavlink.gcs.server.GcsServer``): owns its link, routes, answers."""
+
+    def step(self, now_ns: int) -> None: ...
 
 
 class _Recorder(Protocol):
@@ -71,7 +74,6 @@ class AutopilotProcess:
         *,
         link: Link,
         navigator: Navigator | None = None,
-        gcs_link: Link | None = None,
         gcs: GcsHost | None = None,
         recorder: _Recorder | None = None,
         io_clock: Clock | None = None,
@@ -79,7 +81,6 @@ class AutopilotProcess:
         self.params = params
         self.link = link
         self.navigator = navigator
-        self.gcs_link = gcs_link
         self.gcs = gcs
         self.recorder = recorder
         self.io_clock = io_clock or MonotonicClock()
@@ -97,8 +98,8 @@ class AutopilotProcess:
         self._encode = ENCODERS[params.output.message]
         self._handlers: dict[int, Callable] = {
             hil.ID_HIL_SENSOR: self._on_sensor,
-            hil.ID_VISION_SPEED_ESTIMATE: lambda m: self._feed_fresh(m, m.usec, self.decoder.velocity),
-            hil.ID_HIL_GPS: lambda m: self._feed_fresh(m, m.time_usec, self.decoder.position),
+            hil.ID_VISION_SPEED_ESTIMATE: lambda m: self._feed_sensor(m, m.usec, self.decoder.velocity),
+            hil.ID_HIL_GPS: lambda m: self._feed_sensor(m, m.time_usec, self.decoder.position),
             hil.ID_HIL_STATE_QUATERNION: self._on_truth,
             hil.ID_MANUAL_CONTROL: self._on_manual_control,
         }
@@ -147,17 +148,8 @@ class AutopilotProcess:
             handler(msg)
 
     def _serve_gcs(self) -> None:
-        if self.gcs_link is None:
-            return
-        replies = []
-        for msg in self.gcs_link.receive():
-            if msg.get_msgId() == hil.ID_MANUAL_CONTROL:
-                self._on_manual_control(msg)
-            elif self.gcs is not None:
-                replies.extend(self.gcs.handle(msg, self.t_ns))
         if self.gcs is not None:
-            replies.extend(self.gcs.poll(self.t_ns))
-        self.gcs_link.send_many(replies)
+            self.gcs.step(self.t_ns)
 
     # -------------------------------------------------------------- messages
 
@@ -172,7 +164,7 @@ class AutopilotProcess:
             return
         self._last_sensor_usec = time_usec
         self.t_ns = hil.usec_to_t_ns(time_usec)
-        if not self.params.perfect_sensors:
+        if not self.params.perfect_sensors:  # with perfect sensors, HIL_STATE_QUATERNION fed them
             for m in self.decoder.sensor(msg):
                 self._feed(m)
         self.thrust_n = self._thrust_demand_n(self.t_ns)
@@ -188,8 +180,10 @@ class AutopilotProcess:
                 {"mode": self.mode.name, "thrust_n": list(self.thrust_n), "duty_pct": list(duty)},
             )
 
-    def _feed_fresh(self, msg, time_usec: int, decode: Callable) -> None:
+    def _feed_sensor(self, msg, time_usec: int, decode: Callable) -> None:
         """A measurement of a tick not yet stepped; one of a re-sent tick is a duplicate."""
+        if self.params.perfect_sensors:
+            return
         if time_usec <= self._last_sensor_usec:
             self.counters.duplicates += 1
             return
@@ -201,8 +195,13 @@ class AutopilotProcess:
             self.navigator.update(measurement)
 
     def _on_truth(self, msg) -> None:
-        # Ground truth is for logs and checks; it steers only with perfect_sensors, which
-        # the navigation stack consumes through the same measurement types (next issue).
+        """Ground truth: logged; it steers only when the config asks for perfect sensors."""
+        if self.params.perfect_sensors:
+            if msg.time_usec <= self._last_sensor_usec:
+                self.counters.duplicates += 1
+                return
+            for m in self.decoder.truth(msg):
+                self._feed(m)
         if self.recorder is not None:
             self.recorder.write(
                 "autopilot/truth_seen",
@@ -269,6 +268,4 @@ class AutopilotProcess:
         }
         if self.last_refusal:
             out["last_refusal"] = self.last_refusal
-        if self.gcs_link is not None:
-            out["gcs_link"] = self.gcs_link.counters.as_dict()
         return out

@@ -24,6 +24,7 @@ class HilDecoderParams(Model):
     origin_lat_deg: float = Field(ge=-89, le=89)  # local NED origin for GPS fixes
     origin_lon_deg: float = Field(ge=-180, le=180)
     gps_default_sigma_m: float = Field(gt=0)  # when HIL_GPS says eph unknown
+    perfect_sigma_m: float = Field(default=0.01, gt=0)  # the sigma a perfect-sensors position fix claims
 
 
 class ProfileSegment(Model):
@@ -58,7 +59,6 @@ class OutputParams(Model):
 
 class AutopilotProcessParams(Model):
     link: str = "udpin:127.0.0.1:14560"  # HIL link (pymavlink connection string)
-    gcs_link: str | None = None  # e.g. "udpout:127.0.0.1:14550"; None: no GCS link
     system_id: int = Field(default=1, ge=1, le=254)
     component_id: int = Field(default=1, ge=1, le=254)
     plant_system_id: int = Field(default=1, ge=1, le=254)  # only its HIL messages are accepted

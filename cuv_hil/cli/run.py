@@ -45,7 +45,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     autopilot = sub.add_parser("autopilot", help="the autopilot alone, for a real plant or simulator")
     autopilot.add_argument("config", nargs="?", help="run config (default configs/default.yaml)")
     autopilot.add_argument("--link", metavar="URL", help="HIL link connection string (default from the config)")
-    autopilot.add_argument("--gcs", metavar="URL", help="GCS link connection string")
     autopilot.add_argument("--log", metavar="FILE", help="flight log segment")
     autopilot.add_argument("--summary-json", metavar="FILE", help=argparse.SUPPRESS)
     autopilot.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -93,8 +92,6 @@ def _config(args: argparse.Namespace):
             overrides[key] = float(value) if key in ("speed", "duration_s") else value
     if getattr(args, "link", None):
         overrides["bridge.link" if args.handler is _plant else "autopilot.link"] = args.link
-    if getattr(args, "gcs", None):
-        overrides["autopilot.gcs_link"] = args.gcs
     return with_overrides(config, overrides, source="command line") if overrides else config
 
 
