@@ -55,8 +55,10 @@ class BatchedDecoupled:
         n_dof = 4 if self._sway else 3
         self._rows = 5 + n_dof
         self._dyn = slice(2, self._rows)  # the rows the derivative depends on (x and y never feed back)
-        self._lin = [lin / mass for mass, lin, _ in dofs[:n_dof]]  # drag per unit mass: lin + quad·|ν_r|
-        self._quad = [quad / mass for mass, _, quad in dofs[:n_dof]]
+        # drag per unit mass, lin + quad·|ν_r|, as columns: the velocity rows u, w, r (, v) are one block
+        self._lin = np.array([[lin / mass] for mass, lin, _ in dofs[:n_dof]])
+        self._quad = np.array([[quad / mass] for mass, _, quad in dofs[:n_dof]])
+        self._vel = slice(_U, _U + n_dof)
         self._heave_bias = -params.rigid_body.net_buoyancy_n / h.heave.mass_kg  # (W - B)/(m - Z_ẇ)
         self._driven = [i for i in range(n_dof) if terms[i]]  # force rows some thruster drives
         self._terms = [terms[i] for i in self._driven]
@@ -80,9 +82,10 @@ class BatchedDecoupled:
         self._mean = np.zeros((n_dof, k))  # the step's mean thrust acceleration, per DOF (undriven rows stay 0)
         self._stage = np.empty((rows, k))
         self._ks = [np.empty((rows, k)) for _ in range(3)]
-        self._t = [np.empty(k) for _ in range(3)]
+        self._t = np.empty(k)
         self._clip = np.empty((6, k))
-        self._rel = np.empty((2, k))
+        self._rel = np.empty((n_dof, k))  # ν_r rows u, w, r, v
+        self._drag = np.empty((n_dof, k))
 
     def eta_nu(self) -> tuple[np.ndarray, np.ndarray]:
         """(6, K) copies of η and ν."""
@@ -109,7 +112,7 @@ class BatchedDecoupled:
             raise ValueError(f"thrust_demand_n: shape {thrust.shape}: must be (6, K) or (6,)")
         clip = self._clip
         np.clip(np.broadcast_to(thrust.reshape(6, -1), clip.shape), -self._limit_n, self._limit_n, out=clip)
-        demand, t0 = self._demand, self._t[0]
+        demand, t0 = self._demand, self._t
         for row, ((j, c), *rest) in zip(demand, self._terms):
             np.multiply(clip[j], c, out=row)
             for j, c in rest:
@@ -153,7 +156,7 @@ class BatchedDecoupled:
 
     def _derivative(self, s: np.ndarray, k: np.ndarray, current: np.ndarray | None) -> None:
         c, sn, u, w, r = s[_C], s[_S], s[_U], s[_W], s[_R]
-        t0, t1, t2 = self._t
+        t0 = self._t
         np.multiply(u, c, out=k[_X])
         np.multiply(u, sn, out=k[_Y])
         if self._sway:
@@ -167,27 +170,27 @@ class BatchedDecoupled:
         np.negative(k[_C], out=k[_C])
         np.multiply(c, r, out=k[_S])
         if current is None:
-            rel = (u, w, r, s[_V]) if self._sway else (u, w, r)
-        else:  # ν_r = ν - R^T·current
-            ur, vr = self._rel
+            rel = s[self._vel]
+        else:  # ν_r = ν - R^T·current (r is not changed by an irrotational current)
+            rel = self._rel
+            ur, wr, rr, vr = rel
             cn, ce, cd = current
             np.multiply(c, cn, out=ur)
             np.multiply(sn, ce, out=t0)
             ur += t0
             np.subtract(u, ur, out=ur)
+            np.subtract(w, cd, out=wr)
+            rr[...] = r
             np.multiply(c, ce, out=vr)
             np.multiply(sn, cn, out=t0)
             vr -= t0
             np.subtract(v, vr, out=vr)
-            np.subtract(w, cd, out=t2)
-            rel = (ur, t2, r, vr)
-        mean = self._mean
-        for i, (nu_r, row) in enumerate(zip(rel, (_U, _W, _R, _V))):
-            np.abs(nu_r, out=t0)
-            t0 *= self._quad[i]
-            t0 += self._lin[i]
-            t0 *= nu_r
-            np.subtract(mean[i], t0, out=k[row])
+        drag = self._drag
+        np.abs(rel, out=drag)
+        drag *= self._quad
+        drag += self._lin
+        drag *= rel
+        np.subtract(self._mean, drag, out=k[self._vel])
         np.greater(s[_Z], 0.0, out=self._submerged)  # floating at the surface, the water line carries B - W
         np.add(k[_W], self._heave_bias, out=k[_W], where=self._submerged)
 
