@@ -93,7 +93,7 @@ typedef struct {
     uint32_t missing_start;    /* continuation without its transfer in progress */
     uint32_t unexpected_start; /* start frame while a transfer was in progress (old dropped) */
     uint32_t bad_toggle;       /* toggle bit out of sequence */
-    uint32_t bad_length;       /* short non-last frame, or a payload length the type cannot have */
+    uint32_t bad_length;       /* frame over 8 bytes, short non-last frame, or a payload length the type cannot have */
     uint32_t oversize;         /* payload beyond the type's maximum */
     uint32_t bad_crc;          /* transfer CRC mismatch */
     uint32_t timeout;          /* not completed within DC_TRANSFER_TIMEOUT_US of its start */
@@ -154,9 +154,10 @@ int dc_rx_init(dc_rx *rx, uint8_t own_node_id, const dc_data_type *const *subscr
                size_t subscription_count, const uint16_t *known_ids, size_t known_count,
                dc_rx_session *sessions, size_t session_capacity);
 
-/* Take one frame (rules in tests/vectors/README.md; a frame with len > 8 counts
- * `bad_length` right after the `empty_frame` check, and its data is not read). Returns DC_TRANSFER_DONE with *out
- * filled, DC_OK, DC_ERR_DROPPED (see rx->counters for why) or DC_ERR_ARGUMENT.
+/* Take one frame, by the rules of tests/vectors/README.md (a frame with len > 8 counts
+ * `bad_length` and its data is not read). Returns DC_TRANSFER_DONE with *out filled,
+ * DC_OK (in progress, or ignored by design), DC_ERR_DROPPED (rx->counters say why) or
+ * DC_ERR_ARGUMENT. A clock that steps back times nothing out.
  * Cost: O(subscriptions + frame), plus O(transfer) for the CRC on a last frame. */
 int dc_rx_accept(dc_rx *rx, uint64_t now_us, const dc_frame *frame, dc_transfer *out);
 

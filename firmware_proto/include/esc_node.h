@@ -94,7 +94,9 @@ esc_node_config esc_node_default_config(uint8_t node_id, uint8_t esc_index);
 
 /* Validate and copy `config`, start the node disarmed at duty 0 at `start_us` (first
  * Status and NodeStatus due then). Does not call the hardware. Returns ESC_NODE_OK or
- * ESC_NODE_ERR_ARGUMENT (node untouched). Cost: O(sizeof(esc_node)). */
+ * ESC_NODE_ERR_ARGUMENT (node untouched). The node must stay where it is afterwards
+ * (its receiver points into it). Times up to 2^62 us never overflow.
+ * Cost: O(sizeof(esc_node)). */
 int esc_node_init(esc_node *node, const esc_node_config *config, const esc_hardware *hardware,
                   void *user, uint64_t start_us);
 
@@ -108,7 +110,8 @@ int esc_node_on_frame(esc_node *node, uint64_t now_us, const dc_frame *frame);
  * (set_duty if the duty moved), then what is due: Status (read_telemetry once) before
  * NodeStatus, at most one of each. Writes the frames to out[0..n) and returns n; or
  * ESC_NODE_ERR_CAPACITY (capacity < ESC_NODE_MAX_FRAMES_PER_POLL) / ESC_NODE_ERR_ARGUMENT,
- * node unchanged. Cost: O(1) plus one 14-byte and one 7-byte encoding. */
+ * node unchanged. Cost: O(1), O(127) while a reassembly is in progress, plus one 14-byte
+ * and one 7-byte encoding when they are due. */
 int esc_node_poll(esc_node *node, uint64_t now_us, dc_frame *out, size_t capacity);
 
 #endif
