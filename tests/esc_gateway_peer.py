@@ -51,12 +51,12 @@ def main() -> int:
                 gateway.poll(now)
                 next_ns += period_ns
                 time.sleep(max(0.0, (next_ns - clock.now_ns()) / 1e9))
-            out[phase] = [None if r is None else {"source_node_id": r.source_node_id, **r.status.__dict__}
+            out[phase] = [None if r is None else {"source_node_id": r.source_node_id, **r.status._asdict()}
                           for r in gateway.statuses]
     finally:
         bus.shutdown()
     out["counters"] = gateway.counters
-    out["node_statuses"] = {str(k): v.__dict__ for k, v in gateway.node_statuses.items()}
+    out["node_statuses"] = {str(k): v._asdict() for k, v in gateway.node_statuses.items()}
     json.dump(out, sys.stdout)
     return 0
 

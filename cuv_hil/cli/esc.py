@@ -7,7 +7,6 @@ a bus with real ESCs, or another cuv-hil process on the same bus.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import json
 import sys
@@ -201,7 +200,7 @@ def _run_dump(args: argparse.Namespace) -> int:
             if transfer is None:
                 continue
             seen += 1
-            fields = dataclasses.asdict(DECODERS[transfer.data_type_id](transfer.payload))
+            fields = DECODERS[transfer.data_type_id](transfer.payload)._asdict()
             _print_transfer(now_ns / 1e9, transfer, DATA_TYPES[transfer.data_type_id].full_name, fields, args.json)
     except KeyboardInterrupt:
         pass

@@ -129,11 +129,15 @@ class Transmitter:
         self.node_id = node_id
         self.priority = priority
         self._next_tid: dict[int, int] = {}
+        self._can_ids: dict[int, int] = {}
 
     def frames(self, data_type: DataType, payload: bytes) -> list[tuple[int, bytes]]:
-        tid = self._next_tid.get(data_type.data_type_id, 0)
-        self._next_tid[data_type.data_type_id] = (tid + 1) & TAIL_TID_MASK
-        can_id = message_can_id(self.priority, data_type.data_type_id, self.node_id)
+        dtid = data_type.data_type_id
+        tid = self._next_tid.get(dtid, 0)
+        self._next_tid[dtid] = (tid + 1) & TAIL_TID_MASK
+        can_id = self._can_ids.get(dtid)
+        if can_id is None:
+            can_id = self._can_ids[dtid] = message_can_id(self.priority, dtid, self.node_id)
         return [(can_id, data) for data in transfer_frames(payload, data_type.crc_seed, tid)]
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from cuv_hil.esc.dronecan import DataType
 
@@ -97,15 +97,13 @@ def _clamp(value: int, low: int, high: int) -> int:
 # --------------------------------------------------------------------------- messages
 
 
-@dataclass(frozen=True)
-class RawCommand:
+class RawCommand(NamedTuple):
     """``uavcan.equipment.esc.RawCommand``: int14 per ESC, ±8191 ↔ ±100 % duty."""
 
     cmd: tuple[int, ...]
 
 
-@dataclass(frozen=True)
-class EscStatus:
+class EscStatus(NamedTuple):
     """``uavcan.equipment.esc.Status``; the floats hold what float16 carried."""
 
     error_count: int
@@ -117,8 +115,7 @@ class EscStatus:
     esc_index: int
 
 
-@dataclass(frozen=True)
-class NodeStatus:
+class NodeStatus(NamedTuple):
     """``uavcan.protocol.NodeStatus``."""
 
     uptime_sec: int
