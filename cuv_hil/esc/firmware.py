@@ -87,6 +87,7 @@ def _declare(lib: ctypes.CDLL) -> None:
     u64 = ctypes.c_uint64
     signatures = {
         "escfw_abi_version": (ctypes.c_uint32, []),
+        "escfw_layout": (None, [ctypes.POINTER(ctypes.c_size_t)]),
         "escfw_sizeof_node": (size, []),
         "escfw_sizeof_receiver": (size, []),
         "escfw_counter_count": (size, []),
@@ -133,6 +134,12 @@ def library(path: Path = LIBRARY_PATH) -> ctypes.CDLL:
             f"ESC firmware library {path} has ABI {lib.escfw_abi_version()}, this binding needs {ABI_VERSION}; "
             f"rebuild it with `make -C {FIRMWARE_DIR}`"
         )
+    sizes = (ctypes.c_size_t * 5)()
+    lib.escfw_layout(sizes)
+    mirrors = (CFrame, CConfig, CTelemetry, CTransfer, CHardware)
+    if list(sizes) != [ctypes.sizeof(m) for m in mirrors]:  # a layout change without an ABI bump
+        raise UserError(f"ESC firmware library {path}: struct sizes {list(sizes)} differ from the binding's; "
+                        f"rebuild it with `make -C {FIRMWARE_DIR}` and check cuv_hil/esc/firmware.py")
     return lib
 
 

@@ -17,6 +17,9 @@
 #define ESCFW_ABI_VERSION 5u
 
 uint32_t escfw_abi_version(void);
+/* sizeof dc_frame, esc_node_config, esc_telemetry, escfw_transfer, esc_hardware: the host
+ * checks its mirrors against these at load time. */
+void escfw_layout(size_t out[5]);
 size_t escfw_sizeof_node(void);
 size_t escfw_sizeof_receiver(void);
 

@@ -3,6 +3,15 @@
 #include <string.h>
 
 uint32_t escfw_abi_version(void) { return ESCFW_ABI_VERSION; }
+void escfw_layout(size_t out[5])
+{
+    out[0] = sizeof(dc_frame);
+    out[1] = sizeof(esc_node_config);
+    out[2] = sizeof(esc_telemetry);
+    out[3] = sizeof(escfw_transfer);
+    out[4] = sizeof(esc_hardware);
+}
+
 size_t escfw_sizeof_node(void) { return sizeof(esc_node); }
 size_t escfw_sizeof_receiver(void) { return sizeof(escfw_receiver); }
 
