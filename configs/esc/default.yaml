@@ -21,7 +21,7 @@ bank:
     battery_resistance_ohm: 0.02       # ohm; *assumed*: pack + wiring internal resistance of a 4S pack
     full_thrust_current_a: 21.0        # A at full thrust; T200 ~17 A at 12 V, ~24 A at 16 V, interpolated to 14.8 V; *assumed*
     idle_current_a: 0.1                # A; *assumed*: ESC quiescent draw
-    full_thrust_rpm: 3500.0            # rpm at full thrust; T200 charts interpolated to 14.8 V; *assumed*
+    full_thrust_rpm: 3500.0            # rpm at full thrust; *assumed*: the order of a T200 at 14.8 V (not checked against its charts here)
     winding_resistance_ohm: 0.08       # ohm; *assumed*: outrunner of the T200's size
     thermal_resistance_k_per_w: 0.5    # K/W winding to water; *assumed*: water-cooled flooded motor
     thermal_time_constant_s: 60.0      # s; *assumed*

@@ -2,8 +2,8 @@
 
 The paper gives only the duty → thrust map (the plant's, handed in); what a thruster
 draws and how fast it spins is assumed from a comparable thruster, the Blue Robotics
-T200 (published performance charts at 12 V and 16 V, interpolated to a 14.8 V 4S pack:
-about 21 A and 3500 rpm at full forward thrust):
+T200 (about 17 A at 12 V and 24 A at 16 V at full throttle, so ~21 A on a 14.8 V 4S pack;
+~3500 rpm is an order-of-magnitude assumption, not read off its charts):
 
 - current ∝ |thrust|^1.5 (momentum theory: shaft power ∝ T^1.5 at a fixed voltage),
   plus the ESC's idle draw;
