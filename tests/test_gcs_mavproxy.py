@@ -13,7 +13,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 from gcs_support import SimpleStore, SimpleVehicle, default_defs, gcs_params, running
 
 from cuv_hil.mavlink.gcs.server import GcsServer
@@ -44,8 +43,8 @@ def _wait(pred, timeout_s: float) -> bool:
     return False
 
 
-@pytest.mark.skipif(MAVPROXY is None, reason="mavproxy.py not installed: `make` installs it (pip --no-deps)")
 def test_mavproxy_fetches_all_parameters_and_loads_a_wpl_mission(tmp_path):
+    assert MAVPROXY is not None, "mavproxy.py is missing: `make` installs it (pip install --no-deps mavproxy)"
     port = _free_udp_port()
     mission_file = tmp_path / "mission.txt"
     mission_file.write_text(WPL)

@@ -44,3 +44,13 @@ def test_qgroundcontrol_like_connect_needs_no_retry():
         assert server.missions.counters.rerequests == 0 and server.link.counters.bad == 0
     finally:
         client.close()
+
+
+def test_the_benchmark_runs_end_to_end_and_reports_complete_transfers():
+    from argparse import Namespace
+
+    from cuv_hil.analysis.benchmarks import gcs
+
+    rows = {r.name: r for r in gcs.run(Namespace(params=8, items=3, runs=1), lambda text: None)}
+    assert rows["retries needed (all runs)"].value == 0
+    assert rows["every run got all params and items"].ok is True

@@ -112,14 +112,19 @@ def test_key_files_must_hold_a_passphrase(tmp_path):
     assert load_key(ok) == key_from_passphrase(PASSPHRASE)
 
 
-@pytest.mark.parametrize("url", ["udpin:0.0.0.0:14550", "udpout:192.0.2.7:14550", "tcpin:10.0.0.1:5760"])
+@pytest.mark.parametrize(
+    "url", ["udpin:0.0.0.0:14550", "udpout:192.0.2.7:14550", "tcpin:10.0.0.1:5760", "udpin:[::]:14550", "udp::14550",
+            "tcp:gcs.example:5760"],
+)  # fmt: skip
 def test_network_addresses_are_refused_unless_allowed(url):
     with pytest.raises(ConfigError, match="allow_non_loopback"):
         check_loopback(url, False)
     check_loopback(url, True)  # allowed explicitly: no error (nothing is opened here)
 
 
-@pytest.mark.parametrize("url", ["udpout:127.0.0.1:14550", "udpin:127.0.0.5:14550", "tcp:localhost:5760", "/dev/ttyACM0"])
+@pytest.mark.parametrize(
+    "url", ["udpout:127.0.0.1:14550", "udpin:127.0.0.5:14550", "tcp:localhost:5760", "udpin:[::1]:14550", "/dev/ttyACM0"]
+)
 def test_loopback_and_serial_are_fine(url):
     check_loopback(url, False)
 

@@ -61,20 +61,18 @@ class ServerCounters:
 
 
 def check_loopback(connection: str, allow_non_loopback: bool) -> None:
-    """Refuse a network connection string off 127.0.0.0/8 unless explicitly allowed."""
-    parts = connection.split(":")
-    if len(parts) != 3 or parts[0] not in ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin"):
+    """Refuse a network connection string off 127.0.0.0/8 (or ::1) unless explicitly allowed."""
+    scheme, _, rest = connection.partition(":")
+    if scheme not in ("udp", "udpin", "udpout", "udpbcast", "tcp", "tcpin"):
         return  # a serial device: no network exposure
-    host = parts[1]
-    if host == "localhost":
-        return
+    host = rest.rpartition(":")[0].strip("[]")
     try:
-        loopback = ipaddress.ip_address(host).is_loopback
+        loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
     except ValueError:
-        loopback = False
+        loopback = False  # a name or garbage: cannot be shown to be loopback
     if not loopback and not allow_non_loopback:
         raise ConfigError(
-            f"gcs.connection = {connection!r}: {host} is not a loopback address; "
+            f"gcs.connection = {connection!r}: {host or '(no host)'} is not a loopback address; "
             "set gcs.allow_non_loopback: true to expose the vehicle on a network"
         )
 
