@@ -76,6 +76,7 @@ def test_pwm_map(params):
     pwm = a.pwm
     assert [al.duty_pct_to_pwm_us(d, pwm) for d in (-100.0, 0.0, 100.0, 50.0, 250.0)] == [1100, 1500, 1900, 1700, 1900]
     assert al.duty_pct_to_pwm_us(25.0, pwm, reversed_=True) == 1400
+    assert al.duty_pct_to_pwm_us(float("nan"), pwm) == 1500 and al.duty_pct_to_pwm_us(float("-inf"), pwm) == 1100
     # GIVEN six demands WHEN mapped THEN full forward, neutral and full reverse land on the ends
     assert al.thrusts_to_pwm_us((42.55, 0.0, -42.55, 0.01, 100.0, -1.0), a)[:5] == (1900, 1500, 1100, 1500, 1900)
 
@@ -100,6 +101,13 @@ def test_integrator_stays_bounded_under_saturation_and_recovers_at_once():
     for _ in range(10000):
         state = pid_step(gains, state, 1.0, 0.02).state
     assert gains.ki * state.integral == pytest.approx(50.0)
+
+
+def test_pid_passes_nan_on_without_poisoning_the_integral():
+    gains = PidGains(kp=1.0, ki=1.0, kd=0.0, integral_limit=10.0, output_limit=5.0)
+    r = pid_step(gains, PidState(integral=2.0), float("nan"), 0.1)
+    # THEN NaN is not clamped into a full-scale output (the navigator refuses it) and the integral is kept
+    assert math.isnan(r.output) and r.state.integral == 2.0
 
 
 def test_pid_narrowed_limits_and_derivative_on_rate():

@@ -176,3 +176,53 @@ def test_fig6_thrusters_are_less_excited_with_the_ekf(params, tuned, seed):
     # and "much less" with Q tuned (measured ~10x)
     assert paper_q < raw
     assert tuned_q < raw / 5.0
+
+
+def test_garbage_targets_are_refused_and_the_old_ones_kept(params):
+    # GIVEN a navigator with a mission
+    nav = ekf_navigator(params)
+    nav.set_mission((Waypoint(5.0, 0.0),))
+    mission = nav.mission
+    # WHEN targets with NaN or inf arrive THEN ValueError names the value, the old mission stays
+    with pytest.raises(ValueError, match="finite"):
+        nav.set_mission((Waypoint(1.0, 1.0), Waypoint(math.nan, 0.0)))
+    with pytest.raises(ValueError, match="finite"):
+        nav.set_target(0.0, math.inf)
+    with pytest.raises(ValueError, match="finite"):
+        nav.set_depth_target(math.nan)
+    assert nav.mission is mission
+    # WHEN an empty mission arrives THEN the mission is cleared and AUTO refuses
+    nav.set_mission(())
+    t = feed(nav, 10)
+    assert nav.mission is None and "mission" in nav.can_engage(Mode.AUTO, t)[1]
+
+
+def test_nan_thrust_never_reaches_the_thrusters(params):
+    from cuv_hil.autopilot.allocation import thrust_to_duty_pct
+
+    assert thrust_to_duty_pct(math.nan, params.allocation.fit) == 0.0
+    # GIVEN an estimate that became NaN (a numerical failure) while AUTO is engaged
+    nav = ekf_navigator(params)
+    nav.set_reference(PointTarget(20.0, 0.0))
+    t = feed(nav, 20)
+    nav.estimator.filter.x[2, 0] = math.nan
+    # THEN the command is zero and says why (health catches the NaN first)
+    thrust, snap = nav.command(t, Mode.AUTO)
+    assert thrust == ZERO and "not finite" in snap["inhibited"]
+
+
+def test_non_finite_demand_from_any_estimator_is_zeroed(params):
+    # GIVEN an estimator (behind the same protocol) whose estimate carries a NaN heading but
+    # reports itself healthy -- the navigator must not trust it with the thrusters
+    from dataclasses import replace
+
+    class NanHeading(RawEstimator):
+        def estimate(self):
+            e = super().estimate()
+            return None if e is None else replace(e, heading_rad=math.nan)
+
+    nav = Navigator(params, NanHeading(0.1, 1.0))
+    nav.set_reference(PointTarget(20.0, 0.0))
+    t = feed(nav, 5)
+    thrust, snap = nav.command(t, Mode.AUTO)
+    assert thrust == ZERO and snap["inhibited"] == "non-finite thrust demand"

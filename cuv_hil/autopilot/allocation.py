@@ -26,6 +26,11 @@ from cuv_hil.autopilot.params import AllocationParams, PwmMapParams, ThrusterFit
 Thrusts = tuple[float, float, float, float, float, float]  # HL, HR, VFL, VFR, VBL, VBR in N
 
 
+def clip(value: float, lo: float, hi: float) -> float:
+    """``value`` limited to [lo, hi]; NaN stays NaN (min/max would turn it into a limit)."""
+    return lo if value < lo else hi if value > hi else value
+
+
 def max_thrust_n(fit: ThrusterFitParams) -> float:
     """Thrust at full duty: 0.446·100 − 2.05 = 42.55 N."""
     return fit.slope_n_per_pct * fit.max_duty_pct - fit.offset_n
@@ -38,16 +43,16 @@ def duty_to_thrust_n(duty_pct: float, fit: ThrusterFitParams) -> float:
 
 
 def thrust_to_duty_pct(thrust_n: float, fit: ThrusterFitParams) -> float:
-    """The duty that gives ``thrust_n`` by the fit (0 below ``min_thrust_n``, clamped at full duty)."""
-    if abs(thrust_n) < fit.min_thrust_n or thrust_n == 0.0:
+    """The duty that gives ``thrust_n`` by the fit (0 below ``min_thrust_n`` and for NaN, clamped at full duty)."""
+    if not abs(thrust_n) >= fit.min_thrust_n or thrust_n == 0.0:  # NaN fails every comparison: off
         return 0.0
     d = (abs(thrust_n) + fit.offset_n) / fit.slope_n_per_pct
     return math.copysign(min(d, fit.max_duty_pct), thrust_n)
 
 
 def duty_pct_to_pwm_us(duty_pct: float, pwm: PwmMapParams, reversed_: bool = False) -> int:
-    """±100 % ↔ neutral ± full scale, in whole µs."""
-    d = max(-100.0, min(100.0, -duty_pct if reversed_ else duty_pct))
+    """±100 % ↔ neutral ± full scale, in whole µs; a NaN duty gives neutral."""
+    d = 0.0 if math.isnan(duty_pct) else clip(-duty_pct if reversed_ else duty_pct, -100.0, 100.0)
     return int(round(pwm.neutral_us + d / 100.0 * pwm.full_scale_us))
 
 
@@ -70,7 +75,7 @@ def allocate_horizontal(surge_n: float, yaw_nm: float, params: AllocationParams)
     limit = max_thrust_n(params.fit)
     hl = (lr * surge_n + yaw_nm) / (ll + lr)
     hr = (ll * surge_n - yaw_nm) / (ll + lr)
-    return max(-limit, min(limit, hl)), max(-limit, min(limit, hr))
+    return clip(hl, -limit, limit), clip(hr, -limit, limit)
 
 
 def max_yaw_nm(params: AllocationParams) -> float:
@@ -91,5 +96,5 @@ def surge_headroom_n(yaw_nm: float, params: AllocationParams) -> float:
 def allocate_vertical(heave_n: float, params: AllocationParams) -> tuple[float, float, float, float]:
     """Heave force (positive down) shared by VFL, VFR, VBL, VBR, each clipped."""
     limit = max_thrust_n(params.fit)
-    each = max(-limit, min(limit, heave_n / 4.0))
+    each = clip(heave_n / 4.0, -limit, limit)
     return each, each, each, each

@@ -9,6 +9,7 @@ returns the new state, nothing is changed in place.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from cuv_hil.autopilot.params import PidGains
@@ -41,10 +42,10 @@ def pid_step(
     low = -gains.output_limit if lo is None else max(lo, -gains.output_limit)
     high = gains.output_limit if hi is None else min(hi, gains.output_limit)
     raw = gains.kp * error + gains.ki * state.integral - gains.kd * rate
-    out = min(high, max(low, raw))
+    out = low if raw < low else high if raw > high else raw  # NaN stays NaN: the caller refuses it
     saturated = out != raw
     integral = state.integral
-    if gains.ki > 0.0 and dt_s > 0.0 and not (saturated and (raw > out) == (error > 0.0) and error != 0.0):
+    if gains.ki > 0.0 and dt_s > 0.0 and math.isfinite(raw) and not (saturated and (raw > out) == (error > 0.0) and error != 0.0):
         integral += error * dt_s
         bound = gains.integral_limit / gains.ki
         integral = min(bound, max(-bound, integral))

@@ -382,14 +382,15 @@ class EkfEstimator:
 
     def health(self, now_ns: int | None = None) -> Health:
         reason = self._problem(now_ns)
+        depth_reason = self._depth_problem(now_ns)
         return Health(
             healthy=reason is None,
             reason=reason or "ok",
             rejected={**{n: c.rejected for n, c in self._channels.items()}, "depth": self.depth.rejected},
             resets={**{n: c.resets for n, c in self._channels.items()}, "depth": self.depth.resets},
             invalid={**{n: c.invalid for n, c in self._channels.items()}, "depth": self._depth_invalid},
-            depth_ok=self._depth_problem(now_ns) is None,
-            depth_reason=self._depth_problem(now_ns) or "ok",
+            depth_ok=depth_reason is None,
+            depth_reason=depth_reason or "ok",
         )
 
     def _problem(self, now_ns: int | None) -> str | None:

@@ -23,6 +23,8 @@ if they go missing while engaged ``command`` returns zero thrust and says why in
 
 from __future__ import annotations
 
+import math
+
 from cuv_hil.autopilot import allocation
 from cuv_hil.autopilot.control import PidResult, PidState, pid_step
 from cuv_hil.autopilot.estimate import Estimator, NavEstimate
@@ -65,16 +67,29 @@ class Navigator:
         self.estimator.on_measurement(m)
 
     def set_target(self, north_m: float, east_m: float, depth_m: float | None = None) -> None:
-        """The point POSITION_HOLD holds (instead of where the vehicle is when it engages)."""
+        """The point POSITION_HOLD holds (instead of where the vehicle is when it engages).
+
+        Raises ``ValueError`` for a non-finite coordinate (the caller counts and drops it).
+        """
+        _check_finite(north_m, east_m, depth_m)
         self._hold_reference = PointTarget(north_m, east_m, depth_m)
         self._engaged_hold = self._hold_reference
 
     def set_depth_target(self, depth_m: float | None) -> None:
+        _check_finite(depth_m)
         self._depth_target_m = depth_m
         self._engaged_depth_m = depth_m
 
     def set_mission(self, waypoints: tuple[Waypoint, ...]) -> None:
-        """AUTO's waypoints (reached inside the acceptance radius, hold at the last)."""
+        """AUTO's waypoints (reached inside the acceptance radius, hold at the last); none clears it.
+
+        Raises ``ValueError`` for a non-finite coordinate; the old mission then stays.
+        """
+        for wp in waypoints:
+            _check_finite(wp.north_m, wp.east_m, wp.depth_m)
+        if not waypoints:
+            self._auto_reference = None
+            return
         self.set_reference(WaypointMission(waypoints, self.params.guidance.acceptance_radius_m))
 
     def set_reference(self, reference: Reference) -> None:
@@ -133,6 +148,9 @@ class Navigator:
             snap.update(_thrust_fields(ZERO))
             return ZERO, snap
         thrust = self._serve[mode](t_ns, dt_s, est, snap)
+        if not all(math.isfinite(f) for f in thrust):  # never hand NaN to the thrusters
+            snap["inhibited"] = "non-finite thrust demand"
+            thrust = ZERO
         snap.update(_thrust_fields(thrust))
         return thrust, snap
 
@@ -222,6 +240,12 @@ class Navigator:
         snap.update({"depth_target_m": target, "depth_m": est.depth_m, "depth_error_m": error, "heave_force_n": heave,
                      "depth_saturated": depth.saturated, "depth_integral": depth.state.integral})
         return allocation.allocate_vertical(heave, alloc)
+
+
+def _check_finite(*values: float | None) -> None:
+    for v in values:
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"navigation target {v!r}: must be a finite number")
 
 
 def _thrust_fields(thrust: allocation.Thrusts) -> dict:
