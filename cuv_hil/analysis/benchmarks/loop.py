@@ -6,7 +6,9 @@ Both measured in the same run (the machine is shared: compare ratios):
 - tick: one full lockstep tick of ``cuv-hil run`` (plant dynamics, sensors,
   gateway, CAN frames, ESC nodes, autopilot in its own process), wall time per
   tick from the first answer to the end;
-- the same tick with both sides in one process (``--single-process``).
+- the same tick with both sides in one process (``--single-process``);
+- what each part of a tick costs, timed alone on the real objects the run builds
+  (where the time goes, to know whose code to make faster).
 """
 
 from __future__ import annotations
@@ -20,8 +22,11 @@ import time
 import cuv_hil.mavlink  # noqa: F401  (MAVLink 2 before mavutil)
 from pymavlink import mavutil
 
-from cuv_hil.analysis.benchmarks import Progress, Row
-from cuv_hil.launch import free_udp_port
+from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
+from cuv_hil.launch import free_udp_port, with_free_port
+from cuv_hil.mavlink import hil
+from cuv_hil.plant.hil_encoder import tick_messages
+from cuv_hil.system import build_autopilot, build_plant, close_all, load_run_config
 
 HELP = "lockstep tick (plant + sensors + CAN + ESCs + autopilot) vs a bare pymavlink UDP round trip"
 _TICK_S = 0.004
@@ -83,6 +88,49 @@ def loop_tick(duration_s: float, single_process: bool) -> dict:
     return {"tick_us": plant["wall_time_s"] / plant["ticks"] * 1e6, "rtf": plant["real_time_factor"]}
 
 
+def tick_parts_us() -> list[tuple[str, float]]:
+    """Per-tick cost of each part, µs, on the objects of the default config (one process)."""
+    config = with_free_port(load_run_config())
+    bridge, plant_closers = build_plant(config)
+    process, ap_closers = build_autopilot(config)
+    try:
+        truth = bridge.vehicle.truth()
+        b = bridge
+
+        def sensors_and_messages() -> None:
+            tick_messages(truth, b.sensors.sample(truth), b.origin, dvl_variance_m2ps2=1.0, send_truth=True)
+
+        msgs = tick_messages(truth, b.sensors.sample(truth), b.origin, dvl_variance_m2ps2=1.0, send_truth=True)
+        mav = hil.mavlink2.MAVLink(None, 1, 51)
+        wire = b"".join(bytes(m.pack(mav)) for m in msgs)
+        parser = hil.mavlink2.MAVLink(None)
+        parser.robust_parsing = True
+        sensor_msg = parser.parse_buffer(wire)[-1]
+        t = [0]
+
+        def esc_chain() -> None:
+            t[0] += b.params.tick_ns
+            b.gateway.send_pwm((1600,) * 6, t[0])
+            b.escs.poll(t[0])
+            b.gateway.poll(t[0])
+
+        def autopilot_step() -> None:
+            process._last_sensor_usec = -1  # the same tick again, as new
+            process._on_sensor(sensor_msg)
+
+        parts = [
+            ("vehicle.step (4 x 1 ms RK4)", lambda: b.vehicle.step((1.0,) * 6, b.params.tick_ns)),
+            ("sensors + tick messages", sensors_and_messages),
+            ("MAVLink pack, plant's tick", lambda: [m.pack(mav) for m in msgs]),
+            ("MAVLink parse, plant's tick", lambda: parser.parse_buffer(wire)),
+            ("gateway + CAN + 6 ESC nodes", esc_chain),
+            ("autopilot step (decode, EKF, output, send)", autopilot_step),
+        ]
+        return [(name, time_per_call_ns(fn, min_time_s=0.2, repeats=3) / 1e3) for name, fn in parts]
+    finally:
+        close_all(plant_closers + ap_closers)
+
+
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     progress("floor: bare pymavlink HIL_SENSOR -> SERVO_OUTPUT_RAW round trip, two processes, UDP loopback")
     floor_us = floor_round_trip_us(args.round_trips)
@@ -90,6 +138,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     two = loop_tick(args.duration, single_process=False)
     progress(f"our lockstep tick, one process, {args.duration:g} s simulated")
     one = loop_tick(args.duration, single_process=True)
+    progress("parts of a tick, each timed alone")
+    parts = tick_parts_us()
     ratio = two["tick_us"] / floor_us
     return [
         Row("floor: pymavlink round trip (2 processes, UDP)", floor_us, "us"),
@@ -99,4 +149,4 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         Row("lockstep tick, 1 process", one["tick_us"], "us", note="both sides stepped in turn"),
         Row("real-time factor, 1 process", one["rtf"], "x"),
         Row("tick budget at 250 Hz", _TICK_S * 1e6, "us", note="real time needs the tick below this"),
-    ]
+    ] + [Row(f"part: {name}", us, "us") for name, us in parts]
