@@ -135,6 +135,11 @@ def test_manual_control_reaches_the_vehicle_normalised():
         assert client.ack(mavlink.MAV_CMD_REQUEST_MESSAGE) is not None  # sent after, so processed after
         m = vehicle.manual[-1]
         assert (m.x, m.y, m.z, m.r, m.buttons) == (0.5, -1.0, 0.75, 0.0, 3)
+        # sticks for another vehicle are not ours
+        client.conn.mav.manual_control_send(9, 0, 0, 500, 0, 0)
+        client.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_SYS_STATUS)
+        assert client.ack(mavlink.MAV_CMD_REQUEST_MESSAGE) is not None
+        assert len(vehicle.manual) == 1
 
 
 def test_set_message_interval_over_udp_stops_and_restarts_a_stream():
@@ -151,6 +156,8 @@ def test_set_message_interval_over_udp_stops_and_restarts_a_stream():
         assert client.recv("ATTITUDE") is not None
         client.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 20_000)
         assert client.ack(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL).result == mavlink.MAV_RESULT_UNSUPPORTED
+        client.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, -5)
+        assert client.ack(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL).result == mavlink.MAV_RESULT_DENIED
 
 
 def test_stream_rates_follow_the_interval_in_simulated_time():

@@ -162,10 +162,10 @@ class CommandService:
         return self._send(int(c.p1), c.p2 if _given(c.p2) else 0.0, now_ns)
 
     def _set_interval(self, c: Command, now_ns: int) -> tuple[int, list[Message]]:
-        if not (_given(c.p1) and _given(c.p2)):
+        if not (_given(c.p1) and _given(c.p2)) or c.p2 < -1:
             return mavlink.MAV_RESULT_DENIED, []
         if not self._telemetry.set_interval(int(c.p1), c.p2):
-            return mavlink.MAV_RESULT_UNSUPPORTED, []
+            return mavlink.MAV_RESULT_UNSUPPORTED, []  # not a message we stream
         return mavlink.MAV_RESULT_ACCEPTED, []
 
     def _get_interval(self, c: Command, now_ns: int) -> tuple[int, list[Message]]:

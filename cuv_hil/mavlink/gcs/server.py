@@ -192,8 +192,11 @@ class GcsServer:
         if target_system not in (0, self.params.system_id) or target_component not in (0, self.params.component_id):
             self.counters.not_for_us += 1
             return []
-        if kind == "MANUAL_CONTROL":
+        if kind == "MANUAL_CONTROL":  # its target field is called "target"
             m = msg
+            if m.target not in (0, self.params.system_id):
+                self.counters.not_for_us += 1
+                return []
             self._vehicle.manual_control(ManualInput(m.x / 1000, m.y / 1000, m.z / 1000, m.r / 1000, m.buttons), now_ns)
             return []
         service = self._routes.get(kind)
