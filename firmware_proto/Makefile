@@ -21,7 +21,7 @@ LIB       := $(BUILD)/libescfw.so
 TESTS     := $(foreach s,$(STDS),$(BUILD)/test_$(s))
 FUZZ      := $(BUILD)/fuzz_frames
 
-.PHONY: all test clean
+.PHONY: all test clean fuzz-libfuzzer
 all: $(OBJS) $(LIB)
 
 # One object set per language standard: the code must compile warning-free under both.
@@ -48,6 +48,17 @@ $(FUZZ): tests/fuzz_frames.c $(SRCS) $(HDRS) | $(BUILD)
 test: all $(TESTS) $(FUZZ)
 	@for t in $(TESTS); do ./$$t || exit 1; done
 	./$(FUZZ) $(FUZZ_FRAMES) $(FUZZ_SEED)
+
+# Coverage-guided fuzzing where clang/libFuzzer exist (gcc-only machines use $(FUZZ) above).
+CLANG := $(shell command -v clang 2>/dev/null)
+fuzz-libfuzzer: tests/fuzz_libfuzzer.c $(SRCS) $(HDRS) | $(BUILD)
+ifeq ($(CLANG),)
+	@echo "fuzz-libfuzzer needs clang (not installed); make test runs the plain fuzz harness" >&2; exit 1
+else
+	$(CLANG) -std=c99 -g -O1 -fsanitize=fuzzer,address,undefined $(INC) tests/fuzz_libfuzzer.c $(SRCS) \
+		-o $(BUILD)/fuzz_libfuzzer
+	./$(BUILD)/fuzz_libfuzzer -max_total_time=60
+endif
 
 $(BUILD) $(BUILD)/c99 $(BUILD)/c11:
 	mkdir -p $@
