@@ -173,7 +173,7 @@ def default_defs(n: int = 12) -> list[ParamDef]:
         ParamDef("WP_RADIUS_M", 1.0, 0.1, 20.0, "waypoint acceptance radius"),
     ]
     extra = [ParamDef(f"TUNE_{i:02d}", float(i), -100.0, 100.0, "spare tuning value") for i in range(max(0, n - len(base)))]
-    return (base + extra)[:n] if n < len(base) else base + extra
+    return (base + extra)[:n]
 
 
 class SimpleStore:

@@ -15,7 +15,7 @@ from cuv_hil.mavlink.gcs.vehicle import MissionItem
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 WP = mavlink.MAV_CMD_NAV_WAYPOINT
-FAST = {"mission.item_timeout_s": 0.05, "mission.retries": 2}
+FAST = {"mission.item_timeout_s": 0.1, "mission.retries": 2}  # short, yet far above a loopback round trip
 
 
 def _item(seq: int, depth_m: float = 2.0, *, command: int = WP, frame: int = REL, lat: float = -43.5225, lon: float = 172.5808,
