@@ -92,7 +92,8 @@ def test_cli_step_with_another_config(tmp_path, capsys):
         (["model", "step", "--config", "/nonexistent/vehicle.yaml"], "no such file"),
         (["model", "step", "--duty", "abc"], "invalid float value"),
         (["model", "compare", "--duration", "inf"], "--duration inf"),
-        (["model"], "choose one of stability, step, compare"),
+        (["model"], "choose one of stability, step, thrusters, compare"),
+        (["bench", "plant", "--k", "0"], "--k 0: must be between 1 and 1000000"),
     ],
 )
 def test_cli_bad_arguments_are_one_line_exit_2(argv, message, capsys):
@@ -113,3 +114,13 @@ def test_cli_compare_json(capsys):
     assert main(["model", "compare", "--duration", "20", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["max_gap"]["horizontal_m"] > 0.0 and len(out["gap_over_time"]) == 4
+
+
+def test_cli_thrusters_json(capsys):
+    assert main(["model", "thrusters", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    hl = out["thrusters"][0]
+    assert hl["name"] == "HL" and hl["drives"] == ["surge", "yaw"] and hl["column"]["yaw"] == pytest.approx(0.4)
+    assert out["max_thrust_n"] == pytest.approx(42.55)
+    assert main(["model", "thrusters"]) == 0
+    assert "VBR" in capsys.readouterr().out

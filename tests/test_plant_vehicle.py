@@ -75,3 +75,16 @@ def test_bad_step_is_refused(dt_ns):
     v = Vehicle(PARAMS, "decoupled", still_water())
     with pytest.raises(ValueError, match="positive integer"):
         v.step((0.0,) * 6, dt_ns)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_thrust_is_refused_and_the_state_kept(bad):
+    v = Vehicle(PARAMS, "decoupled", still_water(), eta0=(0, 0, 3, 0, 0, 0))
+    v.step((FULL, FULL, 0, 0, 0, 0), MS)
+    before = v.truth()
+    for position in (0, 5):
+        demand = [1.0] * 6
+        demand[position] = bad
+        with pytest.raises(ValueError, match="finite"):
+            v.step(tuple(demand), MS)
+    assert v.truth() == before

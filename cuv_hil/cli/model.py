@@ -32,6 +32,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", choices=("decoupled", "sixdof"), default="decoupled")
     p.set_defaults(handler=_step)
 
+    p = inner.add_parser("thrusters", help="the thruster layout: positions, directions, the DOF each drives (eq. 21)")
+    common(p)
+    p.set_defaults(handler=_thrusters)
+
     p = inner.add_parser("compare", help="decoupled vs 6-DOF on a turning manoeuvre: how far the tracks part")
     common(p)
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds (default 60)")
@@ -39,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _need_subcommand(parser: argparse.ArgumentParser) -> int:
-    raise UserError("model: choose one of stability, step, compare (see 'cuv-hil model --help')")
+    raise UserError("model: choose one of stability, step, thrusters, compare (see 'cuv-hil model --help')")
 
 
 def _params(args: argparse.Namespace) -> VehicleParams:
@@ -117,6 +121,45 @@ def _compare(args: argparse.Namespace) -> int:
         [
             (r["t_s"], r["horizontal_m"], r["depth_m"], r["heading_rad"], r["speed_mps"], r["roll_rad"], r["pitch_rad"])
             for r in out["gap_over_time"]
+        ],
+    )
+    return 0
+
+
+def _thrusters(args: argparse.Namespace) -> int:
+    from cuv_hil.plant.thrusters import DOF_NAMES, configuration_matrix, dofs_driven, max_thrust_n
+
+    params = _params(args)
+    t = params.thrusters
+    b = configuration_matrix(t.layout)
+    driven = dofs_driven(t.layout)
+    thrusters = [
+        {
+            "name": m.name,
+            "position_m": list(m.position_m),
+            "direction": list(m.direction),
+            "drives": list(driven[m.name]),
+            "column": {dof: b[i][j] for i, dof in enumerate(DOF_NAMES)},
+        }
+        for j, m in enumerate(t.layout)
+    ]
+    out = {
+        "vehicle": params.name,
+        "max_thrust_n": max_thrust_n(t.fit),
+        "time_constant_s": t.time_constant_s,
+        "fit": t.fit.model_dump(),
+        "thrusters": thrusters,
+    }
+    if args.json:
+        print_json(out)
+        return 0
+    print_table(
+        f"cuv-hil model thrusters ({params.name}): max {out['max_thrust_n']:.2f} N each, lag {t.time_constant_s:g} s",
+        ["thruster", "position [m]", "direction", "drives", "surge", "heave", "roll", "pitch", "yaw"],
+        [
+            (th["name"], str(tuple(th["position_m"])), str(tuple(th["direction"])), ", ".join(th["drives"]),
+             *(th["column"][d] for d in ("surge", "heave", "roll", "pitch", "yaw")))
+            for th in thrusters
         ],
     )
     return 0

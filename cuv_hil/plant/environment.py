@@ -33,8 +33,10 @@ class Environment:
         self._tau_s = c.time_constant_s
         self._varies = any(self._sigma)
         self._noise = NormalBlocks(rng, 3)
-        n = self._noise.take()
-        self._b = (self._sigma[0] * n[0], self._sigma[1] * n[1], self._sigma[2] * n[2])
+        self._b = (0.0, 0.0, 0.0)
+        if self._varies:
+            n = self._noise.take()
+            self._b = (self._sigma[0] * n[0], self._sigma[1] * n[1], self._sigma[2] * n[2])
         self._dt_s = -1.0
         self._decay = 0.0
         self._gain = (0.0, 0.0, 0.0)

@@ -35,7 +35,8 @@ def configuration_matrix(layout: tuple[ThrusterMount, ...]) -> tuple[tuple[float
     columns = []
     for mount in layout:
         (x, y, z), (dx, dy, dz) = mount.position_m, mount.direction
-        columns.append((dx, dy, dz, y * dz - z * dy, z * dx - x * dz, x * dy - y * dx))
+        moment = (y * dz - z * dy + 0.0, z * dx - x * dz + 0.0, x * dy - y * dx + 0.0)  # + 0.0: no -0.0 in reports
+        columns.append((dx, dy, dz, *moment))
     return tuple(tuple(col[i] for col in columns) for i in range(6))
 
 

@@ -62,8 +62,10 @@ class Vehicle:
         n, h, decay, weight, dt_s = plan
         d0, d1, d2, d3, d4, d5 = thrust_demand_n
         lim = self._limit_n
-        if max(thrust_demand_n) > lim or min(thrust_demand_n) < -lim:  # a thruster gives no more than full duty
-            d0, d1, d2, d3, d4, d5 = (min(max(d, -lim), lim) for d in thrust_demand_n)
+        nlim = -lim
+        if not (nlim <= d0 <= lim and nlim <= d1 <= lim and nlim <= d2 <= lim and nlim <= d3 <= lim
+                and nlim <= d4 <= lim and nlim <= d5 <= lim):  # also false for NaN
+            d0, d1, d2, d3, d4, d5 = self._saturated(thrust_demand_n)
         t0, t1, t2, t3, t4, t5 = self._thrust
         f, force, constrain, rk4 = self._f, self._force, self._constrain, self._rk4
         current = self.environment.current_ned_mps
@@ -96,6 +98,13 @@ class Vehicle:
             eta, nu = dyn.eta_nu(x)
             self._truth = Truth(self._t_ns, eta, nu, dyn.eta_nu(xdot)[1], self._thrust, current)
         return self._truth
+
+    def _saturated(self, thrust_demand_n: Vec6) -> Vec6:
+        """A thruster gives no more than full duty; a non-finite demand is a caller's bug, not a thrust."""
+        if not all(map(math.isfinite, thrust_demand_n)):
+            raise ValueError(f"thrust_demand_n = {thrust_demand_n!r}: every thrust must be a finite number")
+        lim = self._limit_n
+        return tuple(min(max(d, -lim), lim) for d in thrust_demand_n)
 
     def _plan(self, dt_ns: int) -> tuple[int, float, float, float, float]:
         if not isinstance(dt_ns, int) or dt_ns <= 0:

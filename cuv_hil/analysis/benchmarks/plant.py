@@ -32,14 +32,22 @@ _MS = 1_000_000
 DEMAND = (35.0, 25.0, 1.25, 1.25, 1.25, 1.25)  # turning to starboard, verticals holding the 5 N buoyancy
 
 
+def _fleet_size(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        raise UserError(f"--k {text}: must be an integer") from None
+    if not 1 <= k <= 1_000_000:
+        raise UserError(f"--k {k}: must be between 1 and 1000000")
+    return k
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--k", type=int, default=10_000, help="vehicles in the batched benchmark (default 10000)")
+    parser.add_argument("--k", type=_fleet_size, default=10_000, help="vehicles in the batched benchmark (default 10000)")
 
 
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     k = getattr(args, "k", 10_000)
-    if not 1 <= k <= 1_000_000:
-        raise UserError(f"--k {k}: must be between 1 and 1000000")
     params = load_vehicle()
     rows = []
 
