@@ -97,11 +97,8 @@ def test_c_and_python_receivers_agree_on_random_traffic() -> None:
     for k, (t_us, can_id, data) in enumerate(_random_frames(rng, 20_000)):
         want, got = python.accept(t_us, can_id, data), firmware.accept(t_us, can_id, data)
         # THEN they deliver the same transfers frame by frame, and count the same drops
-        assert (got is None) == (want is None), f"frame {k}"
-        if want is not None:
-            delivered += 1
-            assert (got.t_us, got.priority, got.source_node_id, got.data_type_id, got.transfer_id, got.payload) == (
-                want.t_us, want.priority, want.source_node_id, want.data_type_id, want.transfer_id, want.payload)
+        assert got == want, f"frame {k}"
+        delivered += want is not None
         if k % 97 == 0:
             python.expire(t_us)
             firmware.expire(t_us)

@@ -18,10 +18,10 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 from cuv_hil.errors import UserError
+from cuv_hil.esc.dronecan import Transfer
 from cuv_hil.esc.node import Frame, ReadTelemetry
 from cuv_hil.esc.params import EscNodeParams
 
@@ -248,20 +248,9 @@ class FirmwareEscNode:
         return [_frame_tuple(self._frames_out[i]) for i in range(n)]
 
 
-@dataclass(frozen=True)
-class CTransferResult:
-    """A transfer the C receiver delivered."""
-
-    t_us: int
-    priority: int
-    source_node_id: int
-    data_type_id: int
-    transfer_id: int
-    payload: bytes
-
-
 class FirmwareCodec:
-    """The firmware's DroneCAN codec: RawCommand encoding and a frame receiver."""
+    """The firmware's DroneCAN codec: RawCommand encoding, and a frame receiver with the
+    Python ``Receiver``'s interface (``accept``, ``expire``, ``counters``)."""
 
     def __init__(self, subscribed: tuple[int, ...] = (1030, 1034, 341), own_node_id: int = 0) -> None:
         self._lib = library()
@@ -282,12 +271,12 @@ class FirmwareCodec:
             raise ValueError(f"firmware refused a RawCommand of {len(cmd)} commands")
         return [_frame_tuple(self._frames[i]) for i in range(n)]
 
-    def accept(self, t_us: int, can_id: int, data: bytes) -> CTransferResult | None:
+    def accept(self, t_us: int, can_id: int, data: bytes) -> Transfer | None:
         if self._lib.escfw_rx_accept(self._rx, _check_time(t_us), can_id & 0xFFFF_FFFF, bytes(data), len(data),
                                      self._transfer) != 1:
             return None
         t = self._transfer
-        return CTransferResult(t.start_us, t.priority, t.source_node_id, t.data_type_id, t.transfer_id,
+        return Transfer(t.start_us, t.priority, t.source_node_id, t.data_type_id, t.transfer_id,
                                bytes(t.payload[: t.len]))
 
     def expire(self, now_us: int) -> None:
