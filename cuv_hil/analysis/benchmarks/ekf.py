@@ -31,20 +31,30 @@ _RATIO = 1.5  # target: ours <= 1.5x the bare filter
 _ROUNDS = 3  # bare and ours measured alternately, best of each: a load change hits both
 
 
-def _paired_ns(bare, ours) -> tuple[float, float]:
+def _paired_ns(bare, ours, min_time_s: float) -> tuple[float, float]:
     best_bare = best_ours = float("inf")
     for _ in range(_ROUNDS):
-        best_bare = min(best_bare, time_per_call_ns(bare, min_time_s=0.15))
-        best_ours = min(best_ours, time_per_call_ns(ours, min_time_s=0.15))
+        best_bare = min(best_bare, time_per_call_ns(bare, min_time_s=min_time_s))
+        best_ours = min(best_ours, time_per_call_ns(ours, min_time_s=min_time_s))
     return best_bare, best_ours
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--navigation", default=str(DEFAULT_CONFIG), help="navigation config (default: %(default)s)")
+    parser.add_argument("--min-time", type=_positive_seconds, default=0.15, metavar="S",
+                        help="seconds of calls per measurement round (default: %(default)s)")
+
+
+def _positive_seconds(text: str) -> float:
+    value = float(text)
+    if not (value > 0.0 and value <= 60.0):
+        raise argparse.ArgumentTypeError(f"--min-time {text}: must be between 0 and 60 s")
+    return value
 
 
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     params = load(args.navigation, NavigationParams)
+    min_s = args.min_time
     x = np.array([[0.3], [0.05], [1.0], [2.0], [0.5], [0.1]])
 
     progress("bare filterpy ExtendedKalmanFilter(6, 4) and ours, alternately")
@@ -60,7 +70,7 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     progress("ours: predict (eq. 25 + Jacobian), eq. (26)'s four measurements as gated scalar updates")
     est = EkfEstimator(params.ekf, params.depth_filter)
     est.filter.x = x.copy()
-    bare_predict_ns, predict_ns = _paired_ns(bare.predict, lambda: est.filter.propagate(0.004))
+    bare_predict_ns, predict_ns = _paired_ns(bare.predict, lambda: est.filter.propagate(0.004), min_s)
 
     est = EkfEstimator(params.ekf, params.depth_filter)
     t_ns = 1_000_000
@@ -76,8 +86,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         est.on_measurement(imu)
         est.on_measurement(dvl)
 
-    bare_update_ns, update_ns = _paired_ns(lambda: bare.update(z, lambda _x: H, lambda s: H @ s), four)
-    fix_ns = time_per_call_ns(lambda: est.on_measurement(fix))
+    bare_update_ns, update_ns = _paired_ns(lambda: bare.update(z, lambda _x: H, lambda s: H @ s), four, min_s)
+    fix_ns = time_per_call_ns(lambda: est.on_measurement(fix), min_time_s=min_s)
 
     progress("ours: one IMU sample end to end (predict 4 ms, rate and acceleration updates)")
     est = EkfEstimator(params.ekf, params.depth_filter)
@@ -87,14 +97,14 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         clock[0] += 4_000_000
         est.on_measurement(ImuMeasurement(clock[0], (0.1, 0.0, -9.81), (0.0, 0.0, 0.05)))
 
-    imu_ns = time_per_call_ns(imu_sample)
+    imu_ns = time_per_call_ns(imu_sample, min_time_s=min_s)
 
     progress("Navigator.command in AUTO")
     nav = Navigator(params, EkfEstimator(params.ekf, params.depth_filter))
     for m in (imu, heading, dvl):
         nav.on_measurement(m)
     nav.set_reference(PointTarget(-30.0, -30.0))
-    command_ns = time_per_call_ns(lambda: nav.command(t_ns, Mode.AUTO))
+    command_ns = time_per_call_ns(lambda: nav.command(t_ns, Mode.AUTO), min_time_s=min_s)
 
     return [
         Row("bare filterpy predict", bare_predict_ns / 1000, "us", note="linear F·x, P = F P F' + Q"),
