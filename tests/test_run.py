@@ -122,3 +122,26 @@ def test_a_users_mistake_is_one_line_and_exit_2(args, message):
     done = cli(*args, timeout_s=60)
     assert done.returncode == 2
     assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_closed_loop_runs_repeat_bit_for_bit_and_the_seed_matters():
+    from cuv_hil.config import with_overrides
+    from cuv_hil.launch import run_single_process
+    from cuv_hil.system import load_run_config
+
+    # GIVEN a run that switches to DEPTH_HOLD at 1 s: the EKF and controllers steer by noisy sensors
+    base = with_overrides(
+        load_run_config(),
+        {"duration_s": 3.0, "autopilot.mode_schedule": ({"at_s": 1.0, "mode": "DEPTH_HOLD"},)},
+    )
+
+    def truth_hash(seed: int) -> tuple[str, dict]:
+        result = run_single_process(with_overrides(base, {"seed": seed}), should_stop=lambda: False)
+        assert result["ok"], result
+        return result["plant"]["truth_sha256"], result["autopilot"]
+
+    first, autopilot = truth_hash(3)
+    # THEN the mode was entered, the same seed repeats exactly, another seed differs
+    assert autopilot["mode"] == "DEPTH_HOLD" and autopilot["autopilot"]["mode_refusals"] == 0
+    assert truth_hash(3)[0] == first
+    assert truth_hash(4)[0] != first

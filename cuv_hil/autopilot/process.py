@@ -96,6 +96,7 @@ class AutopilotProcess:
         self._profile_starts_ns = tuple(round(s.start_s * 1e9) for s in params.manual.profile)
         self._profile_thrusts = tuple(s.thrust_n for s in params.manual.profile)
         self._encode = ENCODERS[params.output.message]
+        self._schedule = [(round(r.at_s * 1e9), Mode[r.mode]) for r in params.mode_schedule]
         self._handlers: dict[int, Callable] = {
             hil.ID_HIL_SENSOR: self._on_sensor,
             hil.ID_VISION_SPEED_ESTIMATE: lambda m: self._feed_sensor(m, m.usec, self.decoder.velocity),
@@ -167,6 +168,8 @@ class AutopilotProcess:
         if not self.params.perfect_sensors:  # with perfect sensors, HIL_STATE_QUATERNION fed them
             for m in self.decoder.sensor(msg):
                 self._feed(m)
+        while self._schedule and self._schedule[0][0] <= self.t_ns:
+            self.request_mode(self._schedule.pop(0)[1])
         self.thrust_n = self._thrust_demand_n(self.t_ns)
         duty = tuple(thrust_to_duty_pct(f, self.params.navigation.allocation.fit) for f in self.thrust_n)
         answer = self._encode(time_usec, duty, self.mode.armed, self.params.output, self.params.navigation.allocation.pwm)

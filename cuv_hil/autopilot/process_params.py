@@ -57,6 +57,13 @@ class OutputParams(Model):
         return self
 
 
+class ModeRequest(Model):
+    """A scripted mode change, asked for as a pilot would (refused if its inputs are missing)."""
+
+    at_s: float = Field(ge=0)  # simulated time
+    mode: ModeName
+
+
 class AutopilotProcessParams(Model):
     link: str = "udpin:127.0.0.1:14560"  # HIL link (pymavlink connection string)
     system_id: int = Field(default=1, ge=1, le=254)
@@ -64,6 +71,7 @@ class AutopilotProcessParams(Model):
     plant_system_id: int = Field(default=1, ge=1, le=254)  # only its HIL messages are accepted
     plant_component_id: int = Field(default=51, ge=1, le=254)
     initial_mode: ModeName = "DISARMED"
+    mode_schedule: tuple[ModeRequest, ...] = ()  # scripted mode changes, in time order
     estimator: Literal["ekf", "raw"] = "ekf"  # the paper's EKF, or raw measurements (its "without EKF")
     perfect_sensors: bool = False  # steer by HIL_STATE_QUATERNION (truth) instead of the sensors
     startup_timeout_s: float = Field(default=60.0, gt=0)  # wall time for the first HIL_SENSOR
@@ -72,6 +80,13 @@ class AutopilotProcessParams(Model):
     manual: ManualParams
     output: OutputParams = OutputParams()
     navigation: NavigationParams  # the navigation stack's parameters, incl. the autopilot's own thruster fit
+
+    @model_validator(mode="after")
+    def _schedule_sorted(self) -> "AutopilotProcessParams":
+        times = [r.at_s for r in self.mode_schedule]
+        if times != sorted(times):
+            raise ValueError(f"mode_schedule at_s = {times}: must be in increasing order")
+        return self
 
     @property
     def start_mode(self) -> Mode:
