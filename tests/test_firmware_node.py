@@ -22,6 +22,7 @@ from cuv_hil.esc.dronecan import (
 from cuv_hil.esc.firmware import FirmwareEscNode, library
 from cuv_hil.esc.node import EscNode
 from cuv_hil.esc.params import EscNodeParams
+from tests import test_esc_node as python_node_spec
 from tests.firmware_support import build_library
 
 GATEWAY = 10
@@ -268,3 +269,18 @@ def test_bad_arguments_are_refused() -> None:
 def test_a_missing_library_is_a_one_line_user_error(tmp_path) -> None:
     with pytest.raises(UserError, match=r"not found; build it with `make -C .*firmware_proto`"):
         library(tmp_path / "libescfw.so")
+
+
+@pytest.mark.parametrize("name", sorted(n for n in dir(python_node_spec) if n.startswith("test_")))
+def test_the_python_node_spec_holds_for_the_firmware_node(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # GIVEN the Python node's own spec tests (tests/test_esc_node.py) with the C node in its place
+    made: list[FirmwareEscNode] = []
+
+    def firmware_node(*args, **kwargs) -> FirmwareEscNode:
+        made.append(FirmwareEscNode(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(python_node_spec, "EscNode", firmware_node)
+    # WHEN one runs THEN it passes, and it did run the C node
+    getattr(python_node_spec, name)()
+    assert made
