@@ -145,3 +145,19 @@ def test_closed_loop_runs_repeat_bit_for_bit_and_the_seed_matters():
     assert autopilot["mode"] == "DEPTH_HOLD" and autopilot["autopilot"]["mode_refusals"] == 0
     assert truth_hash(3)[0] == first
     assert truth_hash(4)[0] != first
+
+
+def test_px4_style_actuator_messages_fly_the_same_profile():
+    # GIVEN the demo profile flown with PWM (integer us) and with PX4's HIL_ACTUATOR_CONTROLS (float)
+    servo = run_json("--duration", "10", "--no-log", "--single-process")
+    px4 = run_json("--duration", "10", "--no-log", "--single-process", "--set", "autopilot.output.message=hil_actuator_controls")
+    # THEN every tick is answered and the vehicle ends where the PWM run ends, to PWM's quantisation
+    assert px4["plant"]["actuators"]["answered"] == servo["plant"]["actuators"]["answered"] == 2500
+    assert px4["plant"]["final"]["north_m"] == pytest.approx(servo["plant"]["final"]["north_m"], rel=0.02)
+    assert px4["plant"]["final"]["depth_m"] == pytest.approx(servo["plant"]["final"]["depth_m"], rel=0.05)
+    assert servo["plant"]["final"]["north_m"] > 0.3
+
+
+def test_set_override_errors_are_one_line():
+    done = cli("run", "--set", "autopilot.output.message=carrier_pigeon", timeout_s=60)
+    assert done.returncode == 2 and "autopilot.output.message" in done.stderr

@@ -60,6 +60,13 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
     p.add_argument("--seed", type=int, help="the run's seed")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config field, e.g. --set autopilot.output.message=hil_actuator_controls (VALUE is YAML)",
+    )
 
 
 # --------------------------------------------------------------------- helpers
@@ -81,7 +88,10 @@ class _StopOnSignal:
 
 
 def _config(args: argparse.Namespace):
+    import yaml
+
     from cuv_hil.config import with_overrides
+    from cuv_hil.errors import UserError
     from cuv_hil.system import load_run_config
 
     config = load_run_config(args.config)
@@ -90,6 +100,14 @@ def _config(args: argparse.Namespace):
         value = getattr(args, attr, None)
         if value is not None:
             overrides[key] = float(value) if key in ("speed", "duration_s") else value
+    for item in getattr(args, "set", None) or ():
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise UserError(f"--set {item!r}: expected KEY=VALUE, e.g. --set duration_s=10")
+        try:
+            overrides[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise UserError(f"--set {item!r}: VALUE is not valid YAML") from None
     if getattr(args, "link", None):
         overrides["bridge.link" if args.handler is _plant else "autopilot.link"] = args.link
     return with_overrides(config, overrides, source="command line") if overrides else config
