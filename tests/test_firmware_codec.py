@@ -13,7 +13,7 @@ import pytest
 from cuv_hil.esc import messages as msg
 from cuv_hil.esc.dronecan import CAN_EFF_FLAG, Receiver, message_can_id, transfer_frames
 from cuv_hil.esc.firmware import FirmwareCodec, library
-from tests.firmware_support import build_library
+from firmware_support import build_library
 
 VECTORS = Path(__file__).parent / "vectors"
 

@@ -21,7 +21,7 @@ from cuv_hil.esc.gateway import EscGateway
 from cuv_hil.esc.params import BusParams, EscParams
 from cuv_hil.plant.params import ThrusterFit
 from cuv_hil.plant.thrusters import duty_to_thrust_n
-from tests.firmware_support import build_library
+from firmware_support import build_library
 
 ROOT = Path(__file__).parent.parent
 FIT = ThrusterFit(slope_n_per_pct=0.446, offset_n=2.05, max_duty_pct=100.0)  # paper §2.8 (PAPER_NOTES)

@@ -22,8 +22,9 @@ from cuv_hil.esc.dronecan import (
 from cuv_hil.esc.firmware import FirmwareEscNode, library
 from cuv_hil.esc.node import EscNode
 from cuv_hil.esc.params import EscNodeParams
-from tests import test_esc_node as python_node_spec
-from tests.firmware_support import build_library
+
+import test_esc_node as python_node_spec  # the Python node's spec tests, rerun on the C node below
+from firmware_support import build_library
 
 GATEWAY = 10
 OTHER_SOURCE = 11
