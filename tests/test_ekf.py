@@ -256,3 +256,29 @@ def test_depth_filter_tracks_a_descent_and_rejects_a_spike(params):
     # WHEN one reading is 1 m off THEN it is rejected and counted
     assert not f.update(500 * 20_000_000, 1.0 + 0.2 * 10.0 + 1.0)
     assert f.rejected == 1 and f.depth_m == pytest.approx(3.0, abs=0.03)
+
+
+def test_sequential_scalar_updates_equal_filterpys_vector_update(params):
+    # GIVEN two copies of a filter in a correlated state (after predictions and some updates)
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    rng = np.random.default_rng(11)
+    for k in range(40):
+        est.on_measurement(ImuMeasurement(k * IMU_NS, (0.2, 0.0, -9.81), (0.0, 0.0, 0.05 + rng.normal(0, 0.04))))
+        est.on_measurement(HeadingMeasurement(k * IMU_NS, 0.4 + rng.normal(0, 0.05)))
+    est.filter.propagate(0.5)
+    bare = ExtendedKalmanFilter(dim_x=6, dim_z=4)
+    bare.x, bare.P = est.filter.x.copy(), est.filter.P.copy()
+    # WHEN eq. (26)'s four measurements are folded in: by filterpy's one vector update, and by ours
+    z = np.array([[0.45], [0.06], [0.3], [0.15]])
+    H = np.zeros((4, 6))
+    H[0, 0] = H[1, 1] = H[2, 4] = H[3, 5] = 1.0
+    R = np.diag([0.0489**2, 0.0401**2, 1.0, 0.01])
+    bare.update(z, lambda _x: H, lambda x: H @ x, R=R)
+    for row, (i, var) in enumerate(((0, R[0, 0]), (1, R[1, 1]), (4, R[2, 2]), (5, R[3, 3]))):
+        y, s = est.filter.innovation(i, float(z[row, 0]), var, angular=(i == 0))
+        est.filter.update_scalar(i, y, s)
+    # THEN the posteriors agree (diagonal R): the sequential form is exact, not an approximation
+    np.testing.assert_allclose(est.filter.x, bare.x, atol=1e-12)
+    np.testing.assert_allclose(est.filter.P, bare.P, atol=1e-12)
