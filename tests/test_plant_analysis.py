@@ -94,6 +94,7 @@ def test_cli_step_with_another_config(tmp_path, capsys):
         (["model", "compare", "--duration", "inf"], "--duration inf"),
         (["model"], "choose one of stability, step, thrusters, compare"),
         (["bench", "plant", "--k", "0"], "--k 0: must be between 1 and 1000000"),
+        (["bench", "plant", "--min-time", "nan"], "--min-time nan: must be > 0"),
     ],
 )
 def test_cli_bad_arguments_are_one_line_exit_2(argv, message, capsys):

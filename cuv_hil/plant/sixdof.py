@@ -11,7 +11,10 @@
   second order in the already small couplings).
 - g(η) of eq. (16) (erratum 3: of η), CG at the origin, W = m·g, B = W + net buoyancy;
   floating at z <= 0 the emerged hull carries B - W, so only the righting moments remain.
-- J(η): ZYX Euler angles (singular at θ = ±90°, which an upright-stable vehicle never reaches).
+- J(η): ZYX Euler angles, singular at θ = ±90°. The righting moment B·z_B (43 N·m) keeps the
+  vehicle upright unless the verticals are driven fully against each other (51 N·m of
+  pitch authority): a controller that does that has failed already, and the model then
+  tumbles in pitch, becoming inaccurate only if it also turns near θ = ±90°.
 - Current: ν_r = ν - (R^T·v_c, 0, 0, 0); drag and the added-mass Coriolis act on ν_r; the
   added-mass force of the current's own acceleration, M_A·dν_c/dt, is neglected (as in
   the decoupled model).

@@ -42,12 +42,29 @@ def _fleet_size(text: str) -> int:
     return k
 
 
+def _measure_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise UserError(f"--min-time {text}: must be a number of seconds") from None
+    if not 0 < value <= 60:  # also refuses nan
+        raise UserError(f"--min-time {text}: must be > 0 and <= 60 s")
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--k", type=_fleet_size, default=10_000, help="vehicles in the batched benchmark (default 10000)")
+    parser.add_argument("--min-time", type=_measure_seconds, default=0.3, dest="min_time_s",
+                        help="seconds spent on each measurement (default 0.3; longer is steadier)")
 
 
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     k = getattr(args, "k", 10_000)
+    min_time_s = getattr(args, "min_time_s", 0.3)
+
+    def per_call_ns(fn) -> float:
+        return time_per_call_ns(fn, min_time_s=min_time_s)
+
     params = load_vehicle()
     rows = []
 
@@ -60,17 +77,17 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         vehicle.step(DEMAND, _MS)
         produced[0] += len(suite.sample(vehicle.truth()))
 
-    us = time_per_call_ns(with_sensors) / 1e3
+    us = per_call_ns(with_sensors) / 1e3
     per_step = produced[0] * _MS / max(1, vehicle.t_ns)
     rows.append(Row("decoupled: 1 ms step + truth + sensors at their rates", us, "us", "<= 10 us", us <= 10.0,
                     f"{per_step:.2f} samples per step"))
     bare = Vehicle(params, "decoupled", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
-    us_bare = time_per_call_ns(lambda: bare.step(DEMAND, _MS)) / 1e3
+    us_bare = per_call_ns(lambda: bare.step(DEMAND, _MS)) / 1e3
     rows.append(Row("decoupled: 1 ms step alone", us_bare, "us", note="RK4 + lag + surface, no truth()"))
 
     progress("6-DOF model")
     six = Vehicle(params, "sixdof", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
-    us6 = time_per_call_ns(lambda: six.step(DEMAND, _MS)) / 1e3
+    us6 = per_call_ns(lambda: six.step(DEMAND, _MS)) / 1e3
     rows.append(Row("6-DOF: 1 ms step", us6, "us", "<= 30 us", us6 <= 30.0,
                     "couplings and Coriolis on; Fossen's PVS REMUS 100: ~85 us"))
 
@@ -79,11 +96,11 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     eta0[2] = 3.0
     demand = np.tile(np.array(DEMAND).reshape(6, 1), (1, k))
     fleet = BatchedDecoupled(params, eta0, np.zeros((6, k)), current=False)
-    ns = time_per_call_ns(lambda: fleet.step(demand, _MS), min_time_s=0.5) / k
+    ns = per_call_ns(lambda: fleet.step(demand, _MS)) / k
     rows.append(Row(f"batched decoupled, still water: per vehicle-step (K = {k})", ns, "ns", "<= 60 ns", ns <= 60.0))
     drifting = BatchedDecoupled(params, eta0, np.zeros((6, k)), current=True)
     current = np.tile(np.array([[0.15], [0.05], [0.0]]), (1, k))
-    ns_c = time_per_call_ns(lambda: drifting.step(demand, _MS, current), min_time_s=0.5) / k
+    ns_c = per_call_ns(lambda: drifting.step(demand, _MS, current)) / k
     rows.append(Row(f"batched decoupled, per-vehicle current: per vehicle-step (K = {k})", ns_c, "ns",
                     note="adds the sway DOF and the water-relative velocity"))
 
@@ -91,8 +108,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     a = np.random.default_rng(0).random(k)
     out = np.empty(k)
     rows.append(Row(f"floor: one numpy multiply over K = {k}, per element",
-                    time_per_call_ns(lambda: np.multiply(a, a, out=out)) / k, "ns"))
+                    per_call_ns(lambda: np.multiply(a, a, out=out)) / k, "ns"))
     timer = timeit.Timer("x * y + z", globals={"x": 1.1, "y": 2.2, "z": 3.3})
-    n = 1_000_000
+    n = max(1000, round(min_time_s / 5 / 30e-9))
     rows.append(Row("floor: one Python float multiply-add", min(timer.repeat(5, n)) / n * 1e9, "ns"))
     return rows
