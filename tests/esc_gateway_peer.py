@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import socket
 import sys
 import time
 
@@ -26,12 +27,17 @@ def main() -> int:
     parser.add_argument("--rate-hz", type=float, default=100.0)
     parser.add_argument("--listen", type=float, default=1.0, help="seconds of listening after the last command")
     parser.add_argument("--ready-timeout", type=float, default=30.0, help="give up if the ESCs are not heard by then")
+    parser.add_argument("--garbage-port", type=int, help="also send a non-CAN datagram to the group on this port "
+                                                         "every 10th command (a hostile peer on the bus)")
     args = parser.parse_args()
     pwm = [float(p) for p in args.pwm.split(",")]
     bus = open_bus(BusParams(interface=args.interface, channel=args.channel))
     gateway = EscGateway(GatewayParams(), bus)
     clock = MonotonicClock()
     period_ns = int(1e9 / args.rate_hz)
+    hostile = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    hostile.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
+    sent = 0
     out: dict = {}
     try:
         give_up = clock.now_ns() + int(args.ready_timeout * 1e9)
@@ -48,6 +54,9 @@ def main() -> int:
                 now = clock.now_ns()
                 if send:
                     gateway.send_pwm(pwm, now)
+                    sent += 1
+                    if args.garbage_port and sent % 10 == 0:
+                        hostile.sendto(bytes([sent % 256]) * (1 + sent % 40), (args.channel, args.garbage_port))
                 gateway.poll(now)
                 next_ns += period_ns
                 time.sleep(max(0.0, (next_ns - clock.now_ns()) / 1e9))
@@ -55,6 +64,7 @@ def main() -> int:
                           for r in gateway.statuses]
     finally:
         bus.shutdown()
+        hostile.close()
     out["counters"] = gateway.counters
     out["node_statuses"] = {str(k): v._asdict() for k, v in gateway.node_statuses.items()}
     json.dump(out, sys.stdout)

@@ -21,6 +21,7 @@ from cuv_hil.esc.dronecan import ERROR_COUNTERS
 ROOT = Path(__file__).parent.parent
 GROUP = "239.74.163.2"
 PWM = [1900, 1100, 1500, 1700, 1300, 1600]
+PORT = 43113  # python-can udp_multicast's default port
 
 
 def _namespaces_work() -> str | None:
@@ -38,10 +39,10 @@ def test_esc_and_gateway_processes_exchange_frames_over_udp_multicast(tmp_path: 
     if reason:
         pytest.skip(reason)
     py = shlex.quote(sys.executable)
-    esc = (f"{py} -m cuv_hil esc --interface udp_multicast --channel {GROUP} --duration 7 --json "
+    esc = (f"{py} -m cuv_hil esc --interface udp_multicast --channel {GROUP} --duration 5 --json "
            f"> {tmp_path}/esc.json 2> {tmp_path}/esc.err")
     gateway = (f"{py} {shlex.quote(str(ROOT / 'tests' / 'esc_gateway_peer.py'))} --interface udp_multicast "
-               f"--channel {GROUP} --duration 1.5 --listen 1.0 --pwm {','.join(map(str, PWM))} "
+               f"--channel {GROUP} --duration 1.5 --listen 1.0 --garbage-port {PORT} --pwm {','.join(map(str, PWM))} "
                f"> {tmp_path}/gw.json 2> {tmp_path}/gw.err")
     dump = (f"{py} -m cuv_hil can dump --interface udp_multicast --channel {GROUP} --duration 6 --count 300 --json "
             f"> {tmp_path}/dump.jsonl 2> {tmp_path}/dump.err")
@@ -70,6 +71,8 @@ def test_esc_and_gateway_processes_exchange_frames_over_udp_multicast(tmp_path: 
         assert node["commands"] > 50 and node["timeouts"] == (0 if node["esc_index"] == 2 else 1)
         assert not any(node[k] for k in ERROR_COUNTERS if k != "own_node")
     assert esc_out["duty_pct"] == [0.0] * 6
+    # AND the gateway's hostile datagrams (not python-can frames) were counted and dropped on both sides
+    assert esc_out["bank"]["bus_errors"] > 0 and gw_out["counters"]["bus_errors"] > 0
     # AND a third process, `cuv-hil can dump`, decoded the traffic: one JSON line per transfer
     lines = [json.loads(line) for line in (tmp_path / "dump.jsonl").read_text().splitlines()]
     types = {line["type"] for line in lines}
@@ -78,12 +81,12 @@ def test_esc_and_gateway_processes_exchange_frames_over_udp_multicast(tmp_path: 
     assert commands and all(c == [8191, -8191, 0, 4096, -4096, 2048] for c in commands)
 
 
-def test_udp_multicast_is_refused_outside_a_private_namespace() -> None:
+def test_udp_multicast_is_refused_outside_a_private_namespace(capsys) -> None:
+    from cuv_hil.cli import main
     from cuv_hil.esc.bus import network_interfaces
 
     if network_interfaces() == ["lo"]:
         pytest.skip("this test itself runs in a namespace with lo alone")
-    done = subprocess.run([sys.executable, "-m", "cuv_hil", "esc", "--interface", "udp_multicast", "--channel", GROUP,
-                           "--duration", "1", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2
-    assert done.stderr.count("\n") == 1 and "udp_multicast refused" in done.stderr and "lo alone" in done.stderr
+    assert main(["esc", "--interface", "udp_multicast", "--channel", GROUP, "--duration", "1", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "udp_multicast refused" in err and "lo alone" in err

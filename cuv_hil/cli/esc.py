@@ -177,6 +177,8 @@ def _esc_summary(bank, bus) -> dict:
 
 
 def _run_dump(args: argparse.Namespace) -> int:
+    import can
+
     from cuv_hil.esc.bus import can_id_of, open_bus
     from cuv_hil.esc.dronecan import Receiver
     from cuv_hil.esc.messages import DATA_TYPES, DECODERS
@@ -190,9 +192,14 @@ def _run_dump(args: argparse.Namespace) -> int:
     end = None if args.duration is None else clock.now_ns() + int(args.duration * 1e9)
     bus = open_bus(params.bus)
     seen = 0
+    undecodable = 0
     try:
         while (end is None or clock.now_ns() < end) and (args.count is None or seen < args.count):
-            message = bus.recv(timeout=0.05)
+            try:
+                message = bus.recv(timeout=0.05)
+            except can.CanError:  # e.g. a datagram udp_multicast cannot unpack
+                undecodable += 1
+                continue
             if message is None:
                 continue
             now_ns = clock.now_ns()
@@ -207,6 +214,8 @@ def _run_dump(args: argparse.Namespace) -> int:
     finally:
         bus.shutdown()
     errors = {k: v for k, v in receiver.counters.items() if v and k != "transfers"}
+    if undecodable:
+        errors["bus_errors"] = undecodable
     if errors and not args.json:
         print(f"# dropped: {', '.join(f'{k} {v}' for k, v in errors.items())}", file=sys.stderr)
     return 0

@@ -7,6 +7,7 @@ leave the machine, so it is refused unless ``/proc/self/net/dev`` lists ``lo`` a
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Iterator
 
 import can
 
@@ -64,6 +65,24 @@ def can_id_of(message: can.Message) -> int:
 def message_of(can_id: int, data: bytes) -> can.Message:
     """A python-can message of one codec frame (always an extended data frame)."""
     return can.Message(arbitration_id=can_id & CAN_EFF_MASK, is_extended_id=True, data=data, check=False)
+
+
+def pending(bus: can.BusABC, counters: dict[str, int]) -> Iterator[can.Message]:
+    """The frames waiting on ``bus`` now, without blocking.
+
+    A datagram the interface cannot decode (udp_multicast raises CanOperationError for
+    garbage) is counted in ``counters["bus_errors"]`` and ends this pass; the frames after
+    it stay queued for the next one, so a broken bus cannot spin the caller forever.
+    """
+    while True:
+        try:
+            message = bus.recv(timeout=0)
+        except can.CanError:
+            counters["bus_errors"] += 1
+            return
+        if message is None:
+            return
+        yield message
 
 
 def drain(bus: can.BusABC) -> list[can.Message]:

@@ -16,7 +16,7 @@ import can
 
 from cuv_hil.errors import UserError
 from cuv_hil.esc import motor
-from cuv_hil.esc.bus import can_id_of, message_of
+from cuv_hil.esc.bus import can_id_of, message_of, pending
 from cuv_hil.esc.node import DUTY_RAW_MAX, EscNode, EscNodeBackend, EscNodeFactory, ReadTelemetry
 from cuv_hil.esc.params import N_ESC, EscBankParams
 
@@ -98,7 +98,7 @@ class EscBank:
             factory(params.node, index, node_id, self._telemetry_reader(index), start_us)
             for index, node_id in enumerate(params.node_ids)
         ]
-        self.counters = {"frames_in": 0, "frames_out": 0, "send_errors": 0}
+        self.counters = {"frames_in": 0, "frames_out": 0, "send_errors": 0, "bus_errors": 0}
 
     # ------------------------------------------------------------------ faults
 
@@ -162,7 +162,7 @@ class EscBank:
         now_us = now_ns // 1000
         live = [node for node, fault in zip(self.nodes, self._faults) if not fault.dead]
         bus = self._bus
-        while (message := bus.recv(timeout=0)) is not None:
+        for message in pending(bus, self.counters):
             self.counters["frames_in"] += 1
             can_id, data = can_id_of(message), bytes(message.data)
             for node in live:

@@ -14,7 +14,7 @@ from typing import Sequence
 
 import can
 
-from cuv_hil.esc.bus import can_id_of, message_of
+from cuv_hil.esc.bus import can_id_of, message_of, pending
 from cuv_hil.esc.dronecan import Receiver, Transmitter
 from cuv_hil.esc.messages import (
     DATA_TYPES,
@@ -30,8 +30,8 @@ from cuv_hil.esc.messages import (
 from cuv_hil.esc.node import DUTY_RAW_MAX, FRAME_PRIORITY
 from cuv_hil.esc.params import N_ESC, GatewayParams
 
-GATEWAY_COUNTERS = ("commands_sent", "clamped", "pwm_off", "rejected_non_finite", "send_errors", "statuses",
-                    "node_statuses", "status_bad_index")
+GATEWAY_COUNTERS = ("commands_sent", "clamped", "pwm_off", "rejected_non_finite", "send_errors", "bus_errors",
+                    "statuses", "node_statuses", "status_bad_index")
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class EscGateway:
     def poll(self, now_ns: int) -> None:
         """Take every pending frame; keep the latest Status per ESC index and NodeStatus per node."""
         now_us = now_ns // 1000
-        while (message := self._bus.recv(timeout=0)) is not None:
+        for message in pending(self._bus, self._counts):
             transfer = self._rx.accept(now_us, can_id_of(message), bytes(message.data))
             if transfer is None:
                 continue
