@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import functools
 import itertools
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import can
@@ -117,3 +120,24 @@ def test_backend_firmware_from_config_runs_the_c_node() -> None:
         assert all(n.counters["commands"] == 0 for n in bank.nodes)
     finally:
         bus.shutdown()
+
+
+def _run_json(*args: str) -> dict:
+    done = subprocess.run([sys.executable, "-m", "cuv_hil", "run", "--json", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_a_closed_loop_flight_is_bit_identical_with_either_backend() -> None:
+    # GIVEN the whole loop (plant, ESC bank on its CAN bus, autopilot), lockstep, one seed
+    args = ("--lockstep", "--single-process", "--duration", "3", "--seed", "5", "--no-log")
+    # WHEN it flies once with the Python ESC nodes and once with the C firmware nodes
+    python = _run_json(*args, "--set", "esc.backend=python")
+    firmware = _run_json(*args, "--set", "esc.backend=firmware")
+    # THEN the vehicle's whole truth trajectory (thrusts included) is bit-identical
+    assert python["ok"] and firmware["ok"]
+    assert firmware["plant"]["truth_sha256"] == python["plant"]["truth_sha256"]
+    # AND the gateway heard the same from the ESCs, which did report and did drive the vehicle
+    assert firmware["plant"]["gateway"] == python["plant"]["gateway"]
+    assert python["plant"]["gateway"]["statuses"] == 6 * 30 and python["plant"]["final"]["depth_m"] != 0.0
