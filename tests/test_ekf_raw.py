@@ -53,3 +53,12 @@ def test_raw_estimator_depth_rate_and_health():
     assert not stale.healthy and not stale.depth_ok
     est.on_measurement(HeadingMeasurement(200_000_000, math.nan))
     assert est.health().invalid["heading"] == 1 and est.estimate().heading_rad == 0.0
+
+
+def test_raw_imu_channels_are_judged_apart():
+    # GIVEN an IMU sample with a NaN accelerometer but a good gyro THEN the rate is used, the accel counted
+    est = RawEstimator(imu_timeout_s=0.1, depth_timeout_s=1.0)
+    est.on_measurement(HeadingMeasurement(0, 0.0))
+    est.on_measurement(ImuMeasurement(0, (math.nan, 0.0, -9.81), (0.0, 0.0, 0.1)))
+    assert est.estimate().yaw_rate_rads == 0.1 and est.estimate().surge_accel_mps2 == 0.0
+    assert est.health().invalid["surge_accel"] == 1 and est.health().invalid["yaw_rate"] == 0

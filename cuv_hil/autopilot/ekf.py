@@ -60,17 +60,17 @@ STATE_NAMES = ("heading_rad", "yaw_rate_rads", "north_m", "east_m", "surge_mps",
 
 def process_model(x: np.ndarray, dt_s: float) -> np.ndarray:
     """f(x) of eq. (25) without noise; ``x`` of shape (6, 1); returns a new array, ψ wrapped."""
-    psi, psi_dot, north, east, u, u_dot = x[:, 0].tolist()
+    psi, psi_dot, north, east, u, u_dot = x.ravel().tolist()
     c, s = math.cos(psi), math.sin(psi)
     ds = dt_s * u + 0.5 * dt_s * dt_s * u_dot  # distance travelled along the heading
     return np.array(
-        [[wrap_pi(psi + dt_s * psi_dot)], [psi_dot], [north + c * ds], [east + s * ds], [u + dt_s * u_dot], [u_dot]]
-    )
+        [wrap_pi(psi + dt_s * psi_dot), psi_dot, north + c * ds, east + s * ds, u + dt_s * u_dot, u_dot]
+    )[:, None]
 
 
 def fill_process_jacobian(F: np.ndarray, x: np.ndarray, dt_s: float) -> None:
     """Write ∂f/∂x of eq. (25) at ``x`` into ``F`` (6×6, identity outside the entries set here)."""
-    psi, _, _, _, u, u_dot = x[:, 0].tolist()
+    psi, _, _, _, u, u_dot = x.ravel().tolist()
     c, s = math.cos(psi), math.sin(psi)
     ds = dt_s * u + 0.5 * dt_s * dt_s * u_dot
     half_dt2 = 0.5 * dt_s * dt_s

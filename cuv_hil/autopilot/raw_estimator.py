@@ -68,12 +68,16 @@ class RawEstimator:
 
     def _on_imu(self, m: ImuMeasurement) -> None:
         rate, accel = m.gyro_rads[2], m.accel_mps2[0]
-        if not (math.isfinite(rate) and math.isfinite(accel)):
-            self._invalid["yaw_rate" if not math.isfinite(rate) else "surge_accel"] += 1
-            return
-        self._rate, self._accel = rate, accel
-        self._imu_t_ns = m.t_ns
-        self._seen(m.t_ns)
+        if math.isfinite(rate):
+            self._rate = rate
+            self._imu_t_ns = m.t_ns
+            self._seen(m.t_ns)
+        else:
+            self._invalid["yaw_rate"] += 1
+        if math.isfinite(accel):
+            self._accel = accel
+        else:
+            self._invalid["surge_accel"] += 1
 
     def _on_heading(self, m: HeadingMeasurement) -> None:
         if not math.isfinite(m.heading_rad):
