@@ -226,3 +226,17 @@ def test_non_finite_demand_from_any_estimator_is_zeroed(params):
     t = feed(nav, 5)
     thrust, snap = nav.command(t, Mode.AUTO)
     assert thrust == ZERO and snap["inhibited"] == "non-finite thrust demand"
+
+
+def test_auto_stops_depth_control_when_depth_readings_stop(params):
+    # GIVEN AUTO at 2 m with depth readings WHEN they stop (IMU and heading go on) for 2 s
+    nav = ekf_navigator(params)
+    nav.set_reference(PointTarget(20.0, 0.0, depth_m=3.0))
+    t = feed(nav, 50, depth_m=2.0)
+    thrust, snap = nav.command(t, Mode.AUTO)
+    assert sum(thrust[2:]) > params.control.net_buoyancy_n and snap["depth_target_m"] == 3.0
+    t = feed(nav, 500, t0_ns=t + IMU_NS)
+    thrust, snap = nav.command(t, Mode.AUTO)
+    # THEN the horizontals still steer, the verticals are off (not steering on a stale depth)
+    assert thrust[0] > 10.0 and thrust[2:] == (0.0, 0.0, 0.0, 0.0)
+    assert "depth" in snap["depth_control"]

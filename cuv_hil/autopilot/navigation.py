@@ -27,7 +27,7 @@ import math
 
 from cuv_hil.autopilot import allocation
 from cuv_hil.autopilot.control import PidResult, PidState, pid_step
-from cuv_hil.autopilot.estimate import Estimator, NavEstimate
+from cuv_hil.autopilot.estimate import Estimator, Health, NavEstimate
 from cuv_hil.autopilot.guidance import LineOfSight, PointTarget, Reference, Target, Waypoint, WaypointMission
 from cuv_hil.autopilot.measurements import Measurement
 from cuv_hil.autopilot.modes import Mode, ModeInputs
@@ -54,6 +54,7 @@ class Navigator:
         self._engaged_hold: Reference | None = None
         self._engaged_heading_rad: float | None = None
         self.last_snapshot: dict = {}
+        self._depth_fresh = False  # this step's depth health, set by command()
         self._serve = {
             Mode.DEPTH_HOLD: self._depth_hold,
             Mode.POSITION_HOLD: self._position_hold,
@@ -104,20 +105,23 @@ class Navigator:
 
     def can_engage(self, mode: Mode, now_ns: int | None = None) -> tuple[bool, str]:
         """Whether ``mode`` has what it steers by, and if not, why (one line)."""
+        reason = self._refusal(mode, self.estimator.health(now_ns))
+        return (reason is None), (reason or "ok")
+
+    def _refusal(self, mode: Mode, health: Health) -> str | None:
         if mode not in self._serve:
-            return False, f"{mode.name} is not served by the navigation stack"
+            return f"{mode.name} is not served by the navigation stack"
         if mode is Mode.SURFACE:
-            return True, "ok"
-        health = self.estimator.health(now_ns)
+            return None
         if self.estimator.estimate() is None:
-            return False, "no estimate yet"
+            return "no estimate yet"
         if not health.healthy:
-            return False, f"estimator unhealthy: {health.reason}"
+            return f"estimator unhealthy: {health.reason}"
         if mode is Mode.DEPTH_HOLD and not health.depth_ok:
-            return False, f"depth: {health.depth_reason}"
+            return f"depth: {health.depth_reason}"
         if mode is Mode.AUTO and self._auto_reference is None:
-            return False, "no mission or reference set"
-        return True, "ok"
+            return "no mission or reference set"
+        return None
 
     def _engage(self, mode: Mode, est: NavEstimate | None) -> None:
         self._mode = mode
@@ -142,8 +146,10 @@ class Navigator:
         dt_s = 0.0 if self._last_t_ns is None else max(0.0, (t_ns - self._last_t_ns) * 1e-9)
         self._last_t_ns = t_ns
         snap: dict = {"t_ns": t_ns, "mode": mode.name}
-        ok, reason = self.can_engage(mode, t_ns)
-        if not ok:
+        health = self.estimator.health(t_ns)
+        self._depth_fresh = health.depth_ok
+        reason = self._refusal(mode, health)
+        if reason is not None:
             snap["inhibited"] = reason
             snap.update(_thrust_fields(ZERO))
             return ZERO, snap
@@ -226,8 +232,8 @@ class Navigator:
         self, dt_s: float, est: NavEstimate | None, depth_target_m: float | None, snap: dict
     ) -> tuple[float, float, float, float]:
         target = depth_target_m if depth_target_m is not None else self._engaged_depth_m
-        if est is None or est.depth_m is None or target is None:
-            snap["depth_control"] = "off: no depth estimate"
+        if est is None or est.depth_m is None or target is None or not self._depth_fresh:
+            snap["depth_control"] = "off: no (fresh) depth estimate"
             return (0.0, 0.0, 0.0, 0.0)
         ctl, alloc = self.params.control, self.params.allocation
         full = 4.0 * allocation.max_thrust_n(alloc.fit)
