@@ -16,7 +16,7 @@ Modes served:
 - AUTO: follow the mission (``set_mission``) or a reference (``set_reference``: ellipse, point),
   holding at its last point; depth from the waypoint, else the depth at engagement.
 - SURFACE: horizontals zero, verticals at ``surface_vertical_thrust_n`` (up, or off at 0).
-Depth is controlled when the estimator has a depth; a 2-D run without one leaves the
+Depth is controlled while the estimator has a fresh depth; a 2-D run without one leaves the
 verticals at zero. A mode whose inputs are missing refuses to engage (``can_engage``), and
 if they go missing while engaged ``command`` returns zero thrust and says why in the snapshot.
 """
