@@ -66,3 +66,23 @@ def test_registry_resolves_names():
     assert isinstance(make_dynamics("decoupled", PARAMS), DecoupledDynamics)
     with pytest.raises(UserError, match="unknown; known: decoupled, sixdof"):
         make_dynamics("fourdof", PARAMS)
+
+
+@pytest.mark.parametrize("model", ["decoupled", "sixdof"])
+def test_still_water_build_is_the_same_model_without_the_current_terms(model):
+    """GIVEN a model built for still water WHEN run against the full build in zero current THEN identical runs."""
+    full, still = make_dynamics(model, PARAMS, current=True), make_dynamics(model, PARAMS, current=False)
+    assert "current_ned\n" not in still.derivative.source.split("):", 1)[1] and "cn, ce, cd" not in still.derivative.source
+    x = full.state_from((1.0, 2.0, 3.0, 0.1, -0.05, 0.7), (0.3, 0.05, -0.02, 0.01, 0.02, 0.1))
+    tau = full.force((30.0, 20.0, 3.0, 2.0, 1.0, 4.0))
+    assert full.derivative(x, tau, (0.0, 0.0, 0.0)) == still.derivative(x, tau, (0.0, 0.0, 0.0))
+
+
+def test_vehicle_refuses_a_still_water_model_in_a_current():
+    from cuv_hil.plant.vehicle import Vehicle
+
+    with pytest.raises(ValueError, match="still water"):
+        Vehicle(PARAMS, DecoupledDynamics(PARAMS, current=False), environment(mean=(0.1, 0.0, 0.0)))
+    # by name the vehicle builds the variant its environment needs
+    assert Vehicle(PARAMS, "decoupled", environment(mean=(0.1, 0.0, 0.0))).dynamics.current
+    assert not Vehicle(PARAMS, "decoupled", environment()).dynamics.current

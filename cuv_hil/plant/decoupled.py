@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from cuv_hil.plant.codegen import linear_map
+from cuv_hil.plant.codegen import compile_function, const, linear_map
 from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.state import Vec6
 from cuv_hil.plant.thrusters import configuration_matrix
@@ -41,11 +41,13 @@ class DecoupledDynamics:
     name = "decoupled"
     n_states = 8
 
-    def __init__(self, params: VehicleParams) -> None:
+    def __init__(self, params: VehicleParams, *, current: bool = True) -> None:
+        """``current=False``: built for still water; ``derivative`` then ignores its current argument."""
         self.params = params
+        self.current = current
         b = configuration_matrix(params.thrusters.layout)
         self.force = linear_map([b[i] for i in _FORCE_ROWS], "decoupled_force")
-        self.derivative = _make_derivative(params)
+        self.derivative = _make_derivative(params, current)
 
     @staticmethod
     def state_from(eta: Vec6, nu: Vec6) -> State:
@@ -70,35 +72,32 @@ class DecoupledDynamics:
         return (*xdot[:6], 0.0, xdot[7])
 
 
-def _make_derivative(params: VehicleParams):
+def _make_derivative(params: VehicleParams, current: bool):
+    """Straight-line code with the constants written in; without current, ν_r is ν and its terms are left out."""
     h = params.hydrodynamics
-    inv_mu, inv_mv, inv_mw = 1.0 / h.surge.mass_kg, 1.0 / h.sway.mass_kg, 1.0 / h.heave.mass_kg
-    inv_iz = 1.0 / h.yaw.inertia_kgm2
-    xu, xuu = h.surge.drag_linear_kg_s, h.surge.drag_quadratic_kg_m
-    yv, yvv = h.sway.drag_linear_kg_s, h.sway.drag_quadratic_kg_m
-    zw, zww = h.heave.drag_linear_kg_s, h.heave.drag_quadratic_kg_m
-    nr, nrr = h.yaw.drag_linear_nms, h.yaw.drag_quadratic_nms2
-    weight_minus_buoyancy_n = -params.rigid_body.net_buoyancy_n
-    cos, sin = math.cos, math.sin
-
-    def derivative(x: State, tau: tuple[float, float, float, float], current_ned: tuple[float, float, float]) -> State:
-        _, _, z, psi, u, v, w, r = x
-        fu, fv, fw, fn = tau
-        cn, ce, cd = current_ned
-        c = cos(psi)
-        s = sin(psi)
-        ur = u - c * cn - s * ce
-        vr = v - c * ce + s * cn
-        wr = w - cd
-        return (
-            u * c - v * s,
-            u * s + v * c,
-            w,
-            r,
-            (fu - (xu + xuu * abs(ur)) * ur) * inv_mu,
-            (fv - (yv + yvv * abs(vr)) * vr) * inv_mv,
-            (fw + (weight_minus_buoyancy_n if z > 0.0 else 0.0) - (zw + zww * abs(wr)) * wr) * inv_mw,
-            (fn - (nr + nrr * abs(r)) * r) * inv_iz,
-        )
-
-    return derivative
+    c = const
+    rel = ("ur", "vr", "wr") if current else ("u", "v", "w")
+    body = [
+        "_x, _y, z, psi, u, v, w, r = x",
+        "fu, fv, fw, fn = tau",
+        "c = cos(psi)",
+        "s = sin(psi)",
+    ]
+    if current:
+        body += [
+            "cn, ce, cd = current_ned",
+            "ur = u - c * cn - s * ce",
+            "vr = v - c * ce + s * cn",
+            "wr = w - cd",
+        ]
+    ur, vr, wr = rel
+    weight_minus_buoyancy = c(-params.rigid_body.net_buoyancy_n)
+    body.append(
+        "return (u * c - v * s, u * s + v * c, w, r, "
+        f"(fu - ({c(h.surge.drag_linear_kg_s)} + {c(h.surge.drag_quadratic_kg_m)} * abs({ur})) * {ur}) * {c(1 / h.surge.mass_kg)}, "
+        f"(fv - ({c(h.sway.drag_linear_kg_s)} + {c(h.sway.drag_quadratic_kg_m)} * abs({vr})) * {vr}) * {c(1 / h.sway.mass_kg)}, "
+        f"(fw + ({weight_minus_buoyancy} if z > 0.0 else 0.0) "
+        f"- ({c(h.heave.drag_linear_kg_s)} + {c(h.heave.drag_quadratic_kg_m)} * abs({wr})) * {wr}) * {c(1 / h.heave.mass_kg)}, "
+        f"(fn - ({c(h.yaw.drag_linear_nms)} + {c(h.yaw.drag_quadratic_nms2)} * abs(r)) * r) * {c(1 / h.yaw.inertia_kgm2)})"
+    )
+    return compile_function("decoupled_derivative", ["x", "tau", "current_ned"], body, {"cos": math.cos, "sin": math.sin})

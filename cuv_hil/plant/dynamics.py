@@ -4,7 +4,8 @@ A model holds constants only; every method is a pure function of its arguments:
 
 - ``n_states``; ``state_from(eta, nu)`` / ``eta_nu(x)``: its state tuple <-> η, ν (6 each);
 - ``force(thrust_n)``: the generalised force it uses from the six thrusts (eq. 21 / τ = B·u);
-- ``derivative(x, tau, current_ned_mps)``: dx/dt;
+- ``derivative(x, tau, current_ned_mps)``: dx/dt; a model built with ``current=False``
+  (still water) leaves the water-relative terms out and ignores the current argument;
 - ``constrain(x)``: the surface boundary (z >= 0, no upward motion at z = 0);
 - ``constrain_rate(x, xdot)``: the same boundary on the rate (for ν̇ while floating).
 """
@@ -26,6 +27,7 @@ class Dynamics(Protocol):
     name: str
     n_states: int
     params: VehicleParams
+    current: bool
     force: Callable[[Vec6], tuple[float, ...]]
     derivative: Callable[[State, tuple[float, ...], tuple[float, float, float]], State]
 
@@ -38,15 +40,15 @@ class Dynamics(Protocol):
     def constrain_rate(self, x: State, xdot: State) -> State: ...
 
 
-MODELS: dict[str, Callable[[VehicleParams], Dynamics]] = {
+MODELS: dict[str, Callable[..., Dynamics]] = {
     DecoupledDynamics.name: DecoupledDynamics,
     SixDofDynamics.name: SixDofDynamics,
 }
 
 
-def make_dynamics(name: str, params: VehicleParams) -> Dynamics:
+def make_dynamics(name: str, params: VehicleParams, *, current: bool = True) -> Dynamics:
     try:
         build = MODELS[name]
     except KeyError:
         raise UserError(f"dynamics model {name!r}: unknown; known: {', '.join(MODELS)}") from None
-    return build(params)
+    return build(params, current=current)

@@ -42,6 +42,11 @@ class Environment:
         self._gain = (0.0, 0.0, 0.0)
         self.current_ned_mps: Vec3 = self._total()
 
+    @property
+    def has_current(self) -> bool:
+        """False for still water: no mean current and no variation, ever."""
+        return self._varies or any(self._mean)
+
     def advance(self, dt_s: float) -> None:
         if not self._varies:
             return

@@ -45,10 +45,12 @@ class SixDofDynamics:
     name = "sixdof"
     n_states = 12
 
-    def __init__(self, params: VehicleParams) -> None:
+    def __init__(self, params: VehicleParams, *, current: bool = True) -> None:
+        """``current=False``: built for still water; ``derivative`` then ignores its current argument."""
         self.params = params
+        self.current = current
         self.force = linear_map(configuration_matrix(params.thrusters.layout), "sixdof_force")
-        self.derivative = _make_derivative(params)
+        self.derivative = _make_derivative(params, current)
 
     @staticmethod
     def state_from(eta: Vec6, nu: Vec6) -> State:
@@ -109,7 +111,7 @@ def block_inverse(m: np.ndarray) -> np.ndarray:
     return out
 
 
-def _make_derivative(params: VehicleParams):
+def _make_derivative(params: VehicleParams, current: bool):
     m_total = mass_matrix(params)
     m_rb = rigid_body_mass_matrix(params)
     m_a = m_total - m_rb
@@ -125,18 +127,23 @@ def _make_derivative(params: VehicleParams):
     body = [
         "_x, _y, _z, phi, theta, psi, u, v, w, p, q, r = x",
         "f0, f1, f2, f3, f4, f5 = tau",
-        "cn, ce, cd = current_ned",
         f"wb = {const(w_minus_b)} if _z > 0.0 else 0.0",  # floating at the surface, the water line carries B - W
         "cph = cos(phi); sph = sin(phi); cth = cos(theta); sth = sin(theta); cps = cos(psi); sps = sin(psi)",
         # R(Θ) body -> NED, ZYX (eq. 1, J(η))
         "r00 = cps * cth; r01 = cps * sth * sph - sps * cph; r02 = cps * sth * cph + sps * sph",
         "r10 = sps * cth; r11 = sps * sth * sph + cps * cph; r12 = sps * sth * cph - cps * sph",
         "r20 = -sth; r21 = cth * sph; r22 = cth * cph",
-        "ur = u - (r00 * cn + r10 * ce + r20 * cd)",
-        "vr = v - (r01 * cn + r11 * ce + r21 * cd)",
-        "wr = w - (r02 * cn + r12 * ce + r22 * cd)",
         "sq = sph * q + cph * r",
     ]
+    if current:
+        body += [
+            "cn, ce, cd = current_ned",
+            "ur = u - (r00 * cn + r10 * ce + r20 * cd)",
+            "vr = v - (r01 * cn + r11 * ce + r21 * cd)",
+            "wr = w - (r02 * cn + r12 * ce + r22 * cd)",
+        ]
+    else:
+        body.append("ur, vr, wr = u, v, w")
     # g(η), eq. (16)
     g = [
         "wb * sth",

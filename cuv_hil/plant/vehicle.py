@@ -37,7 +37,11 @@ class Vehicle:
         nu0: Vec6 = _ZERO6,
     ) -> None:
         self.params = params
-        self.dynamics = make_dynamics(dynamics, params) if isinstance(dynamics, str) else dynamics
+        if isinstance(dynamics, str):  # still water needs no water-relative terms: leave them out of the model
+            dynamics = make_dynamics(dynamics, params, current=environment.has_current)
+        elif environment.has_current and not dynamics.current:
+            raise ValueError(f"dynamics {dynamics.name!r} was built for still water (current=False); the environment has a current")
+        self.dynamics = dynamics
         self.environment = environment
         self._t_ns = t0_ns
         self._x = self.dynamics.constrain(self.dynamics.state_from(tuple(map(float, eta0)), tuple(map(float, nu0))))
@@ -51,11 +55,6 @@ class Vehicle:
     @property
     def t_ns(self) -> int:
         return self._t_ns
-
-    @property
-    def state(self) -> tuple[float, ...]:
-        """The model's own state tuple (immutable)."""
-        return self._x
 
     def step(self, thrust_demand_n: Vec6, dt_ns: int) -> None:
         plan = self._plans.get(dt_ns) or self._plan(dt_ns)
