@@ -268,6 +268,8 @@ class Receiver:
 
     def expire(self, now_us: int) -> None:
         """Drop transfers whose start frame is older than the transfer timeout."""
+        if not self._rx:
+            return
         stale = [key for key, state in self._rx.items() if now_us - state.start_us > TRANSFER_TIMEOUT_US]
         for key in stale:
             del self._rx[key]

@@ -89,24 +89,30 @@ class EscBank:
         if not self._full_thrust_n > 0:
             raise ValueError("the thruster map gives no thrust at ±100 % duty")
         self._faults = [NO_FAULT] * N_ESC
+        # What the motors do changes only when a duty or a fault changes: computed then, not per read.
+        self._duties: tuple[int, ...] = (0,) * N_ESC
+        self._thrusts_n: tuple[float, ...] = (0.0,) * N_ESC
+        self._currents_a: tuple[float, ...] = (0.0,) * N_ESC
+        self._total_current_a = 0.0
         self._temperature_k = [params.motor.ambient_temperature_k] * N_ESC
-        self._last_poll_ns = start_ns
-        self._currents_a = (params.motor.idle_current_a,) * N_ESC
-        self._total_current_a = sum(self._currents_a)
+        self._thermal_ns = start_ns  # the temperatures are integrated up to here
+        self._now_ns = start_ns
         start_us = start_ns // 1000
         self.nodes: list[EscNodeBackend] = [
             factory(params.node, index, node_id, self._telemetry_reader(index), start_us)
             for index, node_id in enumerate(params.node_ids)
         ]
         self.counters = {"frames_in": 0, "frames_out": 0, "send_errors": 0, "bus_errors": 0}
+        self._update_motors(force=True)
 
     # ------------------------------------------------------------------ faults
 
     def inject_fault(self, index: int, fault: EscFault) -> None:
         self._faults[index] = fault
+        self._update_motors(force=True)
 
     def clear_fault(self, index: int) -> None:
-        self._faults[index] = NO_FAULT
+        self.inject_fault(index, NO_FAULT)
 
     # ------------------------------------------------------------------ what the motors do
 
@@ -119,38 +125,54 @@ class EscBank:
     def _thrust(self, index: int, duty_raw: int) -> float:
         return self._thrust_of(duty_pct_of(duty_raw)) * self._faults[index].thrust_scale
 
-    def _current(self, index: int, duty_raw: int) -> float:
-        return motor.current_a(self._thrust(index, duty_raw), self._full_thrust_n, self.params.motor)
-
     @property
     def duty_raw(self) -> tuple[int, ...]:
-        """The duty each motor sees (after faults)."""
-        return tuple(self._motor_duty_raw(i, node.duty_raw) for i, node in enumerate(self.nodes))
+        """The duty each motor sees (after faults), as of the last poll."""
+        return self._duties
 
     @property
     def duty_pct(self) -> tuple[float, ...]:
-        return tuple(duty_pct_of(d) for d in self.duty_raw)
+        return tuple(duty_pct_of(d) for d in self._duties)
 
     @property
     def thrust_n(self) -> tuple[float, ...]:
-        return tuple(self._thrust(i, d) for i, d in enumerate(self.duty_raw))
+        return self._thrusts_n
 
     @property
     def current_a(self) -> tuple[float, ...]:
-        return tuple(self._current(i, d) for i, d in enumerate(self.duty_raw))
+        return self._currents_a
 
     @property
     def rpm(self) -> tuple[int, ...]:
-        return tuple(motor.rpm(self._thrust(i, d), d, self._full_thrust_n, self.params.motor)
-                     for i, d in enumerate(self.duty_raw))
+        return tuple(motor.rpm(t, d, self._full_thrust_n, self.params.motor) for t, d in zip(self._thrusts_n, self._duties))
+
+    def _update_motors(self, force: bool = False) -> None:
+        """Re-read the duties the motors see; recompute thrust and current if any changed (or a fault)."""
+        duties = tuple(self._motor_duty_raw(i, node.duty_raw) for i, node in enumerate(self.nodes))
+        if duties == self._duties and not force:
+            return
+        self._integrate_temperatures(self._now_ns)  # the old currents flowed until now
+        self._duties = duties
+        self._thrusts_n = tuple(self._thrust(i, d) for i, d in enumerate(duties))
+        self._currents_a = tuple(motor.current_a(t, self._full_thrust_n, self.params.motor) for t in self._thrusts_n)
+        self._total_current_a = sum(self._currents_a)
+
+    def _integrate_temperatures(self, now_ns: int) -> None:
+        dt_s = (now_ns - self._thermal_ns) * 1e-9
+        if dt_s <= 0:
+            return
+        self._thermal_ns = now_ns
+        for i, current in enumerate(self._currents_a):
+            self._temperature_k[i] = motor.winding_temperature_k(self._temperature_k[i], current, dt_s, self.params.motor)
 
     def _telemetry_reader(self, index: int) -> ReadTelemetry:
         def read(duty_raw: int) -> tuple[float, float, float, int]:
             seen = self._motor_duty_raw(index, duty_raw)
             thrust = self._thrust(index, seen)
             current = motor.current_a(thrust, self._full_thrust_n, self.params.motor)
-            # the other motors' currents as they were when this poll began (one sum per poll, not per read)
+            # the other motors' currents as they were when this poll began
             voltage = motor.pack_voltage_v(self._total_current_a - self._currents_a[index] + current, self.params.motor)
+            self._integrate_temperatures(self._now_ns)
             return voltage, current, self._temperature_k[index], motor.rpm(thrust, seen, self._full_thrust_n, self.params.motor)
 
         return read
@@ -160,6 +182,7 @@ class EscBank:
     def poll(self, now_ns: int) -> None:
         """Take every pending frame, advance the nodes to ``now_ns``, send what they publish."""
         now_us = now_ns // 1000
+        self._now_ns = now_ns
         live = [node for node, fault in zip(self.nodes, self._faults) if not fault.dead]
         bus = self._bus
         for message in pending(bus, self.counters):
@@ -167,8 +190,6 @@ class EscBank:
             can_id, data = can_id_of(message), bytes(message.data)
             for node in live:
                 node.on_frame(now_us, can_id, data)
-        self._currents_a = self.current_a
-        self._total_current_a = sum(self._currents_a)
         for node, fault in zip(self.nodes, self._faults):
             frames = node.poll(now_us)
             if fault.dead:
@@ -179,7 +200,4 @@ class EscBank:
                     self.counters["frames_out"] += 1
                 except can.CanError:
                     self.counters["send_errors"] += 1
-        dt_s = max(0, now_ns - self._last_poll_ns) * 1e-9
-        self._last_poll_ns = now_ns
-        for i, current in enumerate(self._currents_a):
-            self._temperature_k[i] = motor.winding_temperature_k(self._temperature_k[i], current, dt_s, self.params.motor)
+        self._update_motors()
