@@ -180,3 +180,21 @@ def test_esc_package_imports_nothing_of_the_plant() -> None:
         names = [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
         names += [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
         assert not [n for n in names if n.startswith("cuv_hil.plant")], path
+
+
+def test_winding_temperature_reported_in_status_follows_the_thermal_lag(rig) -> None:
+    # GIVEN one ESC at full duty for one thermal time constant (60 s, commands at 10 Hz)
+    _, bank, gateway = rig
+    motor = bank.params.motor
+    t = 0
+    for _ in range(601):
+        gateway.send_pwm([1900, 1500, 1500, 1500, 1500, 1500], t)
+        bank.poll(t)
+        gateway.poll(t)
+        t += 100_000_000
+    # THEN its Status temperature is 63 % of the way to ambient + R_th·I²·R_w; the idle ESCs stay cool
+    current = gateway.statuses[0].status.current
+    steady = motor.ambient_temperature_k + motor.thermal_resistance_k_per_w * current**2 * motor.winding_resistance_ohm
+    expected = steady - (steady - motor.ambient_temperature_k) * math.exp(-59.8 / motor.thermal_time_constant_s)
+    assert gateway.statuses[0].status.temperature == pytest.approx(expected, abs=0.3)  # float16: 0.25 K steps near 300 K
+    assert gateway.statuses[1].status.temperature == pytest.approx(motor.ambient_temperature_k, abs=0.2)
