@@ -282,3 +282,33 @@ def test_sequential_scalar_updates_equal_filterpys_vector_update(params):
     # THEN the posteriors agree (diagonal R): the sequential form is exact, not an approximation
     np.testing.assert_allclose(est.filter.x, bare.x, atol=1e-12)
     np.testing.assert_allclose(est.filter.P, bare.P, atol=1e-12)
+
+
+def test_surfacing_for_gps_fixes_bounds_the_position_error(params):
+    # GIVEN a 60 s dive on the Fig. 3 profile with a biased accelerometer and the paper's DVL noise,
+    # started 5 m from where x̂₀ puts it (at (4, −3) m): an error no measurement under water can see
+    rng = np.random.default_rng(5)
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    heading, bias = 0.4, 0.05
+
+    def step(k: int, fix: bool) -> float:
+        t_s, t_ns = k * 0.004, k * IMU_NS
+        accel, speed, dist = paper_fig3_kinematics(t_s)
+        est.on_measurement(ImuMeasurement(t_ns, (accel + bias + rng.normal(0, 0.1), 0.0, -9.81),
+                                          (0.0, 0.0, rng.normal(0, 0.0401))))
+        est.on_measurement(HeadingMeasurement(t_ns, heading + rng.normal(0, 0.0489)))
+        if k % DVL_EVERY == 0:
+            est.on_measurement(VelocityMeasurement(t_ns, (speed + rng.normal(0, 1.0), 0.0, 0.0)))
+        north, east = 4.0 + dist * math.cos(heading), -3.0 + dist * math.sin(heading)
+        if fix and k % 50 == 0:  # 5 Hz, σ 1.5 m
+            est.on_measurement(PositionFix(t_ns, north + rng.normal(0, 1.5), east + rng.normal(0, 1.5), 1.5))
+        e = est.estimate()
+        return math.hypot(e.north_m - north, e.east_m - east)
+
+    dived = [step(k, fix=False) for k in range(15000)][-1]
+    # WHEN it surfaces and gets 10 s of GPS fixes
+    surfaced = [step(k, fix=True) for k in range(15000, 17500)]
+    # THEN the fixes are taken (no gate rejection) and the error ends below the fixes' own σ
+    assert est.health().rejected["position"] == 0
+    assert surfaced[-1] < 1.5 and max(surfaced[-250:]) < 1.5
+    assert dived > 4.0  # measured: 4.7 m after the dive, 0.64 m after 10 s of fixes
