@@ -14,24 +14,23 @@ DRAWS_PER_BLOCK = 1024
 
 
 class NormalBlocks:
-    """``take()`` returns ``per_draw`` fresh standard normals (a list of floats)."""
+    """``take()`` returns ``per_draw`` fresh standard normals (a list of floats; do not keep or change it)."""
 
-    __slots__ = ("_rng", "_per_draw", "_size", "_buffer", "_next")
+    __slots__ = ("_rng", "_per_draw", "_rows", "_next")
 
     def __init__(self, rng: np.random.Generator, per_draw: int) -> None:
         if per_draw < 1:
             raise ValueError(f"per_draw = {per_draw}: must be >= 1")
         self._rng = rng
         self._per_draw = per_draw
-        self._size = per_draw * DRAWS_PER_BLOCK
-        self._buffer: list[float] = []
-        self._next = self._size  # the first take() draws the first block
+        self._rows: list[list[float]] = []
+        self._next = DRAWS_PER_BLOCK  # the first take() draws the first block
 
     def take(self) -> list[float]:
-        start = self._next
-        if start >= self._size:
-            self._buffer = self._rng.standard_normal(self._size).tolist()
-            start = 0
-        end = start + self._per_draw
-        self._next = end
-        return self._buffer[start:end]
+        i = self._next
+        if i >= DRAWS_PER_BLOCK:
+            # Row-major: the rows in order are the Generator's plain stream, per_draw at a time.
+            self._rows = self._rng.standard_normal((DRAWS_PER_BLOCK, self._per_draw)).tolist()
+            i = 0
+        self._next = i + 1
+        return self._rows[i]

@@ -35,7 +35,7 @@ from cuv_hil.plant.sensor_params import DvlParams, Fault, GpsParams, ImuParams, 
 from cuv_hil.plant.state import Truth
 
 _PA_PER_HPA = 100.0
-_NEVER_NS = 1 << 62  # the next due time of a suite with no sensor enabled
+_NEVER_NS = 1 << 62  # ns, ~146 years: "never" (a suite with no sensor enabled) and "before anything"
 
 
 class _Schedule:
@@ -47,7 +47,7 @@ class _Schedule:
         period_ns = Fraction(10**9) / Fraction(rate_hz)
         self._twice_num, self._den = 2 * period_ns.numerator, period_ns.denominator
         self._twice_den = 2 * self._den
-        self._t0_ns = 0
+        self._t0_ns = -_NEVER_NS  # until the first sample: every instant is due, so after() takes the slow path
         self._k = 0
         self._started = False
         self.skipped = 0  # due instants passed over between two calls
@@ -59,7 +59,7 @@ class _Schedule:
         """Sample at ``t_ns``; return the next due instant (> t_ns)."""
         k = self._k + 1
         due = self._t0_ns + (k * self._twice_num + self._den) // self._twice_den
-        if due <= t_ns or not self._started:
+        if due <= t_ns:
             return self._catch_up(t_ns)
         self._k = k
         return due

@@ -22,6 +22,9 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "configs" / "sensors" / "
 _NAMES = ("imu", "mag", "pressure", "dvl", "gps")
 _STEP_NS = 1_000_000
 _REPEATS = 5
+# Budget of the amortised per-step cost in units of the floor (a bare method call), so that the
+# verdict holds on a loaded machine: ~2 us, a fifth of the plant's 10 us step, at ~50 ns per floor.
+_STEP_FLOORS = 40
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,8 +66,8 @@ def sensor_rows(progress: Progress, params: SensorParams | None = None) -> list[
     progress("1 ms steps over 10 s, all sensors at their rates")
     step_ns = _best_loop_ns(lambda: SensorSuite(params, 0), truths(_STEP_NS, 10_000))
     rows.append(
-        Row("sensors per 1 ms step (amortised)", step_ns / 1000, "us", "<= 2 us", step_ns <= 2000,
-            "a fifth of the 10 us step budget")
+        Row("sensors per 1 ms step (amortised)", step_ns / 1000, "us", f"<= {_STEP_FLOORS}x floor",
+            step_ns <= _STEP_FLOORS * floor_ns, f"~2 us on an idle core: a fifth of the 10 us step budget")
     )
     return rows
 
