@@ -10,18 +10,22 @@
 
 /* UAVCAN v0 bit order: a value is cut into little-endian bytes; each byte (the last one
  * only `bits % 8` wide) goes into the stream most significant bit first. This matches
- * libcanard's canardEncodeScalar/canardDecodeScalar. `buf` must be zeroed beforehand. */
+ * libcanard's canardEncodeScalar/canardDecodeScalar. Each piece of at most 8 bits lands
+ * in at most two stream bytes. `buf` must be zeroed beforehand. */
 static void put_bits(uint8_t *buf, size_t *offset, uint64_t value, unsigned bits)
 {
     for (unsigned done = 0; done < bits; done += 8u) {
         const unsigned width = bits - done < 8u ? bits - done : 8u;
-        const unsigned chunk = (unsigned)((value >> done) & ((1u << width) - 1u));
-        for (unsigned i = width; i-- > 0u;) {
-            if (((chunk >> i) & 1u) != 0u) {
-                buf[*offset / 8u] = (uint8_t)(buf[*offset / 8u] | (0x80u >> (*offset % 8u)));
-            }
-            *offset += 1u;
+        const unsigned piece = (unsigned)((value >> done) & ((1u << width) - 1u));
+        const size_t at = *offset / 8u;
+        const unsigned used = (unsigned)(*offset % 8u); /* bits already taken in buf[at] */
+        /* Left-align the piece in a 16-bit window starting at buf[at]. */
+        const unsigned window = piece << (16u - used - width);
+        buf[at] = (uint8_t)(buf[at] | (window >> 8));
+        if (used + width > 8u) {
+            buf[at + 1u] = (uint8_t)(buf[at + 1u] | (window & 0xFFu));
         }
+        *offset += width;
     }
 }
 
@@ -30,12 +34,12 @@ static uint64_t get_bits(const uint8_t *buf, size_t *offset, unsigned bits)
     uint64_t value = 0;
     for (unsigned done = 0; done < bits; done += 8u) {
         const unsigned width = bits - done < 8u ? bits - done : 8u;
-        unsigned chunk = 0;
-        for (unsigned i = 0; i < width; i++) {
-            chunk = (chunk << 1) | (((unsigned)buf[*offset / 8u] >> (7u - *offset % 8u)) & 1u);
-            *offset += 1u;
-        }
-        value |= (uint64_t)chunk << done;
+        const size_t at = *offset / 8u;
+        const unsigned used = (unsigned)(*offset % 8u);
+        /* Never read past the piece's last byte: the payload may end there. */
+        const unsigned window = ((unsigned)buf[at] << 8) | (used + width > 8u ? (unsigned)buf[at + 1u] : 0u);
+        value |= (uint64_t)((window >> (16u - used - width)) & ((1u << width) - 1u)) << done;
+        *offset += width;
     }
     return value;
 }
