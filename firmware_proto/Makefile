@@ -2,7 +2,10 @@
 #   make          warning-clean objects as C99 and C11, and build/libescfw.so for ctypes
 #   make test     unit tests, shared vectors and a bounded fuzz run, under ASan + UBSan
 #   make clean
-CC      ?= gcc
+# gcc is what every machine here has; `make CC=clang` still works.
+ifeq ($(origin CC),default)
+CC      := gcc
+endif
 PYTHON  ?= python3
 BUILD   := build
 WARN    := -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wstrict-prototypes
