@@ -29,13 +29,25 @@ _STEP_FLOORS = 40
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sensors", default=str(DEFAULT_CONFIG), help="sensor config (default: %(default)s)")
+    parser.add_argument("--steps", type=_steps, default=10_000,
+                        help="1 ms steps per timed run (default: %(default)s; each sensor alone gets twice as many samples)")
+
+
+def _steps(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--steps {text}: must be a whole number") from None
+    if not 1 <= value <= 1_000_000:
+        raise argparse.ArgumentTypeError(f"--steps {text}: must be between 1 and 1000000")
+    return value
 
 
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
-    return sensor_rows(progress, load(args.sensors, SensorParams))
+    return sensor_rows(progress, load(args.sensors, SensorParams), steps=args.steps)
 
 
-def sensor_rows(progress: Progress, params: SensorParams | None = None) -> list[Row]:
+def sensor_rows(progress: Progress, params: SensorParams | None = None, *, steps: int = 10_000) -> list[Row]:
     params = params or load(DEFAULT_CONFIG, SensorParams)
     # A moving, tilted, surfaced vehicle, so every branch of every sensor runs.
     eta = (12.0, -3.0, 0.1, 0.05, -0.04, 1.0)
@@ -60,14 +72,14 @@ def sensor_rows(progress: Progress, params: SensorParams | None = None) -> list[
         progress(f"{name} sample")
         alone = with_overrides(params, {f"{other}.enabled": other == name for other in _NAMES})
         period_ns = round(1e9 / getattr(params, name).rate_hz)
-        samples_ns = _best_loop_ns(lambda: SensorSuite(alone, 0), truths(period_ns, 20_000))
+        samples_ns = _best_loop_ns(lambda: SensorSuite(alone, 0), truths(period_ns, 2 * steps))
         rows.append(Row(f"{name} sample (due every call)", samples_ns / 1000, "us", note="suite with this sensor alone"))
 
-    progress("1 ms steps over 10 s, all sensors at their rates")
-    step_ns = _best_loop_ns(lambda: SensorSuite(params, 0), truths(_STEP_NS, 10_000))
+    progress(f"{steps} steps of 1 ms, all sensors at their rates")
+    step_ns = _best_loop_ns(lambda: SensorSuite(params, 0), truths(_STEP_NS, steps))
     rows.append(
         Row("sensors per 1 ms step (amortised)", step_ns / 1000, "us", f"<= {_STEP_FLOORS}x floor",
-            step_ns <= _STEP_FLOORS * floor_ns, f"~2 us on an idle core: a fifth of the 10 us step budget")
+            step_ns <= _STEP_FLOORS * floor_ns, "~2 us on an idle core: a fifth of the 10 us step budget")
     )
     return rows
 
