@@ -115,9 +115,10 @@ def _compare(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
         return 0
+    print(f"manoeuvre: {out['manoeuvre']}")
     print_table(
-        f"cuv-hil model compare: decoupled vs 6-DOF ({out['vehicle']}), {out['manoeuvre']}",
-        ["t [s]", "horizontal gap [m]", "depth gap [m]", "heading gap [rad]", "speed gap [m/s]", "6-DOF roll", "6-DOF pitch"],
+        f"cuv-hil model compare: decoupled vs 6-DOF ({out['vehicle']})",
+        ["t [s]", "xy gap [m]", "z gap [m]", "ψ gap [rad]", "speed gap [m/s]", "6-DOF |φ| [rad]", "6-DOF |θ| [rad]"],
         [
             (r["t_s"], r["horizontal_m"], r["depth_m"], r["heading_rad"], r["speed_mps"], r["roll_rad"], r["pitch_rad"])
             for r in out["gap_over_time"]
