@@ -5,11 +5,11 @@ at ``truth.t_ns`` (in the fixed order IMU, magnetometer, pressure, DVL, GPS), or
 an empty list, which costs one integer comparison: the plant calls it every
 physics step.
 
-Time: a sensor of rate f is due at the integer instants ``round(k * 1e9 / f)`` ns,
-k = 0, 1, 2, ... (exact rational arithmetic, so 250 Hz is exactly every 4 ms and
-3 Hz never drifts). It samples at the first call with ``t_ns`` at or after its due
-instant; instants that pass between two calls (a caller stepping slower than the
-sensor) are skipped and counted, never produced late in a burst.
+Time: a sensor of rate f is due at the integer instants ``t0 + round(k * 1e9 / f)`` ns,
+k = 0, 1, 2, ..., t0 the time of the first call (exact rational arithmetic, so 250 Hz
+is exactly every 4 ms and 3 Hz never drifts). It samples at the first call with
+``t_ns`` at or after its due instant; instants that pass between two calls (a caller
+stepping slower than the sensor) are skipped and counted, never produced late in a burst.
 
 Randomness: sensor i draws from ``SeedSequence(seed).spawn(...)[key_i]`` with a
 fixed key per sensor (imu 0, mag 1, pressure 2, dvl 3, gps 4), so adding a
