@@ -35,10 +35,12 @@ def test_lockstep_in_two_processes_is_deterministic_and_matches_single_process()
     # THEN the truth trajectories are bit-identical, whatever the process layout
     assert a["ok"] and a["plant"]["ticks"] == 1000 and a["plant"]["actuators"]["answered"] >= 1000
     assert a["plant"]["truth_sha256"] == b["plant"]["truth_sha256"] == single["plant"]["truth_sha256"]
-    # AND both links counted every message, none dropped
+    # AND both links counted every message: the autopilot's answers all arrived; the plant's
+    # start-up re-sends of tick 0 sent before the autopilot listened are the only ones missing
     for run in (a, b):
         plant, autopilot = run["plant"]["link"], run["autopilot"]["link"]
-        assert plant["sent"] == autopilot["received"] and autopilot["sent"] == plant["received"]
+        assert autopilot["sent"] == plant["received"]
+        assert 0 <= plant["sent"] - autopilot["received"] <= 2 * run["plant"]["actuators"]["resent_ticks"]
         assert plant["bad"] == autopilot["bad"] == 0
 
 
@@ -118,10 +120,12 @@ def _is_zombie_of_nobody(pid: int) -> bool:
         (("run", "--duration", "0"), "duration_s"),
     ],
 )
-def test_a_users_mistake_is_one_line_and_exit_2(args, message):
-    done = cli(*args, timeout_s=60)
-    assert done.returncode == 2
-    assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+def test_a_users_mistake_is_one_line_and_exit_2(args, message, capsys):
+    from cuv_hil.cli import main
+
+    assert main(list(args)) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
 
 
 def test_closed_loop_runs_repeat_bit_for_bit_and_the_seed_matters():
@@ -158,6 +162,8 @@ def test_px4_style_actuator_messages_fly_the_same_profile():
     assert servo["plant"]["final"]["north_m"] > 0.3
 
 
-def test_set_override_errors_are_one_line():
-    done = cli("run", "--set", "autopilot.output.message=carrier_pigeon", timeout_s=60)
-    assert done.returncode == 2 and "autopilot.output.message" in done.stderr
+def test_set_override_errors_are_one_line(capsys):
+    from cuv_hil.cli import main
+
+    assert main(["run", "--set", "autopilot.output.message=carrier_pigeon"]) == 2
+    assert "autopilot.output.message" in capsys.readouterr().err

@@ -161,11 +161,11 @@ def _run(args: argparse.Namespace) -> int:
     from cuv_hil.launch import launch_run, run_single_process
 
     config = _config(args)
+    if args.single_process and config.timing != "lockstep":
+        raise UserError("--single-process steps both sides in turn: it needs --lockstep")
     log_path = None if args.no_log else (args.log or _default_log())
     stop = _StopOnSignal()
     if args.single_process:
-        if config.timing != "lockstep":
-            raise UserError("--single-process steps both sides in turn: it needs --lockstep")
         result = run_single_process(config, should_stop=stop, log_path=log_path)
     else:
         progress = None if args.json else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
