@@ -78,3 +78,8 @@ def test_bad_shapes_are_refused():
         fleet.step(np.zeros(6), MS, np.zeros(3))
     with pytest.raises(ValueError, match="positive integer"):
         fleet.step(np.zeros(6), 0)
+    with pytest.raises(ValueError, match="shape"):
+        fleet.step(np.zeros((6, 3)), MS)
+    drifting = BatchedDecoupled(PARAMS, np.zeros((6, 2)), np.zeros((6, 2)))
+    with pytest.raises(ValueError, match="current_ned_mps"):
+        drifting.step(np.zeros(6), MS, np.zeros((3, 5)))

@@ -108,7 +108,7 @@ class BatchedDecoupled:
         h = dt_s / n
         decay, weight = lag_factors(self.params.thrusters.time_constant_s, h)
         thrust = np.asarray(thrust_demand_n, dtype=float)
-        if thrust.shape[0] != 6:
+        if thrust.shape not in ((6,), (6, self.k)):
             raise ValueError(f"thrust_demand_n: shape {thrust.shape}: must be (6, K) or (6,)")
         clip = self._clip
         np.clip(np.broadcast_to(thrust.reshape(6, -1), clip.shape), -self._limit_n, self._limit_n, out=clip)
@@ -122,7 +122,10 @@ class BatchedDecoupled:
         if current_ned_mps is not None:
             if not self.current:
                 raise ValueError("current_ned_mps given to a fleet built with current=False")
-            current = np.asarray(current_ned_mps, dtype=float).reshape(3, -1)
+            current = np.asarray(current_ned_mps, dtype=float)
+            if current.shape not in ((3,), (3, self.k)):
+                raise ValueError(f"current_ned_mps: shape {current.shape}: must be (3, K) or (3,)")
+            current = current.reshape(3, -1)
         accel, diff, mean = self._accel, self._diff, self._mean
         for _ in range(n):
             np.subtract(accel, demand, out=diff)

@@ -93,7 +93,7 @@ class Vehicle:
         if self._truth is None:
             dyn, x = self.dynamics, self._x
             current = self.environment.current_ned_mps
-            xdot = dyn.constrain_rate(x, dyn.derivative(x, dyn.force(self._thrust), current))
+            xdot = dyn.constrain_rate(x, self._f(x, self._force(self._thrust), current))
             eta, nu = dyn.eta_nu(x)
             self._truth = Truth(self._t_ns, eta, nu, dyn.eta_nu(xdot)[1], self._thrust, current)
         return self._truth
