@@ -1,0 +1,37 @@
+"""Generated straight-line code: the sparse products are the matrix products, zero terms absent."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cuv_hil.plant.codegen import compile_function, const, linear_map, sparse_sum
+
+
+def test_sparse_sum_writes_only_non_zero_terms():
+    assert sparse_sum([(0.0, "a"), (0.0, "b")]) == "0.0"
+    assert sparse_sum([(1.0, "a"), (-1.0, "b"), (0.0, "c")]) == "a - b"
+    assert sparse_sum([(-2.5, "a"), (0.1, "b")]) == "-2.5 * a + 0.1 * b"
+    assert sparse_sum([(-1.0, "a")]) == "-a"
+
+
+def test_constants_round_trip_exactly():
+    for value in (0.1, 1 / 3, -2.05e-17, 150.3):
+        assert float(const(value)) == value
+
+
+@pytest.mark.parametrize("shape", [(6, 6), (4, 6), (1, 3), (3, 1)])
+def test_linear_map_equals_the_matrix_product(shape):
+    rng = np.random.default_rng(5)
+    m = rng.normal(size=shape)
+    m[rng.random(shape) < 0.4] = 0.0
+    m[0, 0] = 1.0
+    f = linear_map(m.tolist())
+    x = rng.normal(size=shape[1])
+    assert np.allclose(f(tuple(x)), m @ x, rtol=1e-14, atol=1e-14)
+    assert len(f(tuple(x))) == shape[0]
+
+
+def test_compiled_function_keeps_its_source():
+    f = compile_function("twice", ["x"], ["return 2.0 * x"])
+    assert f(3.0) == 6.0 and "def twice(x):" in f.source
