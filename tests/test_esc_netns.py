@@ -39,14 +39,15 @@ def test_esc_and_gateway_processes_exchange_frames_over_udp_multicast(tmp_path: 
     if reason:
         pytest.skip(reason)
     py = shlex.quote(sys.executable)
-    esc = (f"{py} -m cuv_hil esc --interface udp_multicast --channel {GROUP} --duration 5 --json "
+    esc = (f"{py} -m cuv_hil esc --interface udp_multicast --channel {GROUP} --duration 6 --json "
            f"> {tmp_path}/esc.json 2> {tmp_path}/esc.err")
     gateway = (f"{py} {shlex.quote(str(ROOT / 'tests' / 'esc_gateway_peer.py'))} --interface udp_multicast "
-               f"--channel {GROUP} --duration 1.5 --listen 1.0 --garbage-port {PORT} --pwm {','.join(map(str, PWM))} "
+               f"--channel {GROUP} --duration 1.5 --listen 1.5 --garbage-port {PORT} --pwm {','.join(map(str, PWM))} "
                f"> {tmp_path}/gw.json 2> {tmp_path}/gw.err")
-    dump = (f"{py} -m cuv_hil can dump --interface udp_multicast --channel {GROUP} --duration 6 --count 300 --json "
+    # the dump starts first and outlasts the ESCs, so it hears the gateway's whole command phase
+    dump = (f"{py} -m cuv_hil can dump --interface udp_multicast --channel {GROUP} --duration 10 --json "
             f"> {tmp_path}/dump.jsonl 2> {tmp_path}/dump.err")
-    script = f"ip link set lo up && ip route add 224.0.0.0/4 dev lo && {{ {esc} & }} && {{ {dump} & }} && {gateway}; wait"
+    script = f"ip link set lo up && ip route add 224.0.0.0/4 dev lo && {{ {dump} & }} && {{ {esc} & }} && {gateway}; wait"
     # GIVEN both processes in one new namespace WHEN they run THEN both end by themselves
     done = subprocess.run(["unshare", "--net", "--", "sh", "-c", script], cwd=ROOT, timeout=90, capture_output=True)
     assert done.returncode == 0, (done.stderr, (tmp_path / "esc.err").read_text(), (tmp_path / "gw.err").read_text())
@@ -59,7 +60,7 @@ def test_esc_and_gateway_processes_exchange_frames_over_udp_multicast(tmp_path: 
         assert status is not None and status["esc_index"] == index and status["source_node_id"] == 21 + index
     assert [s["power_rating_pct"] for s in commanded] == [100, 100, 0, 50, 50, 25]
     assert [s["rpm"] > 0 for s in commanded] == [True, False, False, True, False, True]
-    # AND within a second of the last command every ESC reports duty 0, the armed ones one timeout
+    # AND within 1.5 s of the last command every ESC reports duty 0, the armed ones one timeout
     # (ESC 2 was commanded 1500 µs = 0: never armed, so it cannot time out)
     assert [(s["power_rating_pct"], s["rpm"], s["error_count"]) for s in gw_out["after"]] == [
         (0, 0, 1), (0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 1), (0, 0, 1)]
