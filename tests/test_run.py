@@ -45,7 +45,7 @@ def test_lockstep_in_two_processes_is_deterministic_and_matches_single_process()
 
 
 def test_real_time_run_reports_jitter_and_deadlines():
-    result = run_json("--realtime", "--duration", "2", "--no-log")
+    result = run_json("--realtime", "--speed", "2", "--duration", "2", "--no-log")
     timing = result["plant"]["timing"]
     assert timing["ticks"] == 500
     for key in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us", "missed_deadlines", "period_mean_us"):

@@ -194,8 +194,8 @@ class PlantBridge:
     # ------------------------------------------------------------ tick steps
 
     def _emit(self, t_ns: int) -> int:
+        """Send the tick's messages, then do the bookkeeping while the autopilot computes."""
         truth = self.vehicle.truth()
-        self._hash.update(_TRUTH_RECORD.pack(truth.t_ns, *truth.eta, *truth.nu))
         msgs = tick_messages(
             truth,
             self.sensors.sample(truth),
@@ -205,6 +205,8 @@ class PlantBridge:
         )
         self.link.send_many(msgs)
         self._last_msgs = msgs
+        self._hash.update(_TRUTH_RECORD.pack(truth.t_ns, *truth.eta, *truth.nu))
+        self.gateway.poll(t_ns)  # the ESCs' Status frames of the last tick
         if self.recorder is not None:
             self.recorder.write("plant/truth", t_ns, _truth_record(truth))
         return hil.t_ns_to_usec(t_ns)
@@ -286,7 +288,6 @@ class PlantBridge:
         self._send_command(t_ns)
         self.escs.poll(t_ns)
         self.vehicle.step(self.escs.thrust_n, self._tick_ns)
-        self.gateway.poll(t_ns + self._tick_ns)
         self.ticks += 1
 
     def _send_command(self, t_ns: int) -> None:
