@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import struct
+from functools import lru_cache
 from typing import NamedTuple
 
 from cuv_hil.esc.dronecan import DataType
@@ -143,7 +144,13 @@ def encode_raw_command(cmd: tuple[int, ...] | list[int]) -> bytes:
     return (acc << (8 * n_bytes - 14 * n)).to_bytes(n_bytes, "big")
 
 
-def decode_raw_command(payload: bytes) -> RawCommand:
+def decode_raw_command(payload: bytes | bytearray) -> RawCommand:
+    """Raises ValueError for a payload length the type cannot have."""
+    return _decode_raw_command(bytes(payload))
+
+
+@lru_cache(maxsize=256)  # pure, immutable result: the six ESCs decode the same command
+def _decode_raw_command(payload: bytes) -> RawCommand:
     if not _raw_command_length_ok(len(payload)):
         raise ValueError(f"RawCommand payload of {len(payload)} bytes")
     total = 8 * len(payload)
@@ -175,7 +182,13 @@ def encode_esc_status(status: EscStatus) -> bytes:
     return head + tail.to_bytes(2, "big")
 
 
-def decode_esc_status(payload: bytes) -> EscStatus:
+def decode_esc_status(payload: bytes | bytearray) -> EscStatus:
+    """Raises ValueError for a payload length the type cannot have."""
+    return _decode_esc_status(bytes(payload))
+
+
+@lru_cache(maxsize=256)  # pure, immutable result; steady telemetry repeats
+def _decode_esc_status(payload: bytes) -> EscStatus:
     if len(payload) != 14:
         raise ValueError(f"esc.Status payload of {len(payload)} bytes, not 14")
     error_count, voltage, current, temperature, rpm_low, rpm_mid = _STATUS_HEAD.unpack_from(payload)
@@ -198,7 +211,13 @@ def encode_node_status(status: NodeStatus) -> bytes:
                              _clamp(status.vendor_specific_status_code, 0, 0xFFFF))
 
 
-def decode_node_status(payload: bytes) -> NodeStatus:
+def decode_node_status(payload: bytes | bytearray) -> NodeStatus:
+    """Raises ValueError for a payload length the type cannot have."""
+    return _decode_node_status(bytes(payload))
+
+
+@lru_cache(maxsize=256)  # pure, immutable result; steady telemetry repeats
+def _decode_node_status(payload: bytes) -> NodeStatus:
     if len(payload) != 7:
         raise ValueError(f"NodeStatus payload of {len(payload)} bytes, not 7")
     uptime, packed, vendor = _NODE_STATUS.unpack(payload)
