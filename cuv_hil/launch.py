@@ -89,15 +89,12 @@ def run_plant_side(
                 config.duration_ns, MonotonicClock(config.speed), should_stop, progress=progress
             )
         summary["stopped"] = bridge.t_ns < config.duration_ns
-        return summary
     except PeerError as exc:
         summary = bridge.summary()
         summary["error"] = str(exc)
-        return summary
     finally:
         close_all(closers)
-        if recorder is not None:
-            recorder.close()
+    return _close_recorder(recorder, "plant/summary", bridge.t_ns, summary)
 
 
 def run_autopilot_side(config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None) -> dict:
@@ -106,15 +103,23 @@ def run_autopilot_side(config: RunConfig, *, should_stop: StopFlag, log_path: st
     process, closers = build_autopilot(config, recorder=recorder)
     clock.source = lambda: process.t_ns
     try:
-        return process.run(should_stop)
+        summary = process.run(should_stop)
     except PeerError as exc:
         summary = process.summary()
         summary["error"] = str(exc)
-        return summary
     finally:
         close_all(closers)
-        if recorder is not None:
-            recorder.close()
+    return _close_recorder(recorder, "autopilot/summary", process.t_ns, summary)
+
+
+def _close_recorder(recorder, topic: str, t_ns: int, summary: dict) -> dict:
+    """The run's summary as the segment's last message; the recorder's own stats in the summary."""
+    if recorder is None:
+        return summary
+    recorder.write(topic, t_ns, summary)
+    stats = recorder.close()
+    summary["log"] = {"written": sum(stats.written.values()), "dropped": sum(stats.dropped.values()), "error": stats.error}
+    return summary
 
 
 def run_single_process(config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None) -> dict:

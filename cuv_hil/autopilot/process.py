@@ -182,6 +182,9 @@ class AutopilotProcess:
                 self.t_ns,
                 {"mode": self.mode.name, "thrust_n": list(self.thrust_n), "duty_pct": list(duty)},
             )
+            snapshot = getattr(self.navigator, "last_snapshot", None)
+            if snapshot and self.mode not in (Mode.DISARMED, Mode.MANUAL):
+                self.recorder.write("autopilot/navigation", self.t_ns, snapshot)
 
     def _feed_sensor(self, msg, time_usec: int, decode: Callable) -> None:
         """A measurement of a tick not yet stepped; one of a re-sent tick is a duplicate."""

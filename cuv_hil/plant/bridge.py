@@ -36,6 +36,7 @@ from typing import Callable, Protocol, Sequence
 from cuv_hil.clock import Clock, MonotonicClock
 from cuv_hil.errors import PeerError
 from cuv_hil.geo import GeoOrigin
+from cuv_hil.log import schemas
 from cuv_hil.mavlink import hil
 from cuv_hil.mavlink.connection import Link
 from cuv_hil.plant.bridge_params import BridgeParams
@@ -44,6 +45,7 @@ from cuv_hil.plant.state import Truth
 from cuv_hil.plant.timing import TickTiming
 
 _TRUTH_RECORD = struct.Struct("<q12d")
+_POSE_EVERY_TICKS = 10
 _STOP_CHECK_S = 0.1  # a blocking wait looks at the stop flag this often (wall time)
 _ZERO6 = (0.0,) * 6
 
@@ -208,8 +210,18 @@ class PlantBridge:
         self._hash.update(_TRUTH_RECORD.pack(truth.t_ns, *truth.eta, *truth.nu))
         self.gateway.poll(t_ns)  # the ESCs' Status frames of the last tick
         if self.recorder is not None:
-            self.recorder.write("plant/truth", t_ns, _truth_record(truth))
+            self._record(truth)
         return hil.t_ns_to_usec(t_ns)
+
+    def _record(self, truth: Truth) -> None:
+        self.recorder.write("plant/truth", truth.t_ns, _truth_record(truth))
+        if self.ticks % _POSE_EVERY_TICKS == 0:  # Foxglove's 3D panel: 25 Hz is plenty
+            x, y, z, phi, theta, psi = truth.eta
+            q = hil.quaternion_from_euler(phi, theta, psi)
+            self.recorder.write(
+                "plant/pose", truth.t_ns, schemas.pose_in_frame(truth.t_ns, "ned", (x, y, z), q),
+                schema_name=schemas.POSE_IN_FRAME,
+            )
 
     def _await_answer(self, time_usec: int, t_ns: int, should_stop: Callable[[], bool], *, first: bool) -> bool:
         """True once the answer to ``time_usec`` is applied; False if stopped while waiting."""
