@@ -14,7 +14,7 @@ from __future__ import annotations
 import binascii
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Iterable, Mapping, NamedTuple
 
 CAN_EFF_FLAG = 0x8000_0000
 CAN_RTR_FLAG = 0x4000_0000
@@ -144,8 +144,7 @@ class Transmitter:
 # --------------------------------------------------------------------------- reception
 
 
-@dataclass(frozen=True)
-class Transfer:
+class Transfer(NamedTuple):
     """One reassembled message transfer."""
 
     t_us: int  # time of its first frame
@@ -157,15 +156,14 @@ class Transfer:
 
 
 class _RxState:
-    __slots__ = ("transfer_id", "toggle", "start_us", "crc", "buffer", "priority")
+    __slots__ = ("transfer_id", "toggle", "start_us", "crc", "buffer")
 
-    def __init__(self, transfer_id: int, start_us: int, crc: int, first: bytes, priority: int) -> None:
+    def __init__(self, transfer_id: int, start_us: int, crc: int, first: bytes) -> None:
         self.transfer_id = transfer_id
         self.toggle = TAIL_TOGGLE  # the toggle the next frame must carry
         self.start_us = start_us
         self.crc = crc
         self.buffer = bytearray(first)
-        self.priority = priority
 
 
 class Receiver:
@@ -237,7 +235,7 @@ class Receiver:
             if len(data) != 8:
                 counters["bad_length"] += 1
                 return None
-            self._rx[key] = _RxState(tid, t_us, data[0] | (data[1] << 8), data[2:7], (ident >> 24) & 0x1F)
+            self._rx[key] = _RxState(tid, t_us, data[0] | (data[1] << 8), data[2:7])
             return None
 
         if state is None or state.transfer_id != tid:
