@@ -25,7 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -38,6 +38,7 @@ StopFlag = Callable[[], bool]
 Progress = Callable[[str], None]
 _PR_SET_PDEATHSIG = 1
 _POLL_S = 0.05
+_GRACE_S = 5.0  # after SIGTERM, a child gets this long to write its summary before SIGKILL
 
 
 # ---------------------------------------------------------------- one side alone
@@ -220,16 +221,6 @@ class Child:
             return {"error": f"{self.name} wrote no summary (exit code {self.returncode})"}
 
 
-@dataclass
-class Supervisor:
-    children: list[Child] = field(default_factory=list)
-    grace_s: float = 5.0
-
-    def stop_all(self) -> None:
-        for child in reversed(self.children):
-            child.stop(self.grace_s)
-
-
 def launch_run(
     config: RunConfig,
     *,
@@ -254,7 +245,6 @@ def launch_run(
             if name == "plant" and progress is not None:
                 argv.append("--progress")
             children.append(Child(name, argv, workdir / f"{name}.json"))
-        supervisor = Supervisor(children)
         autopilot, plant = children
         try:
             for child in children:
@@ -266,8 +256,8 @@ def launch_run(
                     break
                 time.sleep(_POLL_S)  # supervision only: the children keep their own time
         finally:
-            plant.stop(supervisor.grace_s)  # ends by itself when done; SIGTERM only if we stop early
-            autopilot.stop(supervisor.grace_s)
+            plant.stop(_GRACE_S)  # ends by itself when done; SIGTERM only if we stop early
+            autopilot.stop(_GRACE_S)
         codes = {c.name: c.returncode for c in children}
         failed = [c.name for c in children if c.failed]
         return _combine(plant.summary(), autopilot.summary(), codes, log_path, segments, failed)

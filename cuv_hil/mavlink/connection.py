@@ -176,8 +176,3 @@ class Link:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def message_factory() -> mavlink2.MAVLink:
-    """A packer-less MAVLink object whose ``*_encode`` methods build messages (no I/O)."""
-    return mavlink2.MAVLink(None)
