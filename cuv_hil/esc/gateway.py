@@ -9,8 +9,7 @@ keep the last command until their own timeout stops them).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import can
 
@@ -34,8 +33,7 @@ GATEWAY_COUNTERS = ("commands_sent", "clamped", "pwm_off", "rejected_non_finite"
                     "statuses", "node_statuses", "status_bad_index")
 
 
-@dataclass(frozen=True)
-class StatusReading:
+class StatusReading(NamedTuple):
     t_ns: int  # when the gateway took it
     source_node_id: int
     status: EscStatus
