@@ -171,3 +171,30 @@ def test_set_override_errors_are_one_line(capsys):
 
     assert main(["run", "--set", "autopilot.output.message=carrier_pigeon"]) == 2
     assert "autopilot.output.message" in capsys.readouterr().err
+
+
+def test_cuv_hil_plant_alone_serves_a_px4_style_autopilot_and_names_a_silent_one():
+    from cuv_hil.launch import free_udp_port
+    from cuv_hil.mavlink import hil
+    from hil_peer import ScriptedPeer
+
+    port = free_udp_port()
+
+    def px4(msg, mav):
+        return [hil.hil_actuator_controls(msg.time_usec, [0.5, 0.5, 0, 0, 0, 0], armed=True, lockstep=True)]
+
+    peer = ScriptedPeer(f"udpin:127.0.0.1:{port}", px4)
+    peer.start()
+    try:
+        done = cli("plant", "--duration", "1", "--link", f"udpout:127.0.0.1:{port}", "--json")
+    finally:
+        peer.stop()
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["ticks"] == 250 and summary["actuators"]["answered"] == 250
+    assert summary["final"]["north_m"] > 0  # 50 % on both horizontal thrusters moves it ahead
+
+    silent = cli("plant", "--duration", "1", "--link", f"udpout:127.0.0.1:{free_udp_port()}", "--json",
+                 "--set", "bridge.startup_timeout_s=0.5")
+    assert silent.returncode == 1
+    assert "autopilot silent on HIL link" in json.loads(silent.stdout)["error"]
