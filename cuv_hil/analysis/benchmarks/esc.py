@@ -49,13 +49,22 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
 
 def _python_codec_rows(progress: Progress) -> list[Row]:
     progress("Python RawCommand encode and decode")
+    # distinct commands, more than the decoder's memo holds, so every decode is a real one
+    commands = [tuple((k * 37 + i * 1013) % 16383 - 8191 for i in range(6)) for k in range(1024)]
     tx = Transmitter(10)
-    encode_ns = time_per_call_ns(lambda: tx.frames(msg.RAW_COMMAND, msg.encode_raw_command(CMD)))
-    frames = tx.frames(msg.RAW_COMMAND, msg.encode_raw_command(CMD))
+    state = {"k": 0}
+
+    def encode() -> None:
+        state["k"] = (state["k"] + 1) & 1023
+        tx.frames(msg.RAW_COMMAND, msg.encode_raw_command(commands[state["k"]]))
+
+    encode_ns = time_per_call_ns(encode)
+    sequences = [tx.frames(msg.RAW_COMMAND, msg.encode_raw_command(cmd)) for cmd in commands]
     rx = Receiver([msg.RAW_COMMAND])
 
     def decode() -> None:
-        for can_id, data in frames:
+        state["k"] = (state["k"] + 1) & 1023
+        for can_id, data in sequences[state["k"]]:
             transfer = rx.accept(0, can_id, data)
         msg.decode_raw_command(transfer.payload)
 
