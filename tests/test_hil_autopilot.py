@@ -110,6 +110,8 @@ def test_modes_whose_inputs_are_missing_are_refused_with_the_reason(rig):
 def test_garbage_foreign_and_a_burst_do_not_stop_the_autopilot(rig):
     process, plant = rig
     plant.write_bytes(b"\xfe\x00garbage\xfd" * 10)
+    whole = bytes(sensor(0.001, accel_mps2=(0.1, 0.2, -9.8), temperature_degc=12.0).pack(mavlink2.MAVLink(None, 1, 51)))
+    plant.write_bytes(whole[: len(whole) // 2])  # a datagram cut short
     plant.write_bytes(bytes(sensor(0.002).pack(mavlink2.MAVLink(None, 42, 1))))
     for k in range(100):
         plant.send_many([mavlink2.MAVLink_heartbeat_message(6, 0, 0, 0, 4, 3)] * 100)  # 10k messages
@@ -117,7 +119,7 @@ def test_garbage_foreign_and_a_burst_do_not_stop_the_autopilot(rig):
     got = exchange(process, plant, [sensor(0.004)])
     assert got and got[-1].time_usec == 4000
     c = process.link.counters
-    assert c.bad >= 1 and c.unexpected_source == 1
+    assert c.bad >= 2 and c.unexpected_source == 1
     assert process.counters.other == 10_000
     assert process.counters.steps == 1
 

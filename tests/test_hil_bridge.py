@@ -88,6 +88,8 @@ def test_garbage_foreign_sources_and_a_10k_burst_do_not_stop_the_plant():
         k = msg.time_usec // 4000
         if k % 10 == 3:
             out.insert(0, b"\xfd\x09garbage\x00\x00" * 4)  # garbage
+        if k % 10 == 7:
+            out.insert(0, bytes(out[-1].pack(type(mav)(None, 1, 1)))[:15])  # a datagram cut short
         if k % 10 == 5:
             out.insert(0, bytes(hil.servo_output_raw(msg.time_usec, [1100] * 6).pack(type(mav)(None, 9, 9))))
         if k == 20:
@@ -97,7 +99,7 @@ def test_garbage_foreign_sources_and_a_10k_burst_do_not_stop_the_plant():
     _, summary, _ = run(answer, duration_s=1.0)
     link, act = summary["link"], summary["actuators"]
     assert summary["ticks"] == 250 and act["answered"] == 250
-    assert link["bad"] >= 25 and link["unexpected_source"] == 25
+    assert link["bad"] >= 50 and link["unexpected_source"] == 25
     assert act["other"] >= 100  # heartbeats of the burst that fit the socket buffer, counted and ignored
 
 
