@@ -198,6 +198,8 @@ def _describe(exc: ValidationError, source: str, model: type[Model]) -> str:
         what = _MESSAGES.get(kind, first["msg"][:1].lower() + first["msg"][1:])
     value = "" if kind == "missing" else f" = {_short(first.get('input'))}"
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    if kind == "value_error" and not first["loc"]:  # a whole-model check names its own fields
+        return f"{source}: {what}{more}"
     return f"{source}: {loc}{value}: {what}{more}"
 
 

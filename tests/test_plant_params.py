@@ -84,3 +84,9 @@ def test_missing_file_is_one_line(tmp_path):
 def test_overrides_switch_the_sixdof_terms():
     p = with_overrides(load_vehicle(), {"sixdof.coriolis": False, "sixdof.off_diagonal": False})
     assert not p.sixdof.coriolis and not p.sixdof.off_diagonal
+
+
+def test_whole_model_checks_name_their_fields_not_the_whole_file(tmp_path):
+    message = _bad(tmp_path, "hydrodynamics.surge.mass_kg", 100.0)
+    assert message.endswith("hydrodynamics.surge.mass_kg = 100 < rigid_body.mass_kg = 110: added mass cannot be negative")
+    assert "{" not in message
