@@ -47,7 +47,8 @@ def test_lockstep_in_two_processes_is_deterministic_and_matches_single_process()
 def test_real_time_run_reports_jitter_and_deadlines():
     result = run_json("--realtime", "--speed", "2", "--duration", "2", "--no-log")
     timing = result["plant"]["timing"]
-    assert timing["ticks"] == 500
+    assert result["plant"]["ticks"] == 500 and timing["ticks"] == 499  # tick 0 is the start handshake, not paced
+    assert result["plant"]["actuators"]["failsafe_entries"] == 0  # the autopilot was up before the clock started
     for key in ("jitter_p50_us", "jitter_p99_us", "jitter_max_us", "missed_deadlines", "period_mean_us"):
         assert key in timing
     assert timing["jitter_p50_us"] <= timing["jitter_p99_us"] <= timing["jitter_max_us"]

@@ -173,19 +173,28 @@ class PlantBridge:
         *,
         progress: Callable[[int], None] | None = None,
     ) -> dict:
-        """Run paced by ``clock``; the latest command received before a tick applies to it."""
+        """Run paced by ``clock``; the latest command received before a tick applies to it.
+
+        Tick 0 is a lockstep handshake (the autopilot is up before the clock starts), so
+        a peer's start-up shows neither as failsafe nor as missed deadlines.
+        """
         speed = clock.speed
         self.timing = TickTiming(round(self._tick_ns / speed))
-        self._wall_start_ns = self.io_clock.now_ns()
         second_ns = 1_000_000_000
+        if not self._await_answer(self._emit(0), 0, should_stop, first=True):
+            return self.summary()
+        self._advance(0)
+        self.t_ns = self._tick_ns
+        self._wall_start_ns = self.io_clock.now_ns()
+        base_ns = clock.now_ns() - self._tick_ns  # the clock's time of tick 0
         while self.t_ns < duration_ns and not should_stop():
             t_ns = self.t_ns
-            clock.sleep_until_ns(t_ns)
-            start_ns = clock.now_ns()
+            clock.sleep_until_ns(base_ns + t_ns)
+            start_ns = clock.now_ns() - base_ns
             self._take_latest(self.link.receive(), t_ns)
             self._emit(t_ns)
             self._advance(t_ns)
-            end_ns = clock.now_ns()
+            end_ns = clock.now_ns() - base_ns
             self.timing.record(round(start_ns / speed), round(end_ns / speed), round(t_ns / speed))
             self.t_ns = t_ns + self._tick_ns
             if progress is not None and self.t_ns % second_ns < self._tick_ns:
