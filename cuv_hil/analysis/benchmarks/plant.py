@@ -68,6 +68,17 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     params = load_vehicle()
     rows = []
 
+    progress("floors")  # first, so that every figure can be put in units of this machine's speed now
+    timer = timeit.Timer("x * y + z", globals={"x": 1.1, "y": 2.2, "z": 3.3})
+    n = max(1000, round(min_time_s / 5 / 30e-9))
+    float_ns = min(timer.repeat(5, n)) / n * 1e9
+    a = np.random.default_rng(0).random(k)
+    out = np.empty(k)
+    element_ns = per_call_ns(lambda: np.multiply(a, a, out=out)) / k
+
+    def in_floats(us_value: float) -> str:
+        return f"= {us_value * 1e3 / float_ns:.0f} Python multiply-adds"
+
     progress("decoupled model + sensors")
     vehicle = Vehicle(params, "decoupled", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
     suite = SensorSuite(load(CONFIG_DIR / "sensors" / "default.yaml", SensorParams), seed=1)
@@ -80,16 +91,16 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     us = per_call_ns(with_sensors) / 1e3
     per_step = produced[0] * _MS / max(1, vehicle.t_ns)
     rows.append(Row("decoupled: 1 ms step + truth + sensors at their rates", us, "us", "<= 10 us", us <= 10.0,
-                    f"{per_step:.2f} samples per step"))
+                    f"{in_floats(us)}; {per_step:.2f} samples per step"))
     bare = Vehicle(params, "decoupled", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
     us_bare = per_call_ns(lambda: bare.step(DEMAND, _MS)) / 1e3
-    rows.append(Row("decoupled: 1 ms step alone", us_bare, "us", note="RK4 + lag + surface, no truth()"))
+    rows.append(Row("decoupled: 1 ms step alone", us_bare, "us", note=f"{in_floats(us_bare)}; RK4 + lag + surface"))
 
     progress("6-DOF model")
     six = Vehicle(params, "sixdof", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
     us6 = per_call_ns(lambda: six.step(DEMAND, _MS)) / 1e3
     rows.append(Row("6-DOF: 1 ms step", us6, "us", "<= 30 us", us6 <= 30.0,
-                    "couplings and Coriolis on; Fossen's PVS REMUS 100: ~85 us"))
+                    f"{in_floats(us6)}; couplings and Coriolis on; Fossen's PVS REMUS 100: ~85 us"))
 
     progress(f"batched, K = {k}")
     eta0 = np.zeros((6, k))
@@ -97,19 +108,14 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     demand = np.tile(np.array(DEMAND).reshape(6, 1), (1, k))
     fleet = BatchedDecoupled(params, eta0, np.zeros((6, k)), current=False)
     ns = per_call_ns(lambda: fleet.step(demand, _MS)) / k
-    rows.append(Row(f"batched decoupled, still water: per vehicle-step (K = {k})", ns, "ns", "<= 60 ns", ns <= 60.0))
+    rows.append(Row(f"batched decoupled, still water: per vehicle-step (K = {k})", ns, "ns", "<= 60 ns", ns <= 60.0,
+                    f"= {ns / element_ns:.0f} passes of a numpy multiply"))
     drifting = BatchedDecoupled(params, eta0, np.zeros((6, k)), current=True)
     current = np.tile(np.array([[0.15], [0.05], [0.0]]), (1, k))
     ns_c = per_call_ns(lambda: drifting.step(demand, _MS, current)) / k
     rows.append(Row(f"batched decoupled, per-vehicle current: per vehicle-step (K = {k})", ns_c, "ns",
-                    note="adds the sway DOF and the water-relative velocity"))
+                    note=f"= {ns_c / element_ns:.0f} passes; adds the sway DOF and the water-relative velocity"))
 
-    progress("floors")
-    a = np.random.default_rng(0).random(k)
-    out = np.empty(k)
-    rows.append(Row(f"floor: one numpy multiply over K = {k}, per element",
-                    per_call_ns(lambda: np.multiply(a, a, out=out)) / k, "ns"))
-    timer = timeit.Timer("x * y + z", globals={"x": 1.1, "y": 2.2, "z": 3.3})
-    n = max(1000, round(min_time_s / 5 / 30e-9))
-    rows.append(Row("floor: one Python float multiply-add", min(timer.repeat(5, n)) / n * 1e9, "ns"))
+    rows.append(Row(f"floor: one numpy multiply over K = {k}, per element", element_ns, "ns"))
+    rows.append(Row("floor: one Python float multiply-add", float_ns, "ns"))
     return rows
