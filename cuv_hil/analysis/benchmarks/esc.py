@@ -106,14 +106,15 @@ def _node_rows(progress: Progress) -> list[Row]:
     progress("frames through one emulated ESC node (on_frame + poll per RawCommand)")
     node = EscNode(EscNodeParams(), 0, 21, lambda duty: (14.8, 1.0, 300.0, 0), 0)
     can_id = message_can_id(16, 1030, 10)
-    sequences = [transfer_frames(msg.encode_raw_command(CMD), msg.RAW_COMMAND.crc_seed, tid) for tid in range(32)]
+    sequences = [transfer_frames(msg.encode_raw_command(tuple((k * 37 + i * 1013) % 16383 - 8191 for i in range(6))),
+                                 msg.RAW_COMMAND.crc_seed, k & 31) for k in range(1024)]
     clock = {"t_us": 0, "k": 0}
 
     def one_command() -> None:
         clock["t_us"] += 1000
         clock["k"] += 1
         t_us = clock["t_us"]
-        for data in sequences[clock["k"] & 31]:
+        for data in sequences[clock["k"] & 1023]:
             node.on_frame(t_us, can_id, data)
         node.poll(t_us)
 
