@@ -7,7 +7,9 @@ import math
 import pytest
 
 from cuv_hil.plant.decoupled import DecoupledDynamics
-from cuv_hil.plant.integrator import rk4_step, rk4_stepper
+from cuv_hil.plant.codegen import DerivativeSpec
+from cuv_hil.plant.integrator import rk4_fused, rk4_step
+from cuv_hil.plant.sixdof import SixDofDynamics
 from cuv_hil.plant.params import load_vehicle
 
 DYN = DecoupledDynamics(load_vehicle())
@@ -38,18 +40,29 @@ def test_rk4_is_fourth_order():
     assert all(14.0 < r < 18.0 for r in ratios), (errors, ratios)
 
 
-def test_unrolled_stepper_is_the_same_arithmetic():
-    x = X0
-    step = rk4_stepper(8)
-    for _ in range(100):
-        a = rk4_step(DYN.derivative, x, 0.001, TAU, CURRENT)
-        b = step(DYN.derivative, x, 0.001, TAU, CURRENT)
-        assert a == b
-        x = a
+@pytest.mark.parametrize("model", [DecoupledDynamics, SixDofDynamics])
+@pytest.mark.parametrize("current", [True, False])
+def test_fused_stepper_is_the_same_arithmetic(model, current):
+    """GIVEN a model WHEN stepped 200 times by the inlined RK4 and by the textbook one THEN bit-identical states."""
+    dyn = model(load_vehicle(), current=current)
+    x = dyn.state_from((1.0, -2.0, 3.0, 0.05, -0.03, 0.2), (0.3, 0.02, 0.05, 0.01, -0.02, 0.1))
+    tau = dyn.force((42.55, 10.0, 5.0, 4.0, 6.0, 5.0))
+    water = (0.1, -0.05, 0.01) if current else (0.0, 0.0, 0.0)
+    step = rk4_fused(dyn.spec)
+    a = b = x
+    for _ in range(200):
+        a = rk4_step(dyn.derivative, a, 0.001, tau, water)
+        b = step(b, 0.001, tau, water)
+    assert a == b
 
 
-def test_stepper_of_one_state():
-    step = rk4_stepper(1, 0)
-    # dx/dt = -x: one RK4 step is the 4th-order Taylor polynomial of exp(-h)
+def test_fused_stepper_of_one_state():
+    spec = DerivativeSpec(name="decay", states=("y",), inputs=(), prologue=(), body=(), result=("-y",))
     h = 0.1
-    assert step(lambda x: (-x[0],), (1.0,), h)[0] == pytest.approx(1 - h + h**2 / 2 - h**3 / 6 + h**4 / 24, abs=1e-15)
+    # dy/dt = -y: one RK4 step is the 4th-order Taylor polynomial of exp(-h)
+    assert rk4_fused(spec)((1.0,), h)[0] == pytest.approx(1 - h + h**2 / 2 - h**3 / 6 + h**4 / 24, abs=1e-15)
+
+
+def test_spec_checks_its_shape():
+    with pytest.raises(ValueError, match="2 results for 1 states"):
+        DerivativeSpec(name="bad", states=("y",), inputs=(), prologue=(), body=(), result=("y", "y"))

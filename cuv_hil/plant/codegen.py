@@ -10,6 +10,7 @@ out, instead of multiplying by zero on every step. The source stays readable
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 
@@ -58,3 +59,37 @@ def linear_map(rows: Sequence[Sequence[float]], name: str = "linear_map") -> Cal
     exprs = [sparse_sum(list(zip(row, names))) for row in rows]
     body.append(f"return ({', '.join(exprs)}{',' if len(exprs) == 1 else ''})")
     return compile_function(name, ["x"], body)
+
+
+@dataclass(frozen=True)
+class DerivativeSpec:
+    """A derivative ``f(x, *inputs) -> dx/dt`` as straight-line code, for ``compile_derivative``
+    and for integrators that inline it (``integrator.rk4_fused``).
+
+    ``states``: the local names x unpacks to; a name starting with "_" is not read by the
+    body (positions, say), so an integrator need not form its stage values. ``prologue``:
+    lines that read only the inputs (unpacking them), hoisted out of the stages. ``body``:
+    lines computing temporaries. ``result``: one expression per state.
+    """
+
+    name: str
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    prologue: tuple[str, ...]
+    body: tuple[str, ...]
+    result: tuple[str, ...]
+    namespace: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if len(self.result) != len(self.states):
+            raise ValueError(f"{self.name}: {len(self.result)} results for {len(self.states)} states")
+
+
+def tuple_of(items: Sequence[str]) -> str:
+    return "(" + ", ".join(items) + ("," if len(items) == 1 else "") + ")"
+
+
+def compile_derivative(spec: DerivativeSpec) -> Callable:
+    body = [f"{', '.join(spec.states)}{',' if len(spec.states) == 1 else ''} = x", *spec.prologue, *spec.body,
+            f"return {tuple_of(spec.result)}"]
+    return compile_function(spec.name, ["x", *spec.inputs], body, spec.namespace)

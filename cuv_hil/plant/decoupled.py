@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from cuv_hil.plant.codegen import compile_function, const, linear_map
+from cuv_hil.plant.codegen import DerivativeSpec, compile_derivative, const, linear_map
 from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.state import Vec6
 from cuv_hil.plant.thrusters import configuration_matrix
@@ -47,7 +47,8 @@ class DecoupledDynamics:
         self.current = current
         b = configuration_matrix(params.thrusters.layout)
         self.force = linear_map([b[i] for i in _FORCE_ROWS], "decoupled_force")
-        self.derivative = _make_derivative(params, current)
+        self.spec = derivative_spec(params, current)
+        self.derivative = compile_derivative(self.spec)
 
     @staticmethod
     def state_from(eta: Vec6, nu: Vec6) -> State:
@@ -72,32 +73,36 @@ class DecoupledDynamics:
         return (*xdot[:6], 0.0, xdot[7])
 
 
-def _make_derivative(params: VehicleParams, current: bool):
+def derivative_spec(params: VehicleParams, current: bool) -> DerivativeSpec:
     """Straight-line code with the constants written in; without current, ν_r is ν and its terms are left out."""
     h = params.hydrodynamics
-    c = const
-    rel = ("ur", "vr", "wr") if current else ("u", "v", "w")
-    body = [
-        "_x, _y, z, psi, u, v, w, r = x",
-        "fu, fv, fw, fn = tau",
-        "c = cos(psi)",
-        "s = sin(psi)",
-    ]
+    lit = const
+    ur, vr, wr = ("ur", "vr", "wr") if current else ("u", "v", "w")
+    body = ["c = cos(psi)", "s = sin(psi)"]
     if current:
-        body += [
-            "cn, ce, cd = current_ned",
-            "ur = u - c * cn - s * ce",
-            "vr = v - c * ce + s * cn",
-            "wr = w - cd",
-        ]
-    ur, vr, wr = rel
-    weight_minus_buoyancy = c(-params.rigid_body.net_buoyancy_n)
-    body.append(
-        "return (u * c - v * s, u * s + v * c, w, r, "
-        f"(fu - ({c(h.surge.drag_linear_kg_s)} + {c(h.surge.drag_quadratic_kg_m)} * abs({ur})) * {ur}) * {c(1 / h.surge.mass_kg)}, "
-        f"(fv - ({c(h.sway.drag_linear_kg_s)} + {c(h.sway.drag_quadratic_kg_m)} * abs({vr})) * {vr}) * {c(1 / h.sway.mass_kg)}, "
-        f"(fw + ({weight_minus_buoyancy} if z > 0.0 else 0.0) "
-        f"- ({c(h.heave.drag_linear_kg_s)} + {c(h.heave.drag_quadratic_kg_m)} * abs({wr})) * {wr}) * {c(1 / h.heave.mass_kg)}, "
-        f"(fn - ({c(h.yaw.drag_linear_nms)} + {c(h.yaw.drag_quadratic_nms2)} * abs(r)) * r) * {c(1 / h.yaw.inertia_kgm2)})"
+        body += ["ur = u - c * cn - s * ce", "vr = v - c * ce + s * cn", "wr = w - cd"]
+    weight_minus_buoyancy = lit(-params.rigid_body.net_buoyancy_n)
+    result = (
+        "u * c - v * s",
+        "u * s + v * c",
+        "w",
+        "r",
+        f"(fu - ({lit(h.surge.drag_linear_kg_s)} + {lit(h.surge.drag_quadratic_kg_m)} * abs({ur})) * {ur})"
+        f" * {lit(1 / h.surge.mass_kg)}",
+        f"(fv - ({lit(h.sway.drag_linear_kg_s)} + {lit(h.sway.drag_quadratic_kg_m)} * abs({vr})) * {vr})"
+        f" * {lit(1 / h.sway.mass_kg)}",
+        f"(fw + ({weight_minus_buoyancy} if z > 0.0 else 0.0)"
+        f" - ({lit(h.heave.drag_linear_kg_s)} + {lit(h.heave.drag_quadratic_kg_m)} * abs({wr})) * {wr})"
+        f" * {lit(1 / h.heave.mass_kg)}",
+        f"(fn - ({lit(h.yaw.drag_linear_nms)} + {lit(h.yaw.drag_quadratic_nms2)} * abs(r)) * r)"
+        f" * {lit(1 / h.yaw.inertia_kgm2)}",
     )
-    return compile_function("decoupled_derivative", ["x", "tau", "current_ned"], body, {"cos": math.cos, "sin": math.sin})
+    return DerivativeSpec(
+        name="decoupled_derivative",
+        states=("_x", "_y", "z", "psi", "u", "v", "w", "r"),
+        inputs=("tau", "current_ned"),
+        prologue=("fu, fv, fw, fn = tau", *(("cn, ce, cd = current_ned",) if current else ())),
+        body=tuple(body),
+        result=result,
+        namespace={"cos": math.cos, "sin": math.sin},
+    )

@@ -4,6 +4,8 @@ A model holds constants only; every method is a pure function of its arguments:
 
 - ``n_states``; ``state_from(eta, nu)`` / ``eta_nu(x)``: its state tuple <-> η, ν (6 each);
 - ``force(thrust_n)``: the generalised force it uses from the six thrusts (eq. 21 / τ = B·u);
+- ``spec``: that derivative as straight-line code (``codegen.DerivativeSpec``), which the
+  vehicle's integrator inlines;
 - ``derivative(x, tau, current_ned_mps)``: dx/dt; a model built with ``current=False``
   (still water) leaves the water-relative terms out and ignores the current argument;
 - ``constrain(x)``: the surface boundary (z >= 0, no upward motion at z = 0);
@@ -15,6 +17,7 @@ from __future__ import annotations
 from typing import Callable, Protocol
 
 from cuv_hil.errors import UserError
+from cuv_hil.plant.codegen import DerivativeSpec
 from cuv_hil.plant.decoupled import DecoupledDynamics
 from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.sixdof import SixDofDynamics
@@ -28,6 +31,7 @@ class Dynamics(Protocol):
     n_states: int
     params: VehicleParams
     current: bool
+    spec: DerivativeSpec
     force: Callable[[Vec6], tuple[float, ...]]
     derivative: Callable[[State, tuple[float, ...], tuple[float, float, float]], State]
 

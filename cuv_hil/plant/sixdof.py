@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from cuv_hil.plant.codegen import compile_function, const, linear_map, sparse_sum
+from cuv_hil.plant.codegen import DerivativeSpec, compile_derivative, const, linear_map, sparse_sum
 from cuv_hil.plant.params import VehicleParams, linear_drag_matrix, mass_matrix, quadratic_drag, rigid_body_mass_matrix
 from cuv_hil.plant.state import Vec6
 from cuv_hil.plant.thrusters import configuration_matrix
@@ -50,7 +50,8 @@ class SixDofDynamics:
         self.params = params
         self.current = current
         self.force = linear_map(configuration_matrix(params.thrusters.layout), "sixdof_force")
-        self.derivative = _make_derivative(params, current)
+        self.spec = derivative_spec(params, current)
+        self.derivative = compile_derivative(self.spec)
 
     @staticmethod
     def state_from(eta: Vec6, nu: Vec6) -> State:
@@ -111,7 +112,7 @@ def block_inverse(m: np.ndarray) -> np.ndarray:
     return out
 
 
-def _make_derivative(params: VehicleParams, current: bool):
+def derivative_spec(params: VehicleParams, current: bool) -> DerivativeSpec:
     m_total = mass_matrix(params)
     m_rb = rigid_body_mass_matrix(params)
     m_a = m_total - m_rb
@@ -125,9 +126,7 @@ def _make_derivative(params: VehicleParams, current: bool):
     xb, yb, zb = (buoyancy_n * c for c in rb.centre_of_buoyancy_m)  # B·r_B
 
     body = [
-        "_x, _y, _z, phi, theta, psi, u, v, w, p, q, r = x",
-        "f0, f1, f2, f3, f4, f5 = tau",
-        f"wb = {const(w_minus_b)} if _z > 0.0 else 0.0",  # floating at the surface, the water line carries B - W
+        f"wb = {const(w_minus_b)} if z > 0.0 else 0.0",  # floating at the surface, the water line carries B - W
         "cph = cos(phi); sph = sin(phi); cth = cos(theta); sth = sin(theta); cps = cos(psi); sps = sin(psi)",
         # R(Θ) body -> NED, ZYX (eq. 1, J(η))
         "r00 = cps * cth; r01 = cps * sth * sph - sps * cph; r02 = cps * sth * cph + sps * sph",
@@ -137,7 +136,6 @@ def _make_derivative(params: VehicleParams, current: bool):
     ]
     if current:
         body += [
-            "cn, ce, cd = current_ned",
             "ur = u - (r00 * cn + r10 * ce + r20 * cd)",
             "vr = v - (r01 * cn + r11 * ce + r21 * cd)",
             "wr = w - (r02 * cn + r12 * ce + r22 * cd)",
@@ -181,8 +179,15 @@ def _make_derivative(params: VehicleParams, current: bool):
     for i in range(6):
         body.append(f"e{i} = {' '.join(rhs[i])}")
     nu_dot = [sparse_sum([(m_inv[i, j], f"e{j}") for j in range(6)]) for i in range(6)]
-    body.append(
-        "return (r00 * u + r01 * v + r02 * w, r10 * u + r11 * v + r12 * w, r20 * u + r21 * v + r22 * w, "
-        "p + sq * sth / cth, cph * q - sph * r, sq / cth, " + ", ".join(nu_dot) + ")"
+    return DerivativeSpec(
+        name="sixdof_derivative",
+        states=("_x", "_y", "z", "phi", "theta", "psi", *_NU),
+        inputs=("tau", "current_ned"),
+        prologue=("f0, f1, f2, f3, f4, f5 = tau", *(("cn, ce, cd = current_ned",) if current else ())),
+        body=tuple(body),
+        result=(
+            "r00 * u + r01 * v + r02 * w", "r10 * u + r11 * v + r12 * w", "r20 * u + r21 * v + r22 * w",
+            "p + sq * sth / cth", "cph * q - sph * r", "sq / cth", *nu_dot,
+        ),
+        namespace={"cos": math.cos, "sin": math.sin},
     )
-    return compile_function("sixdof_derivative", ["x", "tau", "current_ned"], body, {"cos": math.cos, "sin": math.sin})

@@ -14,7 +14,7 @@ import math
 
 from cuv_hil.plant.dynamics import Dynamics, make_dynamics
 from cuv_hil.plant.environment import Environment
-from cuv_hil.plant.integrator import rk4_stepper
+from cuv_hil.plant.integrator import rk4_fused
 from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.state import Truth, Vec6
 from cuv_hil.plant.thrusters import lag_factors, max_thrust_n
@@ -47,7 +47,7 @@ class Vehicle:
         self._x = self.dynamics.constrain(self.dynamics.state_from(tuple(map(float, eta0)), tuple(map(float, nu0))))
         self._thrust: Vec6 = _ZERO6
         self._limit_n = max_thrust_n(params.thrusters.fit)
-        self._rk4 = rk4_stepper(self.dynamics.n_states, 2)
+        self._rk4 = rk4_fused(self.dynamics.spec)
         self._f, self._force, self._constrain = self.dynamics.derivative, self.dynamics.force, self.dynamics.constrain
         self._plans: dict[int, tuple[int, float, float, float, float]] = {}
         self._truth: Truth | None = None
@@ -66,7 +66,7 @@ class Vehicle:
                 and nlim <= d4 <= lim and nlim <= d5 <= lim):  # also false for NaN
             d0, d1, d2, d3, d4, d5 = self._saturated(thrust_demand_n)
         t0, t1, t2, t3, t4, t5 = self._thrust
-        f, force, constrain, rk4 = self._f, self._force, self._constrain, self._rk4
+        force, constrain, rk4 = self._force, self._constrain, self._rk4
         current = self.environment.current_ned_mps
         x = self._x
         for _ in range(n):
@@ -80,7 +80,7 @@ class Vehicle:
                     d5 + (t5 - d5) * weight,
                 )
             )
-            x = constrain(rk4(f, x, h, tau, current))
+            x = constrain(rk4(x, h, tau, current))
             t0, t1, t2 = d0 + (t0 - d0) * decay, d1 + (t1 - d1) * decay, d2 + (t2 - d2) * decay
             t3, t4, t5 = d3 + (t3 - d3) * decay, d4 + (t4 - d4) * decay, d5 + (t5 - d5) * decay
         self._x = x
