@@ -4,10 +4,10 @@ A model holds constants only; every method is a pure function of its arguments:
 
 - ``n_states``; ``state_from(eta, nu)`` / ``eta_nu(x)``: its state tuple <-> η, ν (6 each);
 - ``force(thrust_n)``: the generalised force it uses from the six thrusts (eq. 21 / τ = B·u);
-- ``spec``: that derivative as straight-line code (``codegen.DerivativeSpec``), which the
-  vehicle's integrator inlines;
 - ``derivative(x, tau, current_ned_mps)``: dx/dt; a model built with ``current=False``
   (still water) leaves the water-relative terms out and ignores the current argument;
+- ``spec``: that derivative as straight-line code (``codegen.DerivativeSpec``), which the
+  vehicle's integrator inlines;
 - ``constrain(x)``: the surface boundary (z >= 0, no upward motion at z = 0);
 - ``constrain_rate(x, xdot)``: the same boundary on the rate (for ν̇ while floating).
 """
