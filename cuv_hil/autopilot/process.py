@@ -132,7 +132,7 @@ class AutopilotProcess:
 
     def serve_once(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` (wall time, I/O) for the HIL link, handle all pending, serve the GCS."""
-        if self.link.wait(timeout_s):
+        if self.link.wait(timeout_s, self.params.spin_wait_s):
             msgs = self.link.receive()
             if msgs:
                 self._heard_ns = self.io_clock.now_ns()

@@ -74,6 +74,7 @@ class AutopilotProcessParams(Model):
     mode_schedule: tuple[ModeRequest, ...] = ()  # scripted mode changes, in time order
     estimator: Literal["ekf", "raw"] = "ekf"  # the paper's EKF, or raw measurements (its "without EKF")
     perfect_sensors: bool = False  # steer by HIL_STATE_QUATERNION (truth) instead of the sensors
+    spin_wait_s: float = Field(default=0.0, ge=0, le=0.1)  # busy-poll the HIL link this long before sleeping
     startup_timeout_s: float = Field(default=60.0, gt=0)  # wall time for the first HIL_SENSOR
     peer_timeout_s: float = Field(default=5.0, gt=0)  # wall time without any HIL message → plant lost
     decoder: HilDecoderParams

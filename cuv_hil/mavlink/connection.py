@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import select
 import socket
+import time
 from dataclasses import asdict, dataclass
 from typing import Iterable
 
@@ -127,11 +128,21 @@ class Link:
             self._parse(data, out)
         return out
 
-    def wait(self, timeout_s: float) -> bool:
-        """Block until bytes are readable or ``timeout_s`` (wall time: this is I/O) has passed."""
+    def wait(self, timeout_s: float, spin_s: float = 0.0) -> bool:
+        """Block until bytes are readable or ``timeout_s`` (wall time: this is I/O) has passed.
+
+        ``spin_s`` > 0 polls without sleeping for up to that long first: a sleeping
+        process takes ~0.1-0.3 ms to be woken on a small VM, which is most of a
+        lockstep round trip; spinning trades a busy core for it (off by default).
+        """
         fd = self._conn.fd
         if fd is None:
             return True
+        if spin_s > 0:
+            end = time.monotonic() + min(spin_s, timeout_s)
+            while time.monotonic() < end:
+                if select.select([fd], [], [], 0)[0]:
+                    return True
         try:
             readable, _, _ = select.select([fd], [], [], timeout_s)
         except (OSError, ValueError):

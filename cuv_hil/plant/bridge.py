@@ -251,7 +251,7 @@ class PlantBridge:
                 )
             if should_stop():
                 return False
-            self.link.wait(min(slice_s, remaining_s))
+            self.link.wait(min(slice_s, remaining_s), p.spin_wait_s)
             if self.io_clock.now_ns() >= resend_ns:  # the peer starting up, or a datagram lost
                 self.link.send_many(self._last_msgs)
                 self.counters.resent_ticks += 1

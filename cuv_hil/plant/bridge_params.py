@@ -22,6 +22,7 @@ class BridgeParams(Model):
     failsafe_timeout_s: float = Field(default=0.5, gt=0)  # simulated time without a usable command → zero thrust
     peer_timeout_s: float = Field(default=5.0, gt=0)  # wall time a lockstep tick waits for its answer
     startup_timeout_s: float = Field(default=30.0, gt=0)  # wall time for the first answer (peer starting up)
+    spin_wait_s: float = Field(default=0.0, ge=0, le=0.1)  # busy-poll this long before sleeping on the link (0: never)
     resend_s: float = Field(default=0.2, gt=0)  # wall time: a tick still unanswered after this is sent again
 
     @property

@@ -30,6 +30,7 @@ from cuv_hil.system import build_autopilot, build_plant, close_all, load_run_con
 
 HELP = "lockstep tick (plant + sensors + CAN + ESCs + autopilot) vs a bare pymavlink UDP round trip"
 _TICK_S = 0.004
+_SPIN_S = 0.002
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -77,10 +78,12 @@ def floor_round_trip_us(count: int) -> float:
             echo.wait()
 
 
-def loop_tick(duration_s: float, single_process: bool) -> dict:
+def loop_tick(duration_s: float, single_process: bool, spin_s: float = 0.0) -> dict:
     args = [sys.executable, "-m", "cuv_hil", "run", "--lockstep", "--duration", str(duration_s), "--no-log", "--json"]
     if single_process:
         args.append("--single-process")
+    if spin_s:
+        args += ["--set", f"bridge.spin_wait_s={spin_s}", "--set", f"autopilot.spin_wait_s={spin_s}"]
     done = subprocess.run(args, capture_output=True, text=True, timeout=600)
     if done.returncode != 0:
         raise RuntimeError(f"cuv-hil run failed: {done.stderr.strip()[-300:]}")
@@ -136,6 +139,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     floor_us = floor_round_trip_us(args.round_trips)
     progress(f"our lockstep tick, two processes, {args.duration:g} s simulated")
     two = loop_tick(args.duration, single_process=False)
+    progress(f"our lockstep tick, two processes busy-polling the link ({_SPIN_S * 1e3:g} ms), {args.duration:g} s simulated")
+    spin = loop_tick(args.duration, single_process=False, spin_s=_SPIN_S)
     progress(f"our lockstep tick, one process, {args.duration:g} s simulated")
     one = loop_tick(args.duration, single_process=True)
     progress("parts of a tick, each timed alone")
@@ -146,6 +151,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         Row("lockstep tick, 2 processes", two["tick_us"], "us", "<= 4x floor", ratio <= 4.0),
         Row("tick / floor", ratio, "x", "<= 4"),
         Row("real-time factor, 2 processes", two["rtf"], "x", ">= 15", two["rtf"] >= 15.0),
+        Row("lockstep tick, 2 processes, spin-wait", spin["tick_us"], "us", note="spin_wait_s: no wake-up latency, a busy core"),
+        Row("real-time factor, 2 processes, spin-wait", spin["rtf"], "x"),
         Row("lockstep tick, 1 process", one["tick_us"], "us", note="both sides stepped in turn"),
         Row("real-time factor, 1 process", one["rtf"], "x"),
         Row("tick budget at 250 Hz", _TICK_S * 1e6, "us", note="real time needs the tick below this"),
