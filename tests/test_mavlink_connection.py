@@ -134,3 +134,11 @@ def test_a_connection_string_that_cannot_open_is_a_user_error():
             Link(f"tcp:127.0.0.1:{port}", name="x", source_system=1, source_component=1)
     with pytest.raises(UserError):
         Link("udpin:not-a-port", name="x", source_system=1, source_component=1)
+
+
+def test_wait_with_spin_sees_data_and_times_out_without(pair):
+    server, client = pair
+    assert not server.wait(0.05, spin_s=0.01)
+    client.send(hil.hil_sensor(4000))
+    assert server.wait(1.0, spin_s=0.5)
+    assert [m.time_usec for m in server.receive()] == [4000]
