@@ -69,3 +69,41 @@ class Environment:
 def still_water() -> Environment:
     """No current (the paper's runs); needs no randomness, so it seeds a fixed Generator."""
     return Environment(EnvironmentParams(), np.random.default_rng(0))
+
+
+class FleetEnvironment:
+    """K independent currents of one ``EnvironmentParams``, for ``BatchedDecoupled``: (3, K) arrays.
+
+    The same process as :class:`Environment`, one column per vehicle, drawn from one
+    Generator in one call per step (so a fleet's currents are a pure function of its seed).
+    """
+
+    def __init__(self, params: EnvironmentParams, rng: np.random.Generator, k: int) -> None:
+        c = params.current
+        self.params = params
+        self.k = k
+        self._rng = rng
+        self._mean = np.array(c.mean_ned_mps).reshape(3, 1)
+        self._sigma = np.array(c.sigma_ned_mps).reshape(3, 1)
+        self._tau_s = c.time_constant_s
+        self.has_current = bool(any(c.sigma_ned_mps) or any(c.mean_ned_mps))
+        self._b = self._sigma * rng.standard_normal((3, k)) if any(c.sigma_ned_mps) else np.zeros((3, k))
+        self._noise = np.empty((3, k))
+        self._current = self._mean + self._b
+
+    @property
+    def current_ned_mps(self) -> np.ndarray:
+        """(3, K), read-only view: it changes at the next ``advance``."""
+        view = self._current.view()
+        view.flags.writeable = False
+        return view
+
+    def advance(self, dt_s: float) -> None:
+        if not self._sigma.any():
+            return
+        decay = math.exp(-dt_s / self._tau_s)
+        self._rng.standard_normal(out=self._noise)
+        self._noise *= self._sigma * math.sqrt(1.0 - decay * decay)
+        self._b *= decay
+        self._b += self._noise
+        np.add(self._mean, self._b, out=self._current)
