@@ -199,3 +199,12 @@ def test_cuv_hil_plant_alone_serves_a_px4_style_autopilot_and_names_a_silent_one
                  "--set", "bridge.startup_timeout_s=0.5")
     assert silent.returncode == 1
     assert "autopilot silent on HIL link" in json.loads(silent.stdout)["error"]
+
+
+def test_a_failed_part_makes_the_run_exit_non_zero_and_says_which():
+    # GIVEN a plant that gives the autopilot 1 ms to start (it needs far longer)
+    done = cli("run", "--duration", "2", "--no-log", "--json", "--set", "bridge.startup_timeout_s=0.001")
+    result = json.loads(done.stdout)
+    assert done.returncode == 1
+    assert result["failed"] == ["plant"] and "autopilot silent" in result["plant"]["error"]
+    assert result["exit_codes"]["plant"] == 1
