@@ -38,6 +38,7 @@ StopFlag = Callable[[], bool]
 Progress = Callable[[str], None]
 _PR_SET_PDEATHSIG = 1
 _POLL_S = 0.05
+_INTERRUPTED = 130  # the CLI's exit code after Ctrl-C
 _GRACE_S = 5.0  # after SIGTERM, a child gets this long to write its summary before SIGKILL
 
 
@@ -207,8 +208,9 @@ class Child:
 
     @property
     def failed(self) -> bool:
-        """Exited non-zero, except by the SIGTERM the launcher sent (a stop before its handler was set)."""
-        if self.returncode in (0, None):
+        """Exited non-zero, except when stopped: by the launcher's SIGTERM before the child set its
+        handler, or by the user's Ctrl-C reaching it first (the CLI's exit code 130)."""
+        if self.returncode in (0, None, _INTERRUPTED):
             return False
         return not (self.terminated and self.returncode == -signal.SIGTERM)
 
