@@ -11,6 +11,7 @@ out, instead of multiplying by zero on every step. The source stays readable
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Callable, Sequence
 
 
@@ -42,9 +43,18 @@ def sparse_sum(terms: Sequence[tuple[float, str]]) -> str:
 
 
 def compile_function(name: str, args: Sequence[str], body: Sequence[str], namespace: dict | None = None) -> Callable:
-    """Compile ``def name(args): body`` (body lines without indentation); ``namespace`` gives globals (e.g. math)."""
+    """Compile ``def name(args): body`` (body lines without indentation); ``namespace`` gives globals (e.g. math).
+
+    The functions are pure, so one compiled function serves every model built from the
+    same parameters (a campaign builds thousands of vehicles; compiling costs ~1 ms).
+    """
+    return _compiled(name, tuple(args), tuple(body), tuple(sorted((namespace or {}).items())))
+
+
+@lru_cache(maxsize=512)
+def _compiled(name: str, args: tuple[str, ...], body: tuple[str, ...], namespace: tuple) -> Callable:
     source = f"def {name}({', '.join(args)}):\n" + "".join(f"    {line}\n" for line in body)
-    scope: dict = dict(namespace or {})
+    scope: dict = dict(namespace)
     exec(compile(source, f"<cuv_hil generated {name}>", "exec"), scope)  # noqa: S102 - our own generated source
     fn = scope[name]
     fn.source = source
