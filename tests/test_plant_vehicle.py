@@ -88,3 +88,9 @@ def test_non_finite_thrust_is_refused_and_the_state_kept(bad):
         with pytest.raises(ValueError, match="finite"):
             v.step(tuple(demand), MS)
     assert v.truth() == before
+
+
+@pytest.mark.parametrize("eta0, nu0", [((0, 0, float("nan"), 0, 0, 0), (0,) * 6), ((0,) * 6, (0,) * 5)])
+def test_bad_initial_state_is_refused(eta0, nu0):
+    with pytest.raises(ValueError, match="six finite numbers"):
+        Vehicle(PARAMS, "decoupled", still_water(), eta0=eta0, nu0=nu0)

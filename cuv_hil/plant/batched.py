@@ -100,7 +100,10 @@ class BatchedDecoupled:
         return eta, nu
 
     def step(self, thrust_demand_n: np.ndarray, dt_ns: int, current_ned_mps: np.ndarray | None = None) -> None:
-        """Advance all K vehicles by ``dt_ns``; ``thrust_demand_n`` (6, K) or (6,), current (3, K) or (3,) or None."""
+        """Advance all K vehicles by ``dt_ns``; ``thrust_demand_n`` (6, K) or (6,), current (3, K) or (3,) or None.
+
+        Demands beyond full thrust saturate; a NaN demand makes only its own vehicle's state NaN.
+        """
         if not isinstance(dt_ns, int) or dt_ns <= 0:
             raise ValueError(f"dt_ns = {dt_ns!r}: must be a positive integer number of nanoseconds")
         dt_s = dt_ns * 1e-9

@@ -44,7 +44,10 @@ class Vehicle:
         self.dynamics = dynamics
         self.environment = environment
         self._t_ns = t0_ns
-        self._x = self.dynamics.constrain(self.dynamics.state_from(tuple(map(float, eta0)), tuple(map(float, nu0))))
+        eta0, nu0 = tuple(map(float, eta0)), tuple(map(float, nu0))
+        if len(eta0) != 6 or len(nu0) != 6 or not all(map(math.isfinite, eta0 + nu0)):
+            raise ValueError(f"eta0 = {eta0}, nu0 = {nu0}: each must be six finite numbers")
+        self._x = self.dynamics.constrain(self.dynamics.state_from(eta0, nu0))
         self._thrust: Vec6 = _ZERO6
         self._limit_n = max_thrust_n(params.thrusters.fit)
         self._rk4 = rk4_fused(self.dynamics.spec)
