@@ -40,7 +40,8 @@ def test_lockstep_in_two_processes_is_deterministic_and_matches_single_process()
     for run in (a, b):
         plant, autopilot = run["plant"]["link"], run["autopilot"]["link"]
         assert autopilot["sent"] == plant["received"]
-        assert 0 <= plant["sent"] - autopilot["received"] <= 2 * run["plant"]["actuators"]["resent_ticks"]
+        # (tick 0 carries at most 4 messages: truth, GPS, DVL, HIL_SENSOR)
+        assert 0 <= plant["sent"] - autopilot["received"] <= 4 * run["plant"]["actuators"]["resent_ticks"]
         assert plant["bad"] == autopilot["bad"] == 0
 
 
