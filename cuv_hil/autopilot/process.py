@@ -58,7 +58,7 @@ class _Recorder(Protocol):
 @dataclass
 class AutopilotCounters:
     steps: int = 0  # HIL_SENSOR answered with a fresh command
-    duplicates: int = 0  # HIL_SENSOR re-sent with the same time: answered again, not re-used
+    duplicates: int = 0  # messages of a tick already stepped (re-sent): HIL_SENSOR answered again, none re-used
     out_of_order: int = 0  # HIL_SENSOR older than the last one: dropped
     measurements: int = 0
     manual_control: int = 0
@@ -107,9 +107,7 @@ class AutopilotProcess:
         self.thrust_n: Six = _ZERO6
         self._heard_ns: int | None = None  # io_clock time of the last message from the plant
         self._lost = False
-        start = self.request_mode(params.start_mode)
-        if not start.accepted:
-            self.last_refusal = start.reason
+        self.request_mode(params.start_mode)  # a refusal leaves DISARMED and says why in last_refusal
 
     # ------------------------------------------------------------------ loop
 
