@@ -19,7 +19,7 @@ import select
 import socket
 import time
 from dataclasses import asdict, dataclass
-from typing import Iterable
+from typing import Protocol, Sequence
 
 import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before mavutil is imported)
 from pymavlink import mavutil
@@ -44,6 +44,14 @@ class LinkCounters:
         return asdict(self)
 
 
+class LinkTap(Protocol):
+    """Sees what a link moved (a flight recorder): the bytes of one write or one read, and the
+    messages counted in ``sent``/``received`` for it, so a log can match the counters exactly."""
+
+    def sent(self, data: bytes, msgs: Sequence) -> None: ...
+    def received(self, data: bytes, msgs: Sequence) -> None: ...
+
+
 class Link:
     """One MAVLink 2 connection: ``send``/``send_many``, non-blocking ``receive``, ``wait``.
 
@@ -64,6 +72,7 @@ class Link:
         self.url = url
         self.peer = peer
         self.counters = LinkCounters()
+        self.tap: LinkTap | None = None
         try:
             self._conn = mavutil.mavlink_connection(
                 url, source_system=source_system, source_component=source_component, retries=0
@@ -93,7 +102,7 @@ class Link:
     def send(self, msg: MAVLinkMessage) -> None:
         self.send_many((msg,))
 
-    def send_many(self, msgs: Iterable[MAVLinkMessage]) -> None:
+    def send_many(self, msgs: Sequence[MAVLinkMessage]) -> None:
         """Write the messages as one write (one datagram on UDP: a tick's messages travel together)."""
         frames = []
         for msg in msgs:
@@ -101,8 +110,11 @@ class Link:
             self._mav.seq = (self._mav.seq + 1) & 0xFF
         if not frames:
             return
-        if self.write_bytes(b"".join(frames)):
+        data = b"".join(frames)
+        if self.write_bytes(data):
             self.counters.sent += len(frames)
+            if self.tap is not None:
+                self.tap.sent(data, msgs)
 
     def write_bytes(self, data: bytes) -> bool:
         """Raw bytes on the transport (also how tests inject garbage); False if refused."""
@@ -125,7 +137,10 @@ class Link:
                 break  # a stream peer went away: nothing more to read now
             if not data:
                 break
+            first = len(out)
             self._parse(data, out)
+            if self.tap is not None:
+                self.tap.received(data, out[first:])
         return out
 
     def wait(self, timeout_s: float, spin_s: float = 0.0) -> bool:
