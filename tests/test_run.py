@@ -203,9 +203,14 @@ def test_cuv_hil_plant_alone_serves_a_px4_style_autopilot_and_names_a_silent_one
 
 
 def test_a_failed_part_makes_the_run_exit_non_zero_and_says_which():
-    # GIVEN a plant that gives the autopilot 1 ms to start (it needs far longer)
-    done = cli("run", "--duration", "2", "--no-log", "--json", "--set", "bridge.startup_timeout_s=0.001")
+    # GIVEN an autopilot that expects the plant under another system id: it drops everything
+    done = cli(
+        "run", "--duration", "2", "--no-log", "--json",
+        "--set", "autopilot.plant_system_id=99", "--set", "bridge.startup_timeout_s=2",
+    )
     result = json.loads(done.stdout)
+    # THEN the plant gives up with a clear error, the run exits 1 naming it, the drops are counted
     assert done.returncode == 1
     assert result["failed"] == ["plant"] and "autopilot silent" in result["plant"]["error"]
     assert result["exit_codes"]["plant"] == 1
+    assert result["autopilot"]["link"]["unexpected_source"] > 0 and result["autopilot"]["link"]["received"] == 0
