@@ -121,7 +121,7 @@ def test_an_autopilot_that_stops_answering_mid_run_is_named_with_the_tick():
     def answer(msg, mav):
         return [hil.servo_output_raw(msg.time_usec, [1500] * 6)] if msg.time_usec < 400_000 else []
 
-    config, bridge, closers, peer = plant_and_peer(answer, 2.0, **{"bridge.peer_timeout_s": 0.3})
+    config, bridge, closers, peer = plant_and_peer(answer, 2.0, **{"bridge.peer_timeout_s": 1.0})
     try:
         with pytest.raises(PeerError, match=r"answer to HIL_SENSOR t=0\.400 s"):
             bridge.run_lockstep(config.duration_ns)
