@@ -68,6 +68,7 @@ class EscGateway:
         self._counts = dict.fromkeys(GATEWAY_COUNTERS, 0)
         self.statuses: list[StatusReading | None] = [None] * N_ESC
         self.node_statuses: dict[int, NodeStatus] = {}
+        self.tap = None  # sees every frame sent and taken: sent(can_id, data), received(can_id, data)
 
     @property
     def counters(self) -> dict[str, int]:
@@ -104,7 +105,10 @@ class EscGateway:
         """Take every pending frame; keep the latest Status per ESC index and NodeStatus per node."""
         now_us = now_ns // 1000
         for message in pending(self._bus, self._counts):
-            transfer = self._rx.accept(now_us, can_id_of(message), bytes(message.data))
+            can_id, data = can_id_of(message), bytes(message.data)
+            if self.tap is not None:
+                self.tap.received(can_id, data)
+            transfer = self._rx.accept(now_us, can_id, data)
             if transfer is None:
                 continue
             if transfer.data_type_id == ESC_STATUS.data_type_id:
@@ -130,5 +134,8 @@ class EscGateway:
                 self._bus.send(message_of(can_id, data))
             except can.CanError:
                 self._counts["send_errors"] += 1
+                continue
+            if self.tap is not None:
+                self.tap.sent(can_id, data)
         self._counts["commands_sent"] += 1
         return cmd
