@@ -36,15 +36,26 @@ class Row:
 Progress = Callable[[str], None]
 
 
-def groups() -> dict[str, ModuleType]:
-    found: dict[str, ModuleType] = {}
-    for info in pkgutil.iter_modules(__path__):
-        if info.name.startswith("_"):
-            continue
-        module = importlib.import_module(f"{__name__}.{info.name}")
-        if hasattr(module, "run"):
-            found[info.name] = module
-    return dict(sorted(found.items()))
+def names() -> list[str]:
+    """The benchmark groups, found without importing them (their imports are heavy)."""
+    return sorted(info.name for info in pkgutil.iter_modules(__path__) if not info.name.startswith("_"))
+
+
+def help_line(name: str) -> str:
+    """A group's ``HELP`` string, read from its source so ``--help`` stays fast."""
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse((Path(__file__).with_name(f"{name}.py")).read_text(encoding="utf-8"))
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "HELP" for t in node.targets):
+            if isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
+                return node.value.value
+    return ast.get_docstring(tree) or name
+
+
+def load(name: str) -> ModuleType:
+    return importlib.import_module(f"{__name__}.{name}")
 
 
 def time_per_call_ns(fn: Callable[[], object], *, min_time_s: float = 0.3, repeats: int = 5) -> float:
