@@ -36,16 +36,15 @@ from typing import Callable, Protocol, Sequence
 from cuv_hil.clock import Clock, MonotonicClock
 from cuv_hil.errors import PeerError
 from cuv_hil.geo import GeoOrigin
-from cuv_hil.log import schemas
 from cuv_hil.mavlink import hil
 from cuv_hil.mavlink.connection import Link
 from cuv_hil.plant.bridge_params import BridgeParams
 from cuv_hil.plant.hil_encoder import tick_messages
 from cuv_hil.plant.state import Truth
+from cuv_hil.plant.telemetry import PlantTelemetry
 from cuv_hil.plant.timing import TickTiming
 
 _TRUTH_RECORD = struct.Struct("<q12d")
-_POSE_EVERY_TICKS = 10
 _STOP_CHECK_S = 0.1  # a blocking wait looks at the stop flag this often (wall time)
 _ZERO6 = (0.0,) * 6
 
@@ -75,10 +74,6 @@ class _Escs(Protocol):
     def poll(self, now_ns: int) -> object: ...
 
 
-class _Recorder(Protocol):
-    def write(self, topic: str, t_ns: int, data: dict) -> object: ...
-
-
 @dataclass
 class ActuatorCounters:
     answered: int = 0  # actuator messages applied
@@ -103,10 +98,12 @@ class PlantBridge:
         escs: _Escs,
         origin: GeoOrigin,
         dvl_variance_m2ps2: float,
-        recorder: _Recorder | None = None,
+        recorder=None,
         io_clock: Clock | None = None,
+        events: Callable[[int], object] | None = None,
     ) -> None:
         self.params = params
+        self.events = events  # a scripted timeline (faults, current): called with t_ns at each tick boundary
         self.link = link
         self.vehicle = vehicle
         self.sensors = sensors
@@ -114,7 +111,9 @@ class PlantBridge:
         self.escs = escs
         self.origin = origin
         self.dvl_variance_m2ps2 = dvl_variance_m2ps2
-        self.recorder = recorder
+        self.telemetry = None if recorder is None else PlantTelemetry(recorder, origin, lambda: self.t_ns)
+        if self.telemetry is not None:
+            self.telemetry.attach(link, gateway)
         self.io_clock = io_clock or MonotonicClock()
         self.counters = ActuatorCounters()
         self.timing: TickTiming | None = None
@@ -150,6 +149,8 @@ class PlantBridge:
         second_ns = 1_000_000_000
         while self.t_ns < duration_ns and not should_stop():
             t_ns = self.t_ns
+            if self.events is not None:
+                self.events(t_ns)
             time_usec = self._emit(t_ns)
             if peer_step is not None:
                 peer_step()
@@ -191,6 +192,8 @@ class PlantBridge:
             t_ns = self.t_ns
             clock.sleep_until_ns(base_ns + t_ns)
             start_ns = clock.now_ns() - base_ns
+            if self.events is not None:
+                self.events(t_ns)
             self._take_latest(self.link.receive(), t_ns)
             self._emit(t_ns)
             self._advance(t_ns)
@@ -207,9 +210,10 @@ class PlantBridge:
     def _emit(self, t_ns: int) -> int:
         """Send the tick's messages, then do the bookkeeping while the autopilot computes."""
         truth = self.vehicle.truth()
+        samples = self.sensors.sample(truth)
         msgs = tick_messages(
             truth,
-            self.sensors.sample(truth),
+            samples,
             self.origin,
             dvl_variance_m2ps2=self.dvl_variance_m2ps2,
             send_truth=self.params.send_truth,
@@ -218,19 +222,10 @@ class PlantBridge:
         self._last_msgs = msgs
         self._hash.update(_TRUTH_RECORD.pack(truth.t_ns, *truth.eta, *truth.nu))
         self.gateway.poll(t_ns)  # the ESCs' Status frames of the last tick
-        if self.recorder is not None:
-            self._record(truth)
+        if self.telemetry is not None:
+            self.telemetry.tick(truth, samples, self.escs.duty_pct)
+            self.telemetry.statuses(self.gateway.statuses)
         return hil.t_ns_to_usec(t_ns)
-
-    def _record(self, truth: Truth) -> None:
-        self.recorder.write("plant/truth", truth.t_ns, _truth_record(truth))
-        if self.ticks % _POSE_EVERY_TICKS == 0:  # Foxglove's 3D panel: 25 Hz is plenty
-            x, y, z, phi, theta, psi = truth.eta
-            q = hil.quaternion_from_euler(phi, theta, psi)
-            self.recorder.write(
-                "plant/pose", truth.t_ns, schemas.pose_in_frame(truth.t_ns, "ned", (x, y, z), q),
-                schema_name=schemas.POSE_IN_FRAME,
-            )
 
     def _await_answer(self, time_usec: int, t_ns: int, should_stop: Callable[[], bool], *, first: bool) -> bool:
         """True once the answer to ``time_usec`` is applied; False if stopped while waiting."""
@@ -321,15 +316,17 @@ class PlantBridge:
                 self._event(t_ns, "failsafe_start")
             self.counters.failsafe_ticks += 1
         if self._command is None or self._in_failsafe:
-            self.gateway.send_normalized(_ZERO6, t_ns)
+            sent = self.gateway.send_normalized(_ZERO6, t_ns)
         elif self._command[0]:
-            self.gateway.send_pwm(self._command[1], t_ns)
+            sent = self.gateway.send_pwm(self._command[1], t_ns)
         else:
-            self.gateway.send_normalized(self._command[1], t_ns)
+            sent = self.gateway.send_normalized(self._command[1], t_ns)
+        if self.telemetry is not None:
+            self.telemetry.command(t_ns, sent, self._in_failsafe)
 
     def _event(self, t_ns: int, kind: str) -> None:
-        if self.recorder is not None:
-            self.recorder.write("plant/events", t_ns, {"event": kind})
+        if self.telemetry is not None:
+            self.telemetry.event(t_ns, kind)
 
     # --------------------------------------------------------------- summary
 
@@ -361,12 +358,4 @@ def _final_state(truth: Truth) -> dict:
         "depth_m": z,
         "heading_deg": math.degrees(psi),
         "speed_mps": math.hypot(truth.nu[0], truth.nu[1]),
-    }
-
-
-def _truth_record(truth: Truth) -> dict:
-    return {
-        "eta": list(truth.eta),
-        "nu": list(truth.nu),
-        "thrust_n": list(truth.thrust_n),
     }

@@ -47,6 +47,11 @@ class Environment:
         """False for still water: no mean current and no variation, ever."""
         return self._varies or any(self._mean)
 
+    def set_mean_ned_mps(self, mean_ned_mps: Vec3) -> None:
+        """A new mean current from now on (a scripted event); the variation about it goes on."""
+        self._mean = tuple(float(v) for v in mean_ned_mps)
+        self.current_ned_mps = self._total()
+
     def advance(self, dt_s: float) -> None:
         if not self._varies:
             return
