@@ -21,6 +21,8 @@ from typing import Sequence
 import cuv_hil.mavlink  # noqa: F401  (MAVLINK20 before any mavutil import)
 from pymavlink.dialects.v20 import common as mavlink2
 
+from cuv_hil.mavlink.esc_status import ESCS_PER_MESSAGE, MAVLINK_MSG_ID_ESC_STATUS, MAVLink_esc_status_message
+
 Vec3 = tuple[float, float, float]
 
 # HIL_SENSOR.fields_updated bits (MAVLink common, HIL_SENSOR_UPDATED_FLAGS).
@@ -44,6 +46,7 @@ ID_VISION_SPEED_ESTIMATE = mavlink2.MAVLINK_MSG_ID_VISION_SPEED_ESTIMATE
 ID_SERVO_OUTPUT_RAW = mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW
 ID_HIL_ACTUATOR_CONTROLS = mavlink2.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 ID_MANUAL_CONTROL = mavlink2.MAVLINK_MSG_ID_MANUAL_CONTROL
+ID_ESC_STATUS = MAVLINK_MSG_ID_ESC_STATUS
 
 
 def t_ns_to_usec(t_ns: int) -> int:
@@ -291,3 +294,34 @@ def sanitize_normalized(values: Sequence[float]) -> Sanitized:
     out = tuple(min(1.0, max(-1.0, v)) for v in values)
     clamped = sum(1 for a, b in zip(out, values) if a != b)
     return Sanitized(out, clamped, False)
+
+
+@dataclass(frozen=True, slots=True)
+class EscTelemetry:
+    """One ESC's status as ESC_STATUS carries it; NaN voltage/current: no fresh status."""
+
+    index: int
+    rpm: int
+    voltage_v: float
+    current_a: float
+
+
+def esc_status(time_usec: int, first_index: int, telemetry: Sequence[EscTelemetry | None]) -> MAVLink_esc_status_message:
+    """ESC_STATUS for ESCs ``first_index`` .. +3; a missing one is rpm 0, NaN voltage and current."""
+    slots = list(telemetry[:ESCS_PER_MESSAGE]) + [None] * (ESCS_PER_MESSAGE - len(telemetry[:ESCS_PER_MESSAGE]))
+    return MAVLink_esc_status_message(
+        first_index,
+        time_usec,
+        [t.rpm if t else 0 for t in slots],
+        [t.voltage_v if t else math.nan for t in slots],
+        [t.current_a if t else math.nan for t in slots],
+    )
+
+
+def parse_esc_status(msg: MAVLink_esc_status_message, n_esc: int) -> list[EscTelemetry]:
+    """The ESCs of one ESC_STATUS below ``n_esc`` (the slots past the last ESC are padding)."""
+    return [
+        EscTelemetry(msg.index + i, int(msg.rpm[i]), float(msg.voltage[i]), float(msg.current[i]))
+        for i in range(ESCS_PER_MESSAGE)
+        if msg.index + i < n_esc
+    ]

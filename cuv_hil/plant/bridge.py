@@ -39,7 +39,7 @@ from cuv_hil.geo import GeoOrigin
 from cuv_hil.mavlink import hil
 from cuv_hil.mavlink.connection import Link
 from cuv_hil.plant.bridge_params import BridgeParams
-from cuv_hil.plant.hil_encoder import tick_messages
+from cuv_hil.plant.hil_encoder import esc_status_messages, tick_messages
 from cuv_hil.plant.state import Truth
 from cuv_hil.plant.telemetry import PlantTelemetry
 from cuv_hil.plant.timing import TickTiming
@@ -120,6 +120,8 @@ class PlantBridge:
         self.ticks = 0
         self.t_ns = 0  # simulated time of the next tick
         self._tick_ns = params.tick_ns
+        self._esc_period_ns = round(1e9 / params.esc_status_hz) if params.esc_status_hz else 0
+        self._esc_max_age_ns = round(params.esc_status_max_age_s * 1e9)
         self._channels = params.esc_channels
         self._command: tuple[bool, tuple] | None = None  # (is PWM, sanitized values) of the last usable one
         self._command_t_ns: int | None = None
@@ -218,6 +220,8 @@ class PlantBridge:
             dvl_variance_m2ps2=self.dvl_variance_m2ps2,
             send_truth=self.params.send_truth,
         )
+        if self._esc_period_ns and t_ns % self._esc_period_ns < self._tick_ns:  # the ESCs' telemetry, 10 Hz
+            msgs = esc_status_messages(hil.t_ns_to_usec(t_ns), self.gateway.statuses, t_ns, self._esc_max_age_ns) + msgs
         self.link.send_many(msgs)
         self._last_msgs = msgs
         self._hash.update(_TRUTH_RECORD.pack(truth.t_ns, *truth.eta, *truth.nu))

@@ -23,6 +23,8 @@ class BridgeParams(Model):
     peer_timeout_s: float = Field(default=5.0, gt=0)  # wall time a lockstep tick waits for its answer
     startup_timeout_s: float = Field(default=30.0, gt=0)  # wall time for the first answer (peer starting up)
     spin_wait_s: float = Field(default=0.0, ge=0, le=0.1)  # busy-poll this long before sleeping on the link (0: never)
+    esc_status_hz: float = Field(default=10.0, ge=0, le=100)  # ESC_STATUS forwarding rate (0: none)
+    esc_status_max_age_s: float = Field(default=0.3, gt=0)  # an older esc.Status is forwarded as NaN (ESC silent)
     resend_s: float = Field(default=0.2, gt=0)  # wall time: a tick still unanswered after this is sent again
 
     @property

@@ -46,6 +46,22 @@ def truth_message(truth: Truth, origin: GeoOrigin) -> hil.mavlink2.MAVLink_hil_s
     )
 
 
+def esc_status_messages(time_usec: int, readings: Sequence, now_ns: int, max_age_ns: int) -> list:
+    """The gateway's latest esc.Status per ESC as ESC_STATUS messages (4 ESCs each: index 0, 4, ...).
+
+    ``readings[i]`` is ESC i's ``StatusReading`` (``t_ns``, ``status``) or None; one never
+    received or older than ``max_age_ns`` goes out as NaN, so the autopilot sees a silent ESC.
+    """
+    telemetry = [
+        hil.EscTelemetry(i, r.status.rpm, r.status.voltage, r.status.current)
+        if r is not None and now_ns - r.t_ns <= max_age_ns
+        else None
+        for i, r in enumerate(readings)
+    ]
+    per = hil.ESCS_PER_MESSAGE
+    return [hil.esc_status(time_usec, first, telemetry[first : first + per]) for first in range(0, len(telemetry), per)]
+
+
 def tick_messages(
     truth: Truth,
     samples: Sequence[Sample],
