@@ -10,7 +10,7 @@ is done in the first few ticks of simulated time (the vehicle is disarmed until 
 fast lockstep runs. A request not answered within ``retry_s`` of simulated time is sent again.
 
 Its scripted events: ``gcs_loss`` (no heartbeat, nothing read or sent, for a while) and
-``param`` (PARAM_SET).
+``param`` (PARAM_SET), played once the vehicle has been heard (udpin learns its address then).
 """
 
 from __future__ import annotations
@@ -91,7 +91,8 @@ class GroundStation:
     # ------------------------------------------------------------------ the loop
 
     def step(self, now_ns: int) -> None:
-        self._play_events(now_ns)
+        if self._state != "connect":  # udpin learns where the vehicle is from its first message
+            self._play_events(now_ns)
         if self._silent_until_ns is not None and now_ns < self._silent_until_ns:
             return
         self._silent_until_ns = None
