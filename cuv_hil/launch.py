@@ -96,7 +96,7 @@ def run_plant_side(
         summary["error"] = str(exc)
     finally:
         close_all(closers)
-    return _close_recorder(recorder, "plant/summary", bridge.t_ns, summary)
+    return _close_recorder(recorder, "/plant/summary", bridge.t_ns, summary)
 
 
 def run_autopilot_side(config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None) -> dict:
@@ -111,7 +111,7 @@ def run_autopilot_side(config: RunConfig, *, should_stop: StopFlag, log_path: st
         summary["error"] = str(exc)
     finally:
         close_all(closers)
-    return _close_recorder(recorder, "autopilot/summary", process.t_ns, summary)
+    return _close_recorder(recorder, "/autopilot/summary", process.t_ns, summary)
 
 
 def _close_recorder(recorder, topic: str, t_ns: int, summary: dict) -> dict:

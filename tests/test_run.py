@@ -64,11 +64,11 @@ def test_flight_log_holds_both_sides(tmp_path):
     assert result["log"]["path"] == str(log) and not result["log"]["damaged"]
     flight = open_log(log)
     topics = {c.topic for c in flight.channels.values()}
-    assert {"plant/truth", "plant/pose", "plant/summary", "autopilot/output", "autopilot/summary"} <= topics
-    truth = list(flight.messages("plant/truth"))
+    assert {"/plant/truth", "/plant/pose", "/plant/summary", "/autopilot/output", "/autopilot/summary"} <= topics
+    truth = list(flight.messages("/plant/truth"))
     assert len(truth) == result["plant"]["ticks"] == 500
     assert [m.t_ns for m in truth] == sorted(m.t_ns for m in truth)
-    (summary,) = flight.messages("plant/summary")
+    (summary,) = flight.messages("/plant/summary")
     assert summary.data["truth_sha256"] == result["plant"]["truth_sha256"]
     assert result["plant"]["log"]["dropped"] == result["autopilot"]["log"]["dropped"] == 0
 

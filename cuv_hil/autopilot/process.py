@@ -30,8 +30,10 @@ from cuv_hil.autopilot.measurements import Measurement
 from cuv_hil.autopilot.modes import Mode, ModeInputs, Transition, transition
 from cuv_hil.autopilot.outputs import ENCODERS
 from cuv_hil.autopilot.process_params import AutopilotProcessParams
+from cuv_hil.autopilot.telemetry import AutopilotTelemetry
 from cuv_hil.clock import Clock, MonotonicClock
 from cuv_hil.errors import PeerError
+from cuv_hil.geo import GeoOrigin
 from cuv_hil.mavlink import hil
 from cuv_hil.mavlink.connection import Link
 
@@ -49,10 +51,6 @@ class GcsHost(Protocol):
     """The GCS side (``cuv_hil.mavlink.gcs.server.GcsServer``): owns its link, routes, answers."""
 
     def step(self, now_ns: int) -> None: ...
-
-
-class _Recorder(Protocol):
-    def write(self, topic: str, t_ns: int, data: dict) -> object: ...
 
 
 @dataclass
@@ -75,14 +73,17 @@ class AutopilotProcess:
         link: Link,
         navigator: Navigator | None = None,
         gcs: GcsHost | None = None,
-        recorder: _Recorder | None = None,
+        recorder=None,
         io_clock: Clock | None = None,
     ) -> None:
         self.params = params
         self.link = link
         self.navigator = navigator
         self.gcs = gcs
-        self.recorder = recorder
+        origin = GeoOrigin(params.decoder.origin_lat_deg, params.decoder.origin_lon_deg)
+        self.telemetry = None if recorder is None else AutopilotTelemetry(recorder, origin, lambda: self.t_ns)
+        if self.telemetry is not None:
+            self.telemetry.attach(link)
         self.io_clock = io_clock or MonotonicClock()
         self.decoder = HilDecoder(params.decoder)
         self.counters = AutopilotCounters()
@@ -174,15 +175,10 @@ class AutopilotProcess:
         self.link.send(answer)
         self._last_answer = answer
         self.counters.steps += 1
-        if self.recorder is not None:
-            self.recorder.write(
-                "autopilot/output",
-                self.t_ns,
-                {"mode": self.mode.name, "thrust_n": list(self.thrust_n), "duty_pct": list(duty)},
-            )
-            snapshot = getattr(self.navigator, "last_snapshot", None)
-            if snapshot and self.mode not in (Mode.DISARMED, Mode.MANUAL):
-                self.recorder.write("autopilot/navigation", self.t_ns, snapshot)
+        if self.telemetry is not None:
+            served = self.mode not in (Mode.DISARMED, Mode.MANUAL)
+            snapshot = getattr(self.navigator, "last_snapshot", None) if served else None
+            self.telemetry.step(self.t_ns, self.mode.name, self.thrust_n, duty, self.navigator, snapshot)
 
     def _feed_sensor(self, msg, time_usec: int, decode: Callable) -> None:
         """A measurement of a tick not yet stepped; one of a re-sent tick is a duplicate."""
@@ -199,19 +195,13 @@ class AutopilotProcess:
             self.navigator.update(measurement)
 
     def _on_truth(self, msg) -> None:
-        """Ground truth: logged; it steers only when the config asks for perfect sensors."""
+        """Ground truth (logged by the link's tap); it steers only when the config asks for perfect sensors."""
         if self.params.perfect_sensors:
             if msg.time_usec <= self._last_sensor_usec:
                 self.counters.duplicates += 1
                 return
             for m in self.decoder.truth(msg):
                 self._feed(m)
-        if self.recorder is not None:
-            self.recorder.write(
-                "autopilot/truth_seen",
-                hil.usec_to_t_ns(msg.time_usec),
-                {"q": list(msg.attitude_quaternion), "lat": msg.lat, "lon": msg.lon, "alt_mm": msg.alt},
-            )
 
     def _on_manual_control(self, msg) -> None:
         self.counters.manual_control += 1
@@ -235,6 +225,8 @@ class AutopilotProcess:
         if result.accepted:
             if result.mode is not self.mode:
                 self._event(f"mode {self.mode.name} -> {result.mode.name}")
+                if self.telemetry is not None:
+                    self.telemetry.mode(self.t_ns, self.mode.name, result.mode.name)
             self.mode = result.mode
         else:
             self.counters.mode_refusals += 1
@@ -260,8 +252,8 @@ class AutopilotProcess:
     # --------------------------------------------------------------- summary
 
     def _event(self, text: str) -> None:
-        if self.recorder is not None:
-            self.recorder.write("autopilot/events", self.t_ns, {"event": text})
+        if self.telemetry is not None:
+            self.telemetry.event(self.t_ns, text)
 
     def summary(self) -> dict:
         out = {
