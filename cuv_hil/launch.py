@@ -27,11 +27,13 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Protocol
 
 from cuv_hil.clock import MonotonicClock
 from cuv_hil.config import dump, with_overrides
 from cuv_hil.errors import PeerError
+from cuv_hil.autopilot.process import AutopilotProcess
+from cuv_hil.plant.bridge import PlantBridge
 from cuv_hil.system import RunConfig, build_autopilot, build_plant, close_all
 
 StopFlag = Callable[[], bool]
@@ -124,7 +126,16 @@ def _close_recorder(recorder, topic: str, t_ns: int, summary: dict) -> dict:
     return summary
 
 
-def run_single_process(config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None) -> dict:
+class Observer(Protocol):
+    """Watches a single-process run (the paper's experiments): once before it, then every tick."""
+
+    def start(self, bridge: PlantBridge, process: AutopilotProcess) -> None: ...
+    def tick(self, bridge: PlantBridge, process: AutopilotProcess) -> None: ...  # after the autopilot answered
+
+
+def run_single_process(
+    config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None, observer: Observer | None = None
+) -> dict:
     """Both sides in this process over a real UDP socket pair, stepped in turn (lockstep only)."""
     config = with_free_port(config)
     clock = FollowClock()
@@ -132,11 +143,19 @@ def run_single_process(config: RunConfig, *, should_stop: StopFlag, log_path: st
     process, ap_closers = build_autopilot(config, recorder=recorder)
     bridge, plant_closers = build_plant(config, recorder=recorder)
     clock.source = lambda: bridge.t_ns
+    timeout_s = config.bridge.peer_timeout_s
+    if observer is None:
+        peer_step = lambda: process.serve_once(timeout_s)  # noqa: E731
+    else:
+        observer.start(bridge, process)
+
+        def peer_step() -> None:
+            process.serve_once(timeout_s)
+            observer.tick(bridge, process)
+
     try:
         try:
-            plant = bridge.run_lockstep(
-                config.duration_ns, should_stop, peer_step=lambda: process.serve_once(config.bridge.peer_timeout_s)
-            )
+            plant = bridge.run_lockstep(config.duration_ns, should_stop, peer_step=peer_step)
         except PeerError as exc:
             plant = bridge.summary()
             plant["error"] = str(exc)

@@ -21,10 +21,16 @@ from pydantic import Field
 
 from cuv_hil.autopilot.ekf import EkfEstimator
 from cuv_hil.autopilot.navigation import Navigator
-from cuv_hil.autopilot.params import NavigationParams
+from cuv_hil.autopilot.guidance import EllipseTrajectory, PointTarget, Waypoint, WaypointMission
+from cuv_hil.autopilot.params import GuidanceParams, NavigationParams
 from cuv_hil.autopilot.process import AutopilotProcess
 from cuv_hil.autopilot.raw_estimator import RawEstimator
-from cuv_hil.autopilot.process_params import AutopilotProcessParams
+from cuv_hil.autopilot.process_params import (
+    AutopilotProcessParams,
+    EllipseReference,
+    PointReference,
+    Reference,
+)
 from cuv_hil.config import Model, load
 from cuv_hil.esc.params import EscParams
 from cuv_hil.geo import GeoOrigin
@@ -119,6 +125,16 @@ def build_navigator(params: NavigationParams, estimator: str) -> Navigator:
 
 
 
+def build_reference(ref: Reference, guidance: GuidanceParams) -> PointTarget | WaypointMission | EllipseTrajectory:
+    """AUTO's reference from a run config's ``autopilot.reference``."""
+    if isinstance(ref, PointReference):
+        return PointTarget(ref.north_m, ref.east_m, ref.depth_m)
+    if isinstance(ref, EllipseReference):
+        return EllipseTrajectory(guidance.ellipse, ref.start_s, ref.depth_m)
+    waypoints = tuple(Waypoint(w.north_m, w.east_m, w.depth_m) for w in ref.waypoints)
+    return WaypointMission(waypoints, guidance.acceptance_radius_m)
+
+
 def build_autopilot(config: RunConfig, *, recorder=None) -> tuple[AutopilotProcess, list]:
     a = config.autopilot
     link = Link(
@@ -130,6 +146,8 @@ def build_autopilot(config: RunConfig, *, recorder=None) -> tuple[AutopilotProce
     )
     closers = [link]
     navigator = build_navigator(a.navigation, a.estimator)
+    if a.reference is not None:
+        navigator.set_reference(build_reference(a.reference, a.navigation.guidance))
     process = AutopilotProcess(a, link=link, navigator=navigator, recorder=recorder)
     return process, closers
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -64,6 +64,37 @@ class ModeRequest(Model):
     mode: ModeName
 
 
+class PointReference(Model):
+    """AUTO steers for one point and holds there (Fig. 6/7)."""
+
+    kind: Literal["point"]
+    north_m: float
+    east_m: float
+    depth_m: float | None = None  # None: the depth at engagement
+
+
+class WaypointParams(Model):
+    north_m: float
+    east_m: float
+    depth_m: float | None = None
+
+
+class WaypointsReference(Model):
+    kind: Literal["waypoints"]
+    waypoints: tuple[WaypointParams, ...] = Field(min_length=1)
+
+
+class EllipseReference(Model):
+    """Fig. 5's ellipse (``navigation.guidance.ellipse``), started at ``start_s`` of simulated time."""
+
+    kind: Literal["ellipse"]
+    start_s: float = Field(default=0.0, ge=0)
+    depth_m: float | None = None
+
+
+Reference = Annotated[PointReference | WaypointsReference | EllipseReference, Field(discriminator="kind")]
+
+
 class AutopilotProcessParams(Model):
     link: str = "udpin:127.0.0.1:14560"  # HIL link (pymavlink connection string)
     system_id: int = Field(default=1, ge=1, le=254)
@@ -72,6 +103,7 @@ class AutopilotProcessParams(Model):
     plant_component_id: int = Field(default=51, ge=1, le=254)
     initial_mode: ModeName = "DISARMED"
     mode_schedule: tuple[ModeRequest, ...] = ()  # scripted mode changes, in time order
+    reference: Reference | None = None  # AUTO's reference from the start (a GCS mission may replace it)
     estimator: Literal["ekf", "raw"] = "ekf"  # the paper's EKF, or raw measurements (its "without EKF")
     perfect_sensors: bool = False  # steer by HIL_STATE_QUATERNION (truth) instead of the sensors
     spin_wait_s: float = Field(default=0.0, ge=0, le=0.1)  # busy-poll the HIL link this long before sleeping
