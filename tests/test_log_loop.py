@@ -1,0 +1,86 @@
+"""The flight log of a real `cuv-hil run` (two processes, merged file) holds everything, once."""
+
+from __future__ import annotations
+
+import base64
+import json
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from cuv_hil.log import open_log
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.timeout(180)
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    log = tmp_path_factory.mktemp("flight") / "flight.mcap"
+    done = subprocess.run(
+        [sys.executable, "-m", "cuv_hil", "run", "--duration", "3", "--log", str(log), "--json"],
+        cwd=ROOT, capture_output=True, text=True, timeout=150,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout), open_log(log)
+
+
+def test_link_counters_match_the_logged_messages_exactly(flight):
+    # GIVEN a two-process run with its merged log
+    result, log = flight
+    counts = {t.topic: t.count for t in log.summary().topics}
+    # THEN per side and direction the decoded MAVLink messages equal the link's counters
+    for side in ("plant", "autopilot"):
+        link = result[side]["link"]
+        for direction, counter in (("tx", "sent"), ("rx", "received")):
+            logged = sum(n for topic, n in counts.items() if topic.startswith(f"/{side}/link/hil/{direction}/"))
+            assert logged == link[counter], (side, direction)
+    # AND every message the processes wrote is in the merged file, none dropped
+    assert sum(counts.values()) == result["plant"]["log"]["written"] + result["autopilot"]["log"]["written"]
+    assert result["plant"]["log"]["dropped"] == result["autopilot"]["log"]["dropped"] == 0
+
+
+def test_raw_bytes_hold_every_logged_message(flight):
+    # GIVEN the raw datagrams the autopilot received
+    import cuv_hil.mavlink.hil  # noqa: F401  (registers ESC_STATUS in the dialect)
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    result, log = flight
+    parser = mavlink2.MAVLink(None)
+    parsed = Counter()
+    for m in log.messages("/autopilot/link/hil"):
+        assert m.data["direction"] in ("rx", "tx")
+        for msg in parser.parse_buffer(base64.b64decode(m.data["data"])) or ():
+            parsed[(m.data["direction"], msg.get_type())] += 1
+    # THEN parsing them again gives exactly the decoded topics' counts
+    counts = {t.topic: t.count for t in log.summary().topics}
+    for (direction, name), n in parsed.items():
+        assert counts[f"/autopilot/link/hil/{direction}/{name}"] == n
+
+
+def test_every_topic_of_the_issue_is_there_with_one_fixed_schema(flight):
+    result, log = flight
+    topics = {t.topic: t for t in log.summary().topics}
+    ticks = result["plant"]["ticks"]
+    # ground truth, sensors, ESC commands at the tick rate; statuses of the six ESCs
+    for topic in ("/plant/truth", "/plant/sensors/imu", "/plant/sensors/mag", "/plant/esc/command",
+                  "/autopilot/output", "/autopilot/estimate"):
+        assert topics[topic].count == ticks, topic
+    assert all(topics[f"/esc/{i}/status"].count > 0 for i in range(6))
+    assert topics["/plant/can"].count == result["plant"]["escs"]["frames_in"] + result["plant"]["escs"]["frames_out"]
+    # Foxglove's schemas for truth and estimate, and the static frame
+    for topic, schema in (("/plant/pose", "foxglove.PoseInFrame"), ("/autopilot/pose", "foxglove.PoseInFrame"),
+                          ("/plant/fix", "foxglove.LocationFix"), ("/autopilot/fix", "foxglove.LocationFix"),
+                          ("/foxglove/ned_in_enu", "foxglove.FrameTransform")):
+        assert topics[topic].schema_name == schema
+    # one channel per topic (one schema for the whole flight)
+    names = Counter(c.topic for c in log.channels.values())
+    assert max(names.values()) == 1
+    # the EKF's state and covariance; truth carries nu_dot
+    est = next(iter(log.messages("/autopilot/estimate")))
+    assert len(est.data["x"]) == 6 and len(est.data["P"]) == 6
+    truth = next(iter(log.messages("/plant/truth")))
+    assert len(truth.data["nu_dot"]) == 6 and len(truth.data["esc_duty_pct"]) == 6
