@@ -52,6 +52,8 @@ def open_bus(params: BusParams, *, net_dev: Path = NET_DEV) -> can.BusABC:
 
 def can_id_of(message: can.Message) -> int:
     """A received message's identifier in the SocketCAN convention the codec uses."""
+    if message.is_extended_id and not (message.is_remote_frame or message.is_error_frame):  # every DroneCAN frame
+        return message.arbitration_id | CAN_EFF_FLAG
     can_id = message.arbitration_id
     if message.is_extended_id:
         can_id |= CAN_EFF_FLAG
@@ -64,7 +66,9 @@ def can_id_of(message: can.Message) -> int:
 
 def message_of(can_id: int, data: bytes) -> can.Message:
     """A python-can message of one codec frame (always an extended data frame)."""
-    return can.Message(arbitration_id=can_id & CAN_EFF_MASK, is_extended_id=True, data=data, check=False)
+    # positional (timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame, channel, dlc, data):
+    # a third cheaper than keywords, and this runs for every frame sent
+    return can.Message(0.0, can_id & CAN_EFF_MASK, True, False, False, None, None, data)
 
 
 def pending(bus: can.BusABC, counters: dict[str, int]) -> Iterator[can.Message]:

@@ -105,20 +105,27 @@ def transfer_frames(payload: bytes, crc_seed: int, transfer_id: int) -> list[byt
     """
     tid = transfer_id & TAIL_TID_MASK
     if len(payload) <= FRAME_PAYLOAD_BYTES:
-        return [bytes(payload) + bytes((TAIL_START | TAIL_END | tid,))]
-    crc = crc16_ccitt(payload, crc_seed)
-    stream = bytes((crc & 0xFF, crc >> 8)) + bytes(payload)
-    frames = []
-    toggle = 0
-    for offset in range(0, len(stream), FRAME_PAYLOAD_BYTES):
-        tail = tid | toggle
-        if offset == 0:
-            tail |= TAIL_START
-        if offset + FRAME_PAYLOAD_BYTES >= len(stream):
-            tail |= TAIL_END
-        frames.append(stream[offset : offset + FRAME_PAYLOAD_BYTES] + bytes((tail,)))
-        toggle ^= TAIL_TOGGLE
-    return frames
+        return [bytes(payload) + _SINGLE_TAILS[tid]]
+    stream = crc16_ccitt(payload, crc_seed).to_bytes(2, "little") + payload
+    n_frames = -(-len(stream) // FRAME_PAYLOAD_BYTES)
+    tails = _MULTI_FRAME_TAILS.get((n_frames, tid)) or _multi_frame_tails(n_frames, tid)
+    size = FRAME_PAYLOAD_BYTES
+    return [stream[size * i : size * i + size] + tail for i, tail in enumerate(tails)]
+
+
+_SINGLE_TAILS = tuple(bytes((TAIL_START | TAIL_END | tid,)) for tid in range(TAIL_TID_MASK + 1))
+
+
+def _multi_frame_tails(n_frames: int, tid: int) -> tuple[bytes, ...]:
+    """The tail bytes of a transfer of ``n_frames`` (>= 2) frames: start, toggles from 0, end."""
+    tails = [tid | (TAIL_TOGGLE if i % 2 else 0) for i in range(n_frames)]
+    tails[0] |= TAIL_START
+    tails[-1] |= TAIL_END
+    return tuple(bytes((tail,)) for tail in tails)
+
+
+# Every multi-frame transfer up to 64 payload bytes (more than any type here), so the common case is one lookup.
+_MULTI_FRAME_TAILS = {(n, tid): _multi_frame_tails(n, tid) for n in range(2, 11) for tid in range(TAIL_TID_MASK + 1)}
 
 
 class Transmitter:
@@ -166,6 +173,18 @@ class _RxState:
         self.buffer = bytearray(first)
 
 
+class _Route(NamedTuple):
+    refused_by_id: str | None  # counter of a frame refused before its data is looked at
+    refused_by_type: str | None  # counter of a well-formed frame refused for its identifier
+    data_type: DataType | None  # the subscribed type, when neither refuses it
+    priority: int
+    source_node_id: int
+    key: tuple[int, int]  # (source node, data type): one transfer in progress per key
+
+
+_ROUTES_MAX = 4096
+
+
 class Receiver:
     """Reassembles message transfers of the subscribed types; counts and drops the rest.
 
@@ -183,13 +202,18 @@ class Receiver:
         self._known = frozenset(known_type_ids) | frozenset(self._types)
         self._own = own_node_id
         self._rx: dict[tuple[int, int], _RxState] = {}
+        self._routes: dict[int, _Route] = {}  # can_id -> what the identifier decides (a pure function of it)
         self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
 
     def accept(self, t_us: int, can_id: int, data: bytes) -> Transfer | None:
         """Take one frame; return the transfer it completes, if any."""
         counters = self.counters
-        if can_id & (CAN_RTR_FLAG | CAN_ERR_FLAG) or not can_id & CAN_EFF_FLAG:
-            counters["not_extended"] += 1
+        route = self._routes.get(can_id)
+        if route is None:
+            route = self._route(can_id)
+        refused_by_id, refused_by_type, data_type, priority, source, key = route
+        if refused_by_id is not None:
+            counters[refused_by_id] += 1
             return None
         if not data:
             counters["empty_frame"] += 1
@@ -197,26 +221,12 @@ class Receiver:
         if len(data) > 8:  # CAN FD: this transport is classic CAN only
             counters["bad_length"] += 1
             return None
-        ident = can_id & CAN_EFF_MASK
-        source = ident & 0x7F
-        if ident & 0x80:
-            counters["service"] += 1
-            return None
-        if source == 0:
-            counters["anonymous"] += 1
-            return None
-        if source == self._own:
-            counters["own_node"] += 1
-            return None
-        dtid = (ident >> 8) & 0xFFFF
-        data_type = self._types.get(dtid)
-        if data_type is None:
-            counters["not_subscribed" if dtid in self._known else "unknown_type"] += 1
+        if refused_by_type is not None:
+            counters[refused_by_type] += 1
             return None
 
         tail = data[-1]
         tid = tail & TAIL_TID_MASK
-        key = (source, dtid)
         state = self._rx.get(key)
         if state is not None and t_us - state.start_us > TRANSFER_TIMEOUT_US:
             counters["timeout"] += 1
@@ -231,7 +241,7 @@ class Receiver:
                 counters["bad_toggle"] += 1
                 return None
             if tail & TAIL_END:
-                return self._deliver(data_type, t_us, ident, source, tid, bytes(data[:-1]))
+                return self._deliver(data_type, t_us, priority, source, tid, bytes(data[:-1]))
             if len(data) != 8:
                 counters["bad_length"] += 1
                 return None
@@ -262,7 +272,32 @@ class Receiver:
         if crc16_ccitt(payload, data_type.crc_seed) != state.crc:
             counters["bad_crc"] += 1
             return None
-        return self._deliver(data_type, state.start_us, ident, source, tid, payload)
+        return self._deliver(data_type, state.start_us, priority, source, tid, payload)
+
+    def _route(self, can_id: int) -> _Route:
+        """What the identifier alone decides about a frame (the checks in the order ``accept`` counts them)."""
+        ident = can_id & CAN_EFF_MASK
+        source = ident & 0x7F
+        dtid = (ident >> 8) & 0xFFFF
+        data_type = None
+        refused_by_id = refused_by_type = None
+        if can_id & (CAN_RTR_FLAG | CAN_ERR_FLAG) or not can_id & CAN_EFF_FLAG:
+            refused_by_id = "not_extended"
+        elif ident & 0x80:
+            refused_by_type = "service"
+        elif source == 0:
+            refused_by_type = "anonymous"
+        elif source == self._own:
+            refused_by_type = "own_node"
+        else:
+            data_type = self._types.get(dtid)
+            if data_type is None:
+                refused_by_type = "not_subscribed" if dtid in self._known else "unknown_type"
+        route = _Route(refused_by_id, refused_by_type, data_type, (ident >> 24) & 0x1F, source, (source, dtid))
+        if len(self._routes) >= _ROUTES_MAX:  # a peer sending random identifiers cannot grow it without bound
+            self._routes.clear()
+        self._routes[can_id] = route
+        return route
 
     def expire(self, now_us: int) -> None:
         """Drop transfers whose start frame is older than the transfer timeout."""
@@ -273,7 +308,7 @@ class Receiver:
             del self._rx[key]
         self.counters["timeout"] += len(stale)
 
-    def _deliver(self, data_type: DataType, t_us: int, ident: int, source: int, tid: int, payload: bytes) -> Transfer | None:
+    def _deliver(self, data_type: DataType, t_us: int, priority: int, source: int, tid: int, payload: bytes) -> Transfer | None:
         if len(payload) > data_type.max_payload_bytes:
             self.counters["oversize"] += 1
             return None
@@ -281,4 +316,4 @@ class Receiver:
             self.counters["bad_length"] += 1
             return None
         self.counters["transfers"] += 1
-        return Transfer(t_us, (ident >> 24) & 0x1F, source, data_type.data_type_id, tid, payload)
+        return Transfer(t_us, priority, source, data_type.data_type_id, tid, payload)

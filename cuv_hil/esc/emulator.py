@@ -168,8 +168,11 @@ class EscBank:
     def _telemetry_reader(self, index: int) -> ReadTelemetry:
         def read(duty_raw: int) -> tuple[float, float, float, int]:
             seen = self._motor_duty_raw(index, duty_raw)
-            thrust = self._thrust(index, seen)
-            current = motor.current_a(thrust, self._full_thrust_n, self.params.motor)
+            if seen == self._duties[index]:  # as the motors were last updated (the common case): computed then
+                thrust, current = self._thrusts_n[index], self._currents_a[index]
+            else:
+                thrust = self._thrust(index, seen)
+                current = motor.current_a(thrust, self._full_thrust_n, self.params.motor)
             # the other motors' currents as they were when this poll began
             voltage = motor.pack_voltage_v(self._total_current_a - self._currents_a[index] + current, self.params.motor)
             self._integrate_temperatures(self._now_ns)
@@ -185,8 +188,9 @@ class EscBank:
         self._now_ns = now_ns
         live = [node for node, fault in zip(self.nodes, self._faults) if not fault.dead]
         bus = self._bus
-        for message in pending(bus, self.counters):
-            self.counters["frames_in"] += 1
+        counters = self.counters
+        for message in pending(bus, counters):
+            counters["frames_in"] += 1
             can_id, data = can_id_of(message), bytes(message.data)
             for node in live:
                 node.on_frame(now_us, can_id, data)
@@ -197,7 +201,7 @@ class EscBank:
             for can_id, data in frames:
                 try:
                     bus.send(message_of(can_id, data))
-                    self.counters["frames_out"] += 1
+                    counters["frames_out"] += 1
                 except can.CanError:
-                    self.counters["send_errors"] += 1
+                    counters["send_errors"] += 1
         self._update_motors()

@@ -51,6 +51,12 @@ def float16_bits(value: float) -> int:
     ties away from zero, gives 0x7C00 for overflow and infinity and 0x7FFF for NaN, with
     the sign bit kept. No saturation here: that is the DSDL cast (:func:`float16_saturated`).
     """
+    if value == 0.0:  # +0.0 == -0.0: the memo would hand one the other's sign bit
+        return _float16_bits(value)
+    return _float16_bits_memo(value)
+
+
+def _float16_bits(value: float) -> int:
     u = _U32.unpack(_F32.pack(value))[0]
     sign = u & 0x8000_0000
     u ^= sign
@@ -63,6 +69,10 @@ def float16_bits(value: float) -> int:
     return out | (sign >> 16)
 
 
+# Pure: telemetry that does not change (voltage, current at a steady duty) repeats its values.
+_float16_bits_memo = lru_cache(maxsize=1024)(_float16_bits)
+
+
 def float16_saturated(value: float) -> int:
     """DSDL ``float16`` (saturated cast): finite values beyond ±65504, and ±inf, become ±65504."""
     if value > FLOAT16_MAX:
@@ -72,6 +82,7 @@ def float16_saturated(value: float) -> int:
     return float16_bits(value)
 
 
+@lru_cache(maxsize=1024)  # pure; keyed on an int, so exact
 def float16_value(bits: int) -> float:
     """The float of half ``bits`` (libcanard's ``canardConvertFloat16ToNativeFloat``)."""
     f = _F32.unpack(_U32.pack((bits & 0x7FFF) << 13))[0] * 2.0**112

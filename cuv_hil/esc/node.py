@@ -146,14 +146,15 @@ class EscNode:
         if now_us >= self._next_status_us:
             self._next_status_us += self._config.status_period_us
             voltage_v, current_a, temperature_k, rpm = self._read_telemetry(self._duty_raw)
-            status = EscStatus(
-                error_count=self._counts["timeouts"],
-                voltage=voltage_v,
-                current=current_a,
-                temperature=temperature_k,
-                rpm=min(max(int(rpm), INT18_MIN), INT18_MAX),
-                power_rating_pct=(abs(self._duty_raw) * 100 + DUTY_RAW_MAX // 2) // DUTY_RAW_MAX,
-                esc_index=self._esc_index,
+            rpm = int(rpm)
+            status = EscStatus(  # positional (keywords cost a microsecond here): the fields' order
+                self._counts["timeouts"],  # error_count
+                voltage_v,
+                current_a,
+                temperature_k,
+                INT18_MIN if rpm < INT18_MIN else INT18_MAX if rpm > INT18_MAX else rpm,
+                (abs(self._duty_raw) * 100 + DUTY_RAW_MAX // 2) // DUTY_RAW_MAX,  # power_rating_pct
+                self._esc_index,
             )
             frames += self._tx.frames(ESC_STATUS, encode_esc_status(status))
         if now_us >= self._next_node_status_us:

@@ -3,7 +3,7 @@ it is built), frames per second through one emulated ESC, and one control step's
 
 The control step is the plant's: the gateway sends one RawCommand (6 commands, 2 frames),
 the six ESC nodes take it and each publish an esc.Status (3 frames each), the gateway reads
-the six statuses, all on a python-can virtual bus. Its budget is 200 µs.
+the six statuses, on python-can's virtual bus and on the in-process bus (``inproc``). Its budget is 200 µs.
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ HELP = "DroneCAN: RawCommand encode/decode (Python, C), frames/s through one ESC
 STEP_BUDGET_US = 200.0
 CMD = (4096, -4096, 0, 8191, -8191, 123)
 _STEP_US = 10_000  # 100 Hz actuator rate; statuses due every step in the step benchmark
+# python-can's virtual bus (a deep copy per receiver per frame) and ours (cuv_hil/esc/inproc_bus.py, one shared copy)
+INTERFACES = ("virtual", "inproc")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -123,30 +125,33 @@ def _node_rows(progress: Progress) -> list[Row]:
 
 
 def _step_rows(progress: Progress, firmware: bool) -> list[Row]:
-    progress("one control step on a virtual bus: RawCommand out, six statuses in")
-    floor_ns = _virtual_frame_floor_ns()
+    progress("one control step on the virtual and the inproc bus: RawCommand out, six statuses in")
+    floors_ns = {interface: _frame_floor_ns(interface) for interface in INTERFACES}
     every_step = EscNodeParams(status_period_us=_STEP_US, node_status_period_us=1_000_000_000)
-    worst_ns, statuses = _step_ns(every_step, "python")
-    rows = [
-        Row("CAN path of one control step (1 RawCommand out, 6 Status in)", worst_ns / 1e3, "us",
-            target=f"<= {STEP_BUDGET_US:.0f} us", ok=worst_ns / 1e3 <= STEP_BUDGET_US,
-            note=f"Python nodes; {statuses:.2f} statuses per step, 20 frames"),
-        Row("virtual bus floor: send + recv of one frame", floor_ns / 1e3, "us",
-            note=f"20 frames = {20 * floor_ns / 1e3:.0f} us of the step"),
-    ]
+    rows = []
+    for interface in INTERFACES:
+        worst_ns, statuses = _step_ns(every_step, "python", interface)
+        floor_ns = floors_ns[interface]
+        rows += [
+            Row(f"CAN path of one control step (1 RawCommand out, 6 Status in), {interface} bus", worst_ns / 1e3, "us",
+                target=f"<= {STEP_BUDGET_US:.0f} us", ok=worst_ns / 1e3 <= STEP_BUDGET_US,
+                note=f"Python nodes; {statuses:.2f} statuses per step, 20 frames; {worst_ns / floor_ns:.0f}x the bus floor"),
+            Row(f"{interface} bus floor: send + recv of one frame", floor_ns / 1e3, "us",
+                note=f"20 frames = {20 * floor_ns / 1e3:.0f} us of the step"),
+        ]
     if firmware:
-        fw_ns, _ = _step_ns(every_step, "firmware")
-        rows.append(Row("the same step with the C firmware nodes", fw_ns / 1e3, "us",
+        fw_ns, _ = _step_ns(every_step, "firmware", "inproc")
+        rows.append(Row("the same step with the C firmware nodes, inproc bus", fw_ns / 1e3, "us",
                         target=f"<= {STEP_BUDGET_US:.0f} us", ok=fw_ns / 1e3 <= STEP_BUDGET_US))
-    typical_ns, statuses = _step_ns(EscNodeParams(), "python")
-    rows.append(Row("average control step at default rates (Status 10 Hz, steps 100 Hz)", typical_ns / 1e3, "us",
-                    note=f"Python nodes; {statuses:.2f} statuses per step"))
+    typical_ns, statuses = _step_ns(EscNodeParams(), "python", "inproc")
+    rows.append(Row("average control step at default rates (Status 10 Hz, steps 100 Hz), inproc bus", typical_ns / 1e3,
+                    "us", note=f"Python nodes; {statuses:.2f} statuses per step"))
     return rows
 
 
-def _step_ns(node: EscNodeParams, backend: str) -> tuple[float, float]:
-    esc_bus = can.Bus(interface="virtual", channel=f"bench-esc-step-{backend}")
-    gw_bus = can.Bus(interface="virtual", channel=f"bench-esc-step-{backend}")
+def _step_ns(node: EscNodeParams, backend: str, interface: str) -> tuple[float, float]:
+    esc_bus = can.Bus(interface=interface, channel=f"bench-esc-step-{backend}")
+    gw_bus = can.Bus(interface=interface, channel=f"bench-esc-step-{backend}")
     try:
         bank = EscBank(EscBankParams(node=node), esc_bus, lambda duty_pct: 0.4 * duty_pct, backend)
         gateway = EscGateway(GatewayParams(), gw_bus)
@@ -167,9 +172,9 @@ def _step_ns(node: EscNodeParams, backend: str) -> tuple[float, float]:
         gw_bus.shutdown()
 
 
-def _virtual_frame_floor_ns() -> float:
-    a = can.Bus(interface="virtual", channel="bench-esc-floor")
-    b = can.Bus(interface="virtual", channel="bench-esc-floor")
+def _frame_floor_ns(interface: str) -> float:
+    a = can.Bus(interface=interface, channel="bench-esc-floor")
+    b = can.Bus(interface=interface, channel="bench-esc-floor")
     frame = can.Message(arbitration_id=0x1004060A, is_extended_id=True, data=bytes(8), check=False)
     try:
         return time_per_call_ns(lambda: (a.send(frame), b.recv(timeout=0)))
