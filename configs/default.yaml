@@ -25,6 +25,10 @@ autopilot:
   startup_timeout_s: 60.0      # s wall time to the first HIL_SENSOR; *assumed*: the plant may be started by hand
   peer_timeout_s: 5.0          # s wall time of silence counted as "plant lost"
   navigation: autopilot/default.yaml
+  gcs: gcs.yaml                # ground-station link: udpout:127.0.0.1:14550, where QGroundControl listens; null = none
+  gcs_loss_action: surface     # GCS heartbeat lost while armed: surface or continue; *assumed*: ArduSub's FS_GCS_ENABLE surface
+  gcs_time: wall               # GCS heartbeats and timeouts in wall time: lockstep may outrun a real ground station
+  esc_timeout_s: 0.5           # s without a fresh ESC_STATUS -> that ESC is dead; *assumed*: 5 missed 10 Hz statuses
   decoder:                     # the autopilot's own view of its sensors (same values as sensors/default.yaml)
     atmosphere_hpa: 1013.25    # hPa; *assumed*: ISA sea level, as the depth sensor's zero
     water_density_kgpm3: 1025.0  # kg/m^3; *assumed*: sea water

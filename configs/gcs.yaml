@@ -6,9 +6,9 @@ component_id: 1                      # QGC/MAVSDK take only component 1 as the a
 heartbeat_hz: 1.0                    # Hz, heartbeat.md: 1 Hz
 gcs_timeout_s: 5.0                   # s, assumed: 5 missed 1 Hz GCS heartbeats (QGC itself uses 3.5 s)
 command_dedupe_s: 10.0               # s, assumed: covers QGC's 3 retries x 3 s ack timeout
-origin:                              # local NED origin and home, assumed: Canterbury test site
-  lat_deg: -43.5225                  # deg
-  lon_deg: 172.5808                  # deg
+origin:                              # local NED origin and home: must be the estimate's origin
+  lat_deg: -43.615                   # deg; Lyttelton Harbour, the autopilot decoder's origin (default.yaml)
+  lon_deg: 172.730                   # deg
   alt_m: 0.0                         # m AMSL of the water surface
 rates:                               # Hz, assumed: QGC-typical rates for a slow vehicle
   sys_status_hz: 1.0

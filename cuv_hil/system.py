@@ -120,6 +120,12 @@ ESTIMATORS = {
 }
 
 
+RETUNE = {  # a PARAM_SET of the navigation config reaching the estimator (the raw one has no noise model)
+    "ekf": lambda estimator, nav: estimator.retune(nav.ekf, nav.depth_filter),
+    "raw": lambda estimator, nav: None,
+}
+
+
 def build_navigator(params: NavigationParams, estimator: str) -> Navigator:
     return Navigator(params, ESTIMATORS[estimator](params))
 
@@ -149,7 +155,21 @@ def build_autopilot(config: RunConfig, *, recorder=None) -> tuple[AutopilotProce
     if a.reference is not None:
         navigator.set_reference(build_reference(a.reference, a.navigation.guidance))
     process = AutopilotProcess(a, link=link, navigator=navigator, recorder=recorder)
+    if a.gcs is not None:
+        closers.append(attach_gcs(process, navigator, a))
     return process, closers
+
+
+def attach_gcs(process: AutopilotProcess, navigator: Navigator, a: AutopilotProcessParams):
+    """The GCS server with the process as its vehicle and the config as its parameters (``process.gcs``)."""
+    from cuv_hil.autopilot.gcs_adapter import GcsAdapter
+    from cuv_hil.autopilot.param_store import AutopilotParamStore
+    from cuv_hil.mavlink.gcs.server import GcsServer
+
+    adapter = GcsAdapter(process, navigator, GeoOrigin(a.gcs.origin.lat_deg, a.gcs.origin.lon_deg))
+    store = AutopilotParamStore(process, navigator, partial(RETUNE[a.estimator], navigator.estimator))
+    process.gcs = GcsServer(a.gcs, adapter, store)
+    return process.gcs
 
 
 def close_all(closers: list) -> None:

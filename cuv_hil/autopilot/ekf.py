@@ -107,12 +107,16 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         super().__init__(dim_x=6, dim_z=4)
         self.x = np.array(params.initial_state, dtype=float).reshape(6, 1)
         self.P = np.diag(np.array(params.initial_covariance_diag, dtype=float))
+        self.set_noise(params)
+        self._dt_s = 0.0
+        self._col, self._gain, self._outer = np.empty(6), np.empty(6), np.empty((6, 6))
+
+    def set_noise(self, params: EkfParams) -> None:
+        """R of eq. (27) and Q of eq. (28) (per second); Q is rebuilt at the next prediction."""
         self.R = np.diag([c.sigma**2 for c in (params.channels.heading, params.channels.yaw_rate,
                                               params.channels.surge_velocity, params.channels.surge_accel)])
         self._q_per_s = np.diag(np.array(params.process_noise_diag, dtype=float)) / params.process_noise_period_s
         self._q_dt_s = -1.0  # the dt the current self.Q was built for
-        self._dt_s = 0.0
-        self._col, self._gain, self._outer = np.empty(6), np.empty(6), np.empty((6, 6))
 
     def predict_x(self, u: object = 0) -> None:
         self.x = process_model(self.x, self._dt_s)
@@ -185,6 +189,12 @@ class DepthFilter:
         self.rejected = 0
         self.resets = 0
         self._in_a_row = 0
+
+    def retune(self, params: DepthFilterParams) -> None:
+        """New noise and gate from the next reading on; the estimate and its covariance kept."""
+        self._p = params
+        self._r = params.depth_sigma_m**2
+        self._q = params.accel_noise_mps2**2
 
     def _initialise(self, t_ns: int, depth_m: float) -> None:
         self.t_ns = t_ns
@@ -268,6 +278,21 @@ class EkfEstimator:
             PositionFix: self._on_position,
             DepthMeasurement: self._on_depth,
         }
+
+    def retune(self, ekf: EkfParams, depth: DepthFilterParams) -> None:
+        """New noise (R, Q), gates and health limits from the next measurement on; state, P and counters kept.
+
+        ``initial_state``/``initial_covariance_diag`` only matter at the start and are not re-applied.
+        """
+        self._params = ekf
+        self.filter.set_noise(ekf)
+        for name, ch in self._channels.items():
+            ch.params = getattr(ekf.channels, name)
+            ch.variance = ch.params.sigma**2
+        self.depth.retune(depth)
+        self._depth_timeout_ns = int(depth.timeout_s * 1e9)
+        self._imu_timeout_ns = int(ekf.health.imu_timeout_s * 1e9)
+        self._max_var = np.array(ekf.health.max_sigma) ** 2
 
     # ---- input
 

@@ -101,6 +101,15 @@ class Navigator:
     def mission(self) -> Reference | None:
         return self._auto_reference
 
+    def retune(self, params: NavigationParams) -> None:
+        """New gains, limits and guidance radii from the next command on (a GCS's PARAM_SET).
+
+        The controllers' states are kept; a mission already set keeps its acceptance radius.
+        The estimator is retuned by its owner (it is injected, so is its noise model).
+        """
+        self.params = params
+        self._los = LineOfSight(params.guidance)
+
     # ---- engagement
 
     def can_engage(self, mode: Mode, now_ns: int | None = None) -> tuple[bool, str]:

@@ -13,9 +13,11 @@ Hooks:
 - ``navigator``: the navigation stack (EKF, guidance, control). It is fed every
   measurement and asked for six thrusts (N) in the modes it serves.
 - ``gcs``: the GCS server (``cuv_hil.mavlink.gcs.server.GcsServer``, its own link on
-  UDP 14550), stepped after every batch of HIL messages and every idle poll. It needs
-  the process as its ``VehicleInterface`` (modes, snapshot, arm, set_mode, manual
-  control): that adapter is the next issue's; until then no GCS is attached.
+  UDP 14550) with ``gcs_adapter.GcsAdapter`` as its vehicle, stepped at most every
+  ``gcs_step_s`` after a batch of HIL messages or an idle poll (10 ms while a GCS is
+  attached), on the clock ``gcs_time`` names: ``wall`` (default: a real ground station's
+  heartbeats and timeouts are in wall time, and lockstep may run 10x faster than it) or
+  ``simulated`` (a ground station stepped in simulated time, as the mission runner does).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from dataclasses import asdict, dataclass
 from typing import Callable, Protocol
 
 from cuv_hil.autopilot import manual
+from cuv_hil.autopilot.esc_monitor import EscMonitor
 from cuv_hil.autopilot.allocation import thrust_to_duty_pct
 from cuv_hil.autopilot.hil_decoder import HilDecoder
 from cuv_hil.autopilot.measurements import Measurement
@@ -39,6 +42,11 @@ from cuv_hil.mavlink.connection import Link
 
 Six = tuple[float, float, float, float, float, float]
 _ZERO6: Six = (0.0,) * 6
+GCS_TIME: dict[str, Callable[["AutopilotProcess"], Callable[[], int]]] = {
+    "wall": lambda process: process.io_clock.now_ns,
+    "simulated": lambda process: lambda: process.t_ns,
+}
+_GCS_IDLE_POLL_S = 0.01  # idle wait on the HIL link while a GCS is attached: its requests are served this soon
 
 
 class Navigator(Protocol):
@@ -105,6 +113,10 @@ class AutopilotProcess:
             hil.ID_HIL_STATE_QUATERNION: self._on_truth,
             hil.ID_MANUAL_CONTROL: self._on_manual_control,
         }
+        self.escs = EscMonitor(round(params.esc_timeout_s * 1e9))
+        self._handlers[hil.ID_ESC_STATUS] = lambda m: self.escs.on_status(m, self.t_ns)
+        self._gcs_due_ns = 0
+        self._gcs_now = GCS_TIME[params.gcs_time](self)
         self.thrust_n: Six = _ZERO6
         self._heard_ns: int | None = None  # io_clock time of the last message from the plant
         self._lost = False
@@ -116,6 +128,8 @@ class AutopilotProcess:
         """Serve the links until ``should_stop()``; PeerError if the plant never speaks."""
         p = self.params
         started_ns = self.io_clock.now_ns()
+        if self.gcs is not None:
+            poll_s = min(poll_s, _GCS_IDLE_POLL_S)
         while not should_stop():
             self.serve_once(poll_s)
             now_ns = self.io_clock.now_ns()
@@ -148,8 +162,21 @@ class AutopilotProcess:
             handler(msg)
 
     def _serve_gcs(self) -> None:
-        if self.gcs is not None:
-            self.gcs.step(self.t_ns)
+        if self.gcs is None:
+            return
+        now_ns = self._gcs_now()
+        if now_ns >= self._gcs_due_ns:
+            self._gcs_due_ns = now_ns + round(self.params.gcs_step_s * 1e9)
+            self.gcs.step(now_ns)
+
+    @property
+    def plant_alive(self) -> bool:
+        """The plant has spoken and has not been silent for ``peer_timeout_s``."""
+        return self._heard_ns is not None and not self._lost
+
+    @property
+    def plant_lost(self) -> bool:
+        return self._lost
 
     # -------------------------------------------------------------- messages
 
@@ -205,7 +232,11 @@ class AutopilotProcess:
 
     def _on_manual_control(self, msg) -> None:
         self.counters.manual_control += 1
-        self._manual_sticks = (msg.x, msg.z, msg.r)
+        self.manual_input(msg.x, msg.z, msg.r)
+
+    def manual_input(self, x: int, z: int, r: int) -> None:
+        """Sticks in MANUAL_CONTROL units (x, r: ±1000; z: 0..1000, 500 neutral), from either link."""
+        self._manual_sticks = (x, z, r)
         self._manual_t_ns = self.t_ns
 
     # ----------------------------------------------------------------- modes
@@ -250,6 +281,10 @@ class AutopilotProcess:
         return self.navigator.thrust_demand_n(self.mode, t_ns)
 
     # --------------------------------------------------------------- summary
+
+    def log_event(self, text: str) -> None:
+        """An event from outside the loop (the GCS adapter's failsafes) into the flight log."""
+        self._event(text)
 
     def _event(self, text: str) -> None:
         if self.telemetry is not None:

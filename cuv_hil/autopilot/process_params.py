@@ -9,6 +9,7 @@ from pydantic import Field, model_validator
 from cuv_hil.autopilot.modes import Mode
 from cuv_hil.autopilot.params import NavigationParams
 from cuv_hil.config import Model
+from cuv_hil.mavlink.gcs.gcs_params import GcsParams
 
 Six = tuple[float, float, float, float, float, float]
 ModeName = Literal["DISARMED", "MANUAL", "DEPTH_HOLD", "POSITION_HOLD", "AUTO", "SURFACE"]
@@ -113,12 +114,29 @@ class AutopilotProcessParams(Model):
     manual: ManualParams
     output: OutputParams = OutputParams()
     navigation: NavigationParams  # the navigation stack's parameters, incl. the autopilot's own thruster fit
+    gcs: GcsParams | None = None  # the ground-station link (QGroundControl, MAVSDK, MAVProxy); None = none
+    gcs_loss_action: Literal["continue", "surface"] = "surface"  # when the GCS heartbeat times out while armed
+    esc_timeout_s: float = Field(default=0.5, gt=0)  # simulated time without a fresh ESC_STATUS → that ESC is dead
+    gcs_time: Literal["wall", "simulated"] = "wall"  # the GCS services' clock (see process.py)
+    gcs_step_s: float = Field(default=0.002, gt=0, le=0.1)  # wall time between GCS services (not every HIL tick)
 
     @model_validator(mode="after")
     def _schedule_sorted(self) -> "AutopilotProcessParams":
         times = [r.at_s for r in self.mode_schedule]
         if times != sorted(times):
             raise ValueError(f"mode_schedule at_s = {times}: must be in increasing order")
+        return self
+
+    @model_validator(mode="after")
+    def _gcs_origin_is_ours(self) -> "AutopilotProcessParams":
+        # The GCS places the estimate (NED about the decoder's origin) on its map and sends
+        # waypoints back in lat/lon: both conversions must use the one origin.
+        g, d = self.gcs, self.decoder
+        if g is not None and (g.origin.lat_deg, g.origin.lon_deg) != (d.origin_lat_deg, d.origin_lon_deg):
+            raise ValueError(
+                f"gcs.origin = ({g.origin.lat_deg}, {g.origin.lon_deg}): must equal the decoder's origin "
+                f"({d.origin_lat_deg}, {d.origin_lon_deg}), the frame of the estimate"
+            )
         return self
 
     @property
