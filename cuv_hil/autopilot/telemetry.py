@@ -10,9 +10,10 @@ stamped for received datagrams with the time of the HIL_SENSOR they carry.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import fields
 from typing import Callable, Protocol, Sequence
 
+from cuv_hil.autopilot.estimate import NavEstimate
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
 from cuv_hil.log import schemas
 from cuv_hil.log.link_tap import MavlinkTap
@@ -33,13 +34,13 @@ ESTIMATE_SCHEMA = {
         "surge_mps": {"type": "number"}, "surge_accel_mps2": {"type": "number"},
         "position_sigma_m": {"type": "number"},
         "depth_m": _NUMBER_OR_NULL, "depth_rate_mps": _NUMBER_OR_NULL,
-        "healthy": {"type": "boolean"},
         # the EKF's state of eq. (25) and its covariance; absent for the raw estimator
         "x": {"type": "array", "items": {"type": "number"}},
         "P": _MATRIX,
     },
-    "required": ["t_ns", "heading_rad", "north_m", "east_m", "healthy"],
+    "required": ["t_ns", "heading_rad", "north_m", "east_m"],
 }
+_ESTIMATE_FIELDS = tuple(f.name for f in fields(NavEstimate))
 SNAPSHOT_SCHEMA = {
     "type": "object",
     "title": "cuv_hil.NavigationSnapshot",
@@ -81,8 +82,7 @@ class AutopilotTelemetry:
         estimator = getattr(navigator, "estimator", None)
         estimate = estimator.estimate() if estimator is not None else None
         if estimate is not None:
-            record = asdict(estimate)
-            record["healthy"] = estimator.health(t_ns).healthy
+            record = {name: getattr(estimate, name) for name in _ESTIMATE_FIELDS}
             ekf = getattr(estimator, "filter", None)
             if ekf is not None:
                 record["x"] = ekf.x.ravel()

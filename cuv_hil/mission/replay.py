@@ -1,0 +1,251 @@
+"""Replay a logged flight through a fresh autopilot and compare, as PX4's ekf2 replay does.
+
+The input is what the autopilot received on the HIL link: the raw datagrams of
+``/autopilot/link/hil`` (direction ``rx``), in log order, with their simulated times.
+They are sent over a loopback UDP socket to a new :class:`AutopilotProcess` built by
+``system.build_autopilot`` from the logged config (or another one, or with overrides),
+which is stepped in this process after each datagram, as fast as possible or paced at
+``speed`` x the logged time. Its answers are compared byte for byte with the logged
+ones (``/autopilot/link/hil``, ``tx``); its estimates with the logged estimates.
+
+The replay is open loop: the plant does not react to changed outputs, so what a changed
+parameter does is seen in the estimate (against the logged truth), in the commands and
+in the effort, on exactly the inputs of the flight.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import socket
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from cuv_hil.clock import MonotonicClock
+from cuv_hil.config import from_mapping, with_overrides
+from cuv_hil.errors import UserError
+from cuv_hil.log import FlightLog, open_log
+from cuv_hil.log.recorder import Recorder, run_metadata
+
+HIL_TOPIC = "/autopilot/link/hil"
+_SEGMENTS = ("autopilot", "single-process")
+_TICK_TIMEOUT_S = 5.0  # wall time the fresh autopilot gets per datagram
+
+
+@dataclass
+class Flight:
+    """What replay needs of a log: the autopilot's input and outputs, its estimates, the truth."""
+
+    rx: list[tuple[int, bytes]] = field(default_factory=list)  # (t_ns, datagram) the autopilot received
+    tx: list[bytes] = field(default_factory=list)  # its answers
+    estimates: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # t -> north, east, heading
+    thrusts: dict[int, tuple[float, ...]] = field(default_factory=dict)  # t -> six thrusts (N)
+    truth: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # t -> north, east, heading
+    config: dict | None = None
+    damage: str | None = None
+
+
+def read_flight(log: FlightLog) -> Flight:
+    """The replay's view of a log; a damaged log gives what is readable (and says so)."""
+    flight = Flight()
+    for name, meta in log.metadata:
+        if name == "cuv-hil" and meta.get("segment") in _SEGMENTS and "config" in meta:
+            flight.config = json.loads(meta["config"])
+    topics = {c.topic for c in log.channels.values()}
+    if HIL_TOPIC not in topics:
+        raise UserError(f"{log.path}: no {HIL_TOPIC} topic (the autopilot's HIL link bytes): nothing to replay")
+    wanted = [HIL_TOPIC, "/autopilot/estimate", "/autopilot/output", "/plant/truth"]
+    for m in log.messages([t for t in wanted if t in topics], allow_damaged=True):
+        d = m.data
+        if m.topic == HIL_TOPIC:
+            data = base64.b64decode(d["data"])
+            (flight.rx.append((m.t_ns, data)) if d["direction"] == "rx" else flight.tx.append(data))
+        elif m.topic == "/autopilot/estimate":
+            flight.estimates[m.t_ns] = (d["north_m"], d["east_m"], d["heading_rad"])
+        elif m.topic == "/autopilot/output":
+            flight.thrusts[m.t_ns] = tuple(d["thrust_n"])
+        else:
+            eta = d["eta"]
+            flight.truth[m.t_ns] = (eta[0], eta[1], eta[5])
+    error = log.damage_error()
+    flight.damage = None if error is None else str(error)
+    return flight
+
+
+class _Capture:
+    """The fresh autopilot's recorder: keeps estimates and outputs, forwards all to a log if any."""
+
+    def __init__(self, recorder: Recorder | None) -> None:
+        self.recorder = recorder
+        self.estimates: dict[int, tuple[float, float, float]] = {}
+        self.thrusts: dict[int, tuple[float, ...]] = {}
+
+    def write(self, topic: str, t_ns: int, message: dict, **kwargs: Any) -> bool:
+        if topic == "/autopilot/estimate":
+            self.estimates[t_ns] = (message["north_m"], message["east_m"], message["heading_rad"])
+        elif topic == "/autopilot/output":
+            self.thrusts[t_ns] = tuple(message["thrust_n"])
+        return self.recorder is None or self.recorder.write(topic, t_ns, message, **kwargs)
+
+    def write_raw(self, topic: str, t_ns: int, data: bytes, **kwargs: Any) -> bool:
+        return self.recorder is None or self.recorder.write_raw(topic, t_ns, data, **kwargs)
+
+    def channel(self, topic: str, schema_name: str, json_schema: dict | None = None) -> None:
+        if self.recorder is not None:
+            self.recorder.channel(topic, schema_name, json_schema)
+
+
+def replay_config(flight: Flight, *, config=None, overrides: dict[str, Any] | None = None):
+    """The logged run config (or ``config``), with ``overrides`` (dotted names) applied."""
+    from cuv_hil.system import RunConfig
+
+    if config is None:
+        if flight.config is None:
+            raise UserError("the log carries no autopilot config (metadata 'config'): give one with --config")
+        config = from_mapping(flight.config, RunConfig, source="the log's metadata")
+    return with_overrides(config, overrides) if overrides else config
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_replay(
+    flight: Flight,
+    config,
+    *,
+    speed: float | None = None,
+    out: str | None = None,
+    argv: tuple[str, ...] = (),
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[list[bytes], _Capture, float]:
+    """Feed the flight's input to a fresh autopilot; its answers, what it logged, wall seconds."""
+    from cuv_hil.launch import FollowClock
+    from cuv_hil.system import build_autopilot, close_all
+
+    port = _free_port()
+    config = with_overrides(config, {"autopilot.link": f"udpin:127.0.0.1:{port}"})
+    recorder = None
+    log_clock = FollowClock()
+    if out is not None:
+        meta = run_metadata(config=config, seed=config.seed, argv=argv, segment="replay")
+        recorder = Recorder(out, metadata=meta, clock=log_clock)
+    capture = _Capture(recorder)
+    process, closers = build_autopilot(config, recorder=capture)
+    log_clock.source = lambda: process.t_ns
+    answers: list[bytes] = []
+    clock = MonotonicClock(speed) if speed else None
+    wall = MonotonicClock()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.connect(("127.0.0.1", port))
+        sock.setblocking(False)
+        t0_ns = flight.rx[0][0] if flight.rx else 0
+        total = len(flight.rx)
+        for i, (t_ns, data) in enumerate(flight.rx):
+            if clock is not None:
+                clock.sleep_until_ns(t_ns - t0_ns)
+            sock.send(data)
+            process.serve_once(_TICK_TIMEOUT_S)
+            while True:
+                try:
+                    answers.append(sock.recv(65536))
+                except BlockingIOError:
+                    break
+            if progress is not None and (i % 2500 == 0 or i + 1 == total):
+                progress(i + 1, total)
+    finally:
+        sock.close()
+        close_all(closers)
+        if recorder is not None:
+            recorder.close()
+    return answers, capture, wall.now_ns() / 1e9
+
+
+def _position_errors(estimates: dict, truth: dict) -> dict:
+    errors, heading = [], []
+    for t_ns, (n, e, psi) in estimates.items():
+        true = truth.get(t_ns)
+        if true is None:
+            continue
+        errors.append(math.hypot(n - true[0], e - true[1]))
+        heading.append(math.remainder(psi - true[2], math.tau))
+    if not errors:
+        return {"samples": 0}
+    return {
+        "samples": len(errors),
+        "position_rms_m": math.sqrt(sum(x * x for x in errors) / len(errors)),
+        "position_max_m": max(errors),
+        "heading_rms_deg": math.degrees(math.sqrt(sum(x * x for x in heading) / len(heading))),
+    }
+
+
+def _effort(thrusts: dict[int, tuple[float, ...]]) -> float:
+    """∫ Σ thrust² dt (N²·s) over the steps, each held until the next."""
+    times = sorted(thrusts)
+    return sum(sum(f * f for f in thrusts[a]) * (b - a) * 1e-9 for a, b in zip(times, times[1:]))
+
+
+def compare(flight: Flight, answers: list[bytes], capture: _Capture) -> dict:
+    """Logged vs replayed: outputs byte for byte, estimates, commands and effort."""
+    first_diff = next((i for i, (a, b) in enumerate(zip(flight.tx, answers)) if a != b), None)
+    if first_diff is None and len(flight.tx) != len(answers):
+        first_diff = min(len(flight.tx), len(answers))
+    outputs_identical = first_diff is None
+    estimates_identical = flight.estimates == capture.estimates
+    common = sorted(set(flight.thrusts) & set(capture.thrusts))
+    diffs = [max(abs(a - b) for a, b in zip(flight.thrusts[t], capture.thrusts[t])) for t in common]
+    return {
+        "identical": outputs_identical and estimates_identical,
+        "outputs": {
+            "identical": outputs_identical,
+            "logged": len(flight.tx),
+            "replayed": len(answers),
+            "first_difference": first_diff,  # index of the first answer that differs (None: none)
+            "max_thrust_difference_n": max(diffs, default=0.0),
+        },
+        "estimate": {
+            "identical": estimates_identical,
+            "logged": _position_errors(flight.estimates, flight.truth),
+            "replayed": _position_errors(capture.estimates, flight.truth),
+        },
+        "effort_n2s": {"logged": _effort(flight.thrusts), "replayed": _effort(capture.thrusts)},
+    }
+
+
+def replay(
+    path: str,
+    *,
+    config=None,
+    overrides: dict[str, Any] | None = None,
+    speed: float | None = None,
+    out: str | None = None,
+    argv: tuple[str, ...] = (),
+    progress: Callable[[str, int, int], None] | None = None,
+) -> dict:
+    """Replay ``path``; the comparison as a dict (``identical``, outputs, estimate, effort)."""
+    log = open_log(path, None if progress is None else lambda done, total: progress("reading", done, total))
+    flight = read_flight(log)
+    if not flight.rx:
+        raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
+    cfg = replay_config(flight, config=config, overrides=overrides)
+    answers, capture, wall_s = run_replay(
+        flight, cfg, speed=speed, out=out, argv=argv,
+        progress=None if progress is None else lambda done, total: progress("replaying", done, total),
+    )
+    result = compare(flight, answers, capture)
+    sim_s = (flight.rx[-1][0] - flight.rx[0][0]) / 1e9
+    result.update({
+        "log": str(path),
+        "datagrams": len(flight.rx),
+        "sim_time_s": sim_s,
+        "wall_time_s": wall_s,
+        "speed_x": sim_s / wall_s if wall_s > 0 else None,
+        "overrides": dict(overrides or {}),
+        "out": out,
+        "damaged": flight.damage,
+    })
+    return result
