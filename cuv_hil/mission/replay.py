@@ -192,10 +192,12 @@ def _effort(thrusts: dict[int, tuple[float, ...]]) -> float:
 def compare(flight: Flight, answers: list[bytes], capture: _Capture) -> dict:
     """Logged vs replayed: outputs byte for byte, estimates, commands and effort."""
     first_diff = next((i for i, (a, b) in enumerate(zip(flight.tx, answers)) if a != b), None)
-    if first_diff is None and len(flight.tx) != len(answers):
+    # a damaged log may end between a datagram and its logged answer: compare what both have
+    if first_diff is None and len(flight.tx) != len(answers) and not (flight.damage and len(answers) > len(flight.tx)):
         first_diff = min(len(flight.tx), len(answers))
     outputs_identical = first_diff is None
-    estimates_identical = flight.estimates == capture.estimates
+    estimates_identical = all(capture.estimates.get(t) == v for t, v in flight.estimates.items()) and (
+        bool(flight.damage) or len(flight.estimates) == len(capture.estimates))
     common = sorted(set(flight.thrusts) & set(capture.thrusts))
     diffs = [max(abs(a - b) for a, b in zip(flight.thrusts[t], capture.thrusts[t])) for t in common]
     return {
