@@ -1,0 +1,59 @@
+"""Fig. 6/7: origin → (−30, −30) and hold, with the EKF (eq. 28's Q and the tuned Q) and without.
+
+``configs/scenarios/paper_fig7.yaml``. Numbers on the TRUE path: control effort (total variation
+of HL/HR and ∫(HL² + HR²)dt), overshoot past the target along the line from the start, settling
+time into 1 m (staying), time spent within 1 m, final error. The paper's claim is judged on the
+paper's filter (eq. 28's Q); the tuned Q is shown beside it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from cuv_hil.analysis.paper import metrics, plotting
+from cuv_hil.analysis.paper.hil_trace import TUNED_Q, run_traced, scenario, with_navigation
+
+VARIANTS = {"with EKF": ("ekf", False), "without EKF (raw)": ("raw", False), "with EKF, tuned Q": ("ekf", True)}
+START_NE = (0.0, 0.0)
+
+
+def point_run(estimator: str, tuned_q: bool, duration_s: float, seed: int) -> dict:
+    config = scenario("paper_fig7", {"autopilot.estimator": estimator, "duration_s": duration_s, "seed": seed})
+    if tuned_q:
+        config = with_navigation(config, TUNED_Q)
+    trace = run_traced(config)
+    arr = trace.arrays()
+    ref = config.autopilot.reference
+    numbers = metrics.point_to_point(arr["t_s"], arr["truth"][:, :2], START_NE, (ref.north_m, ref.east_m),
+                                     arr["thrust_n"][:, :2])
+    return {"t_s": arr["t_s"], "truth_ne": arr["truth"][:, :2], "thrust_n": arr["thrust_n"][:, :2],
+            "target_ne": (ref.north_m, ref.east_m), "metrics": numbers}
+
+
+def run(out_dir: Path, *, quick: bool = False, progress=lambda s: None, mapper=map, seed: int = 1) -> dict:
+    duration_s = 90.0 if quick else 180.0
+    variants = {k: v for k, v in VARIANTS.items() if not (quick and v[1])}
+    progress("fig7: " + ", ".join(variants))
+    runs = dict(zip(variants, mapper(_one, [(*v, duration_s, seed) for v in variants.values()])))
+    target = runs["with EKF"]["target_ne"]
+    plotting.paths(out_dir / "fig7_paths.png", "Fig. 7: origin → (−30, −30), true paths",
+                   {k: r["truth_ne"] for k, r in runs.items()}, target=target)
+    plotting.thrusters(out_dir / "fig6_thrusters.png", {k: (r["t_s"], r["thrust_n"]) for k, r in runs.items()})
+    plotting.series(out_dir / "fig7_distance.png", "distance to the target (true)", "m",
+                    {k: (r["t_s"], np.hypot(*(r["truth_ne"] - np.asarray(target)).T)) for k, r in runs.items()},
+                    hline=metrics.SETTLE_RADIUS_M)
+    parts = metrics.verdict_fig7(runs["with EKF"]["metrics"], runs["without EKF (raw)"]["metrics"])
+    return {
+        "seed": seed,
+        "duration_s": duration_s,
+        "runs": {k: r["metrics"] for k, r in runs.items()},
+        "verdict_parts": parts,
+        "verdict": all(parts.values()),
+        "figures": ["fig7_paths.png", "fig6_thrusters.png", "fig7_distance.png"],
+    }
+
+
+def _one(args: tuple[str, bool, float, int]) -> dict:
+    return point_run(*args)

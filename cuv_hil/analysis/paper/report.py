@@ -1,0 +1,129 @@
+"""The experiments by name, the metrics file, and the generated tables of ``docs/paper.md``.
+
+The verdict table of ``docs/paper.md`` sits between ``<!-- verdicts:begin -->`` and
+``<!-- verdicts:end -->`` and is ``verdict_table(metrics)`` of the committed metrics.json:
+``update_doc`` rewrites it, tests/test_paper_verdicts.py checks it has not drifted.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+from cuv_hil.analysis.paper.metrics import CLAIMS
+
+EXPERIMENTS = ("fig4", "fig5", "fig7", "consistency", "surfacing", "current")
+BEGIN, END = "<!-- verdicts:begin -->", "<!-- verdicts:end -->"
+
+
+def experiment(name: str):
+    """The module of experiment ``name`` (imported on use: matplotlib and the plant are not cheap)."""
+    return importlib.import_module(f"cuv_hil.analysis.paper.{name}")
+
+
+def clean(value: Any) -> Any:
+    """JSON-ready: numpy scalars to floats, non-finite to None."""
+    if isinstance(value, dict):
+        return {str(k): clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [clean(v) for v in value]
+    if hasattr(value, "item") and callable(value.item):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def merge_metrics(path: Path, results: dict[str, dict]) -> dict:
+    """metrics.json with ``results`` written over the experiments they name; the whole file."""
+    data = json.loads(path.read_text()) if path.exists() else {}
+    data.update(clean(results))
+    path.write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n")
+    return data
+
+
+def _yes(v: bool) -> str:
+    return "**holds**" if v else "**does not hold**"
+
+
+def _fmt(values: list[float | None], digits: int = 2) -> str:
+    return " / ".join("—" if v is None else f"{v:.{digits}f}" for v in values)
+
+
+def verdict_rows(metrics: dict) -> list[tuple[str, str, str]]:
+    """(claim, our numbers, verdict) for each of the paper's claims present in ``metrics``."""
+    rows = []
+    if "fig4" in metrics:
+        m = metrics["fig4"]
+        rows.append((CLAIMS["fig4"],
+                     f"RMS error (a) {_fmt(m['rms_error_accel_velocity_m'])} m vs (b) {_fmt(m['rms_error_accel_only_m'])} m "
+                     f"(seeds {', '.join(map(str, m['seeds']))}); with an assumed accelerometer bias: "
+                     f"(a) {_fmt(m['rms_error_accel_velocity_bias_m'])} vs (b) {_fmt(m['rms_error_accel_only_bias_m'])} m",
+                     f"{_yes(m['verdict'])} with the sensors as configured; {_yes(m['verdict_with_bias'])} with the bias"))
+    if "fig5" in metrics:
+        m = metrics["fig5"]
+        rows.append((CLAIMS["fig5"],
+                     f"RMS cross-track per lap, EKF {_fmt(m['rms_cross_track_per_lap_ekf_m'])} m, "
+                     f"raw {_fmt(m['rms_cross_track_per_lap_raw_m'])} m",
+                     _yes(m["verdict"])))
+    if "fig7" in metrics:
+        m = metrics["fig7"]
+        e, r = m["runs"]["with EKF"], m["runs"]["without EKF (raw)"]
+        parts = ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in m["verdict_parts"].items())
+        rows.append((CLAIMS["fig7"],
+                     f"TV {e['thrust_total_variation_n']:.0f} vs {r['thrust_total_variation_n']:.0f} N, "
+                     f"∫F² {e['thrust_squared_integral_n2s']:.0f} vs {r['thrust_squared_integral_n2s']:.0f} N²s, "
+                     f"overshoot {e['overshoot_m']:.2f} vs {r['overshoot_m']:.2f} m, "
+                     f"settling {_fmt([e['settling_time_s']], 1)} vs {_fmt([r['settling_time_s']], 1)} s ({parts})",
+                     _yes(m["verdict"])))
+    return rows
+
+
+def verdict_table(metrics: dict) -> str:
+    lines = ["| the paper's claim | our numbers (EKF vs without) | verdict |", "|---|---|---|"]
+    lines += [f"| {c} | {n} | {v} |" for c, n, v in verdict_rows(metrics)]
+    return "\n".join(lines)
+
+
+def doc_verdict_block(doc_text: str) -> str:
+    m = re.search(re.escape(BEGIN) + r"\n(.*?)\n" + re.escape(END), doc_text, re.S)
+    if m is None:
+        raise ValueError(f"no {BEGIN} … {END} block")
+    return m.group(1)
+
+
+def update_doc(doc_path: Path, metrics: dict) -> None:
+    text = doc_path.read_text()
+    doc_verdict_block(text)  # it must be there
+    new = re.sub(re.escape(BEGIN) + r"\n.*?\n" + re.escape(END), lambda _: f"{BEGIN}\n{verdict_table(metrics)}\n{END}",
+                 text, flags=re.S)
+    doc_path.write_text(new)
+
+
+def summary_rows(metrics: dict) -> list[tuple[str, str, str]]:
+    """(experiment, quantity, value) for the CLI's closing table."""
+    rows = []
+    for claim, numbers, verdict in verdict_rows(metrics):
+        rows.append((claim.split(":")[0], numbers, verdict.replace("**", "")))
+    if "consistency" in metrics:
+        c = metrics["consistency"]
+        lo, hi = c["bounds_95"]
+        for name in ("eq. (28) Q", "tuned Q"):
+            q = c[name]
+            rows.append((f"NEES, {name}", f"mean ANEES {q['mean_anees']:.2f} (95 % bounds {lo:.2f}–{hi:.2f}, "
+                         f"{c['seeds']} seeds); inside {100 * q['fraction_inside_bounds']:.0f} % of the time",
+                         "consistent" if q["consistent"] else "inconsistent"))
+    if "surfacing" in metrics:
+        s = metrics["surfacing"]
+        rows.append(("surfacing", f"RMS position error {s['rms_position_error_surfacing_m']:.2f} m surfacing every "
+                     f"{s['every_s']:g} s vs {s['rms_position_error_never_m']:.2f} m never",
+                     f"< {s['target_rms_m']:g} m: {'yes' if s['meets_target'] else 'no'}"))
+    if "current" in metrics:
+        c = metrics["current"]
+        rows.append(("cross current", f"RMS cross-track per lap, PI {_fmt(c['rms_cross_track_per_lap_pi_m'])} m, "
+                     f"P only {_fmt(c['rms_cross_track_per_lap_p_m'])} m", ""))
+    return rows
