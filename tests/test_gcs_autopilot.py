@@ -1,0 +1,134 @@
+"""The autopilot process behind the GCS link: arming and its pre-arm checks, modes and their
+refusal reasons, battery from the ESC statuses, a dead ESC, the GCS-loss failsafe. The whole
+loop runs in the test's process, stepped in simulated time (tests/gcs_loop.py)."""
+
+from __future__ import annotations
+
+import math
+import re
+
+from gcs_loop import Loop, loop_config, station, statustext
+from gcs_support import Client
+
+from cuv_hil.autopilot.modes import Mode
+from cuv_hil.esc.emulator import EscFault
+from cuv_hil.mavlink.gcs.dialect import mavlink
+
+ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+SET_MODE = mavlink.MAV_CMD_DO_SET_MODE
+CUSTOM = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
+
+def _of(msgs, kind):
+    return [m for m in msgs if m.get_type() == kind]
+
+
+def test_arming_is_refused_while_the_plant_is_silent_and_says_why():
+    client = Client()
+    loop = Loop(loop_config(client.port, **{"autopilot.gcs_time": "wall"}))  # no plant: simulated time stands still
+    try:
+        # GIVEN an autopilot that has never heard the plant (its loop served, the plant not stepped)
+        client.heartbeat()
+        for _ in range(20):
+            loop.process.serve_once(0.005)
+        client.drain(0.05)
+        # WHEN the ground station asks it to arm
+        client.command_long(ARM, 1)
+        msgs = []
+        for _ in range(20):
+            loop.process.serve_once(0.005)
+            msgs += client.drain(0.005)
+        # THEN it is refused with the reason, and stays disarmed
+        (ack,) = [m for m in _of(msgs, "COMMAND_ACK") if m.command == ARM]
+        assert ack.result == mavlink.MAV_RESULT_FAILED
+        assert "HIL link not alive" in statustext(msgs)
+        assert loop.process.mode is Mode.DISARMED
+    finally:
+        loop.close()
+        client.close()
+
+
+def test_modes_by_number_with_the_mode_machines_refusal_reasons():
+    with station() as s:
+        s.run(3.0)  # the estimator settles
+        # a mode before arming is refused: arming is its own step
+        ack, texts = s.command(SET_MODE, CUSTOM, int(Mode.AUTO))
+        assert ack.result == mavlink.MAV_RESULT_FAILED and "arm first" in texts
+        # arming holds the position (POSITION_HOLD) and the heartbeat shows it armed
+        s.arm_when_ready()
+        msgs = s.run(1.5)
+        hb = [m for m in _of(msgs, "HEARTBEAT") if m.get_srcComponent() == 1][-1]
+        assert hb.custom_mode == int(Mode.POSITION_HOLD) and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        # AUTO without a mission: the mode machine's reason reaches the operator
+        ack, texts = s.command(SET_MODE, CUSTOM, int(Mode.AUTO))
+        assert ack.result == mavlink.MAV_RESULT_FAILED and "no mission loaded" in texts
+        # MANUAL without sticks is refused, with sticks (MANUAL_CONTROL) accepted
+        ack, texts = s.command(SET_MODE, CUSTOM, int(Mode.MANUAL))
+        assert ack.result == mavlink.MAV_RESULT_FAILED and "no manual input" in texts
+        s.conn.mav.manual_control_send(1, 300, 0, 500, 0, 0)
+        ack, _ = s.command(SET_MODE, CUSTOM, int(Mode.MANUAL))
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and s.loop.process.mode is Mode.MANUAL
+        # the sticks drive the horizontal thrusters: 30 % surge on both
+        s.conn.mav.manual_control_send(1, 300, 0, 500, 0, 0)
+        s.run(0.1)
+        hl, hr = s.loop.process.thrust_n[:2]
+        assert math.isclose(hl, 0.3 * s.loop.config.autopilot.manual.max_thrust_n, rel_tol=1e-6) and hl == hr
+        # an unknown mode number, and disarming
+        ack, texts = s.command(SET_MODE, CUSTOM, 42)
+        assert ack.result != mavlink.MAV_RESULT_ACCEPTED
+        ack, _ = s.command(ARM, 0)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and s.loop.process.mode is Mode.DISARMED
+
+
+def test_battery_from_the_esc_statuses_and_a_dead_esc_is_a_failsafe():
+    with station(**{"autopilot.gcs.rates.battery_status_hz": 5.0}) as s:
+        s.run(3.0)
+        s.arm_when_ready()  # holding position and depth: the thrusters draw current
+        msgs = s.run(2.0)
+        # GIVEN six live ESCs: BATTERY_STATUS carries their mean voltage and summed current
+        bank = s.loop.bridge.escs
+        statuses = [r.status for r in s.loop.bridge.gateway.statuses]
+        battery = _of(msgs, "BATTERY_STATUS")[-1]
+        mean_v = sum(st.voltage for st in statuses) / 6
+        assert math.isclose(battery.voltages[0] / 1000, mean_v, abs_tol=0.01)
+        total_a = sum(st.current for st in statuses)
+        assert total_a > 0.5 and math.isclose(battery.current_battery / 100, total_a, rel_tol=0.1, abs_tol=0.05)
+        assert s.loop.adapter.snapshot(0).failsafe is None
+        # WHEN ESC 2 (VFL) dies: no frames in or out
+        bank.inject_fault(2, EscFault(dead=True))
+        msgs = s.run(1.5)
+        # THEN the autopilot notices within its timeout and tells the operator
+        texts = statustext(msgs)
+        assert "Failsafe: ESC dead (no status): VFL" in texts, texts
+        assert s.loop.process.escs.dead(s.loop.process.t_ns) == (2,)
+        hb = [m for m in _of(s.run(1.1), "HEARTBEAT") if m.get_srcComponent() == 1][-1]  # the next 1 Hz heartbeat
+        assert hb.system_status == mavlink.MAV_STATE_CRITICAL
+
+
+def test_gcs_loss_surfaces_and_is_reported_when_the_link_returns():
+    with station(**{"autopilot.gcs.gcs_timeout_s": 2.0}) as s:
+        s.run(3.0)
+        s.arm_when_ready()
+        # WHEN the ground station goes silent for longer than the timeout
+        s.beating = False
+        msgs = s.run(3.0)
+        # THEN the vehicle surfaces (the configured action)
+        assert s.loop.process.mode is Mode.SURFACE
+        # AND when the link returns, the operator reads what happened
+        s.beating = True
+        texts = statustext(s.run(1.5))
+        assert re.search(r"Failsafe: GCS link was lost \d+\.\d s: surfaced", texts), texts
+        # AND choosing a mode clears the failsafe
+        ack, texts = s.command(SET_MODE, CUSTOM, int(Mode.POSITION_HOLD))
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        assert "Failsafe cleared" in texts + statustext(s.run(0.3))
+
+
+def test_gcs_loss_with_continue_keeps_the_mode():
+    with station(**{"autopilot.gcs.gcs_timeout_s": 2.0, "autopilot.gcs_loss_action": "continue"}) as s:
+        s.run(3.0)
+        s.arm_when_ready()
+        s.beating = False
+        s.run(3.0)
+        assert s.loop.process.mode is Mode.POSITION_HOLD
+        assert s.loop.adapter.snapshot(0).failsafe == "GCS lost: continuing POSITION_HOLD"
