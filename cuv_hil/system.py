@@ -169,6 +169,8 @@ def attach_gcs(process: AutopilotProcess, navigator: Navigator, a: AutopilotProc
     adapter = GcsAdapter(process, navigator, GeoOrigin(a.gcs.origin.lat_deg, a.gcs.origin.lon_deg))
     store = AutopilotParamStore(process, navigator, partial(RETUNE[a.estimator], navigator.estimator))
     process.gcs = GcsServer(a.gcs, adapter, store)
+    if process.telemetry is not None:
+        process.telemetry.attach_gcs(process.gcs.link)
     return process.gcs
 
 

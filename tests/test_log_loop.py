@@ -38,6 +38,12 @@ def test_link_counters_match_the_logged_messages_exactly(flight):
         for direction, counter in (("tx", "sent"), ("rx", "received")):
             logged = sum(n for topic, n in counts.items() if topic.startswith(f"/{side}/link/hil/{direction}/"))
             assert logged == link[counter], (side, direction)
+    # AND so do the GCS link's (the autopilot's ground-station port, heartbeats out)
+    gcs = result["autopilot"]["gcs"]["link"]
+    for direction, counter in (("tx", "sent"), ("rx", "received")):
+        logged = sum(n for topic, n in counts.items() if topic.startswith(f"/autopilot/link/gcs/{direction}/"))
+        assert logged == gcs[counter], direction
+    assert gcs["sent"] > 0
     # AND every message the processes wrote is in the merged file, none dropped
     assert sum(counts.values()) == result["plant"]["log"]["written"] + result["autopilot"]["log"]["written"]
     assert result["plant"]["log"]["dropped"] == result["autopilot"]["log"]["dropped"] == 0

@@ -297,6 +297,8 @@ class AutopilotProcess:
             "link": self.link.counters.as_dict(),
             "autopilot": asdict(self.counters),
         }
+        if self.gcs is not None and hasattr(self.gcs, "all_counters"):
+            out["gcs"] = self.gcs.all_counters()
         if self.last_refusal:
             out["last_refusal"] = self.last_refusal
         return out

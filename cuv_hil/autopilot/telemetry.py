@@ -75,6 +75,9 @@ class AutopilotTelemetry:
     def attach(self, link) -> None:
         link.tap = MavlinkTap(self._rec, "/autopilot/link/hil", "hil", self._now, rx_time=hil_sensor_time_ns)
 
+    def attach_gcs(self, link) -> None:
+        link.tap = MavlinkTap(self._rec, "/autopilot/link/gcs", "gcs", self._now)
+
     def step(self, t_ns: int, mode_name: str, thrust_n: Sequence[float], duty_pct: Sequence[float],
              navigator, snapshot: dict | None) -> None:
         rec = self._rec

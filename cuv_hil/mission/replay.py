@@ -4,7 +4,8 @@ The input is what the autopilot received on the HIL link: the raw datagrams of
 ``/autopilot/link/hil`` (direction ``rx``), in log order, with their simulated times.
 They are sent over a loopback UDP socket to a new :class:`AutopilotProcess` built by
 ``system.build_autopilot`` from the logged config (or another one, or with overrides),
-which is stepped in this process after each datagram, as fast as possible or paced at
+which is stepped in this process after each datagram (without its GCS link, whose
+input is not replayed), as fast as possible or paced at
 ``speed`` x the logged time. Its answers are compared byte for byte with the logged
 ones (``/autopilot/link/hil``, ``tx``); its estimates with the logged estimates.
 
@@ -127,7 +128,8 @@ def run_replay(
     from cuv_hil.system import build_autopilot, close_all
 
     port = _free_port()
-    config = with_overrides(config, {"autopilot.link": f"udpin:127.0.0.1:{port}"})
+    # the GCS link's input is not replayed: no ground-station port (a live QGC would see the replay)
+    config = with_overrides(config, {"autopilot.link": f"udpin:127.0.0.1:{port}", "autopilot.gcs": None})
     recorder = None
     log_clock = FollowClock()
     if out is not None:
