@@ -111,7 +111,29 @@ def _read_yaml(path: Path) -> Any:
         raise ConfigError(f"{path}:{where}: not valid YAML: {problem}") from None
     if data is None:
         raise ConfigError(f"{path}: the file is empty")
+    if _exceeds(data, _MAX_VALUES):
+        raise ConfigError(f"{path}: more than {_MAX_VALUES} values (YAML aliases expanding?); not a config")
     return data
+
+
+# YAML aliases share one node many times: ten levels of ten-fold aliases are 10**10
+# values once expanded, which would hang the loader. A config has a few hundred.
+_MAX_VALUES = 100_000
+
+
+def _exceeds(data: Any, budget: int) -> bool:
+    """True if ``data`` holds more than ``budget`` values, aliases counted each time (stops early)."""
+    stack = [data]
+    while stack:
+        budget -= 1
+        if budget < 0:
+            return True
+        node = stack.pop()
+        if isinstance(node, dict):
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return False
 
 
 def _tuplify(value: Any) -> Any:
