@@ -46,11 +46,11 @@ class Waypoint(Model):
     def _one_position(self) -> "Waypoint":
         local = self.north_m is not None and self.east_m is not None
         geo = self.lat_deg is not None and self.lon_deg is not None
-        partial = any(v is not None for v in (self.north_m, self.east_m, self.lat_deg, self.lon_deg))
+        given = sum(v is not None for v in (self.north_m, self.east_m, self.lat_deg, self.lon_deg))
+        if given % 2 or (given and not (local or geo)):
+            raise ValueError("a position needs both of its coordinates (north_m and east_m, or lat_deg and lon_deg)")
         if local == geo:
             raise ValueError("give north_m and east_m, or lat_deg and lon_deg" + (" (not both)" if local else ""))
-        if partial and not (local or geo):
-            raise ValueError("a position needs both of its coordinates")
         return self
 
     @property

@@ -7,7 +7,8 @@ on its own UDP socket on 127.0.0.1, talking to the autopilot's GCS server.
 Why in one process: lockstep runs many times faster than real time, and the vehicle must not
 wait in the water for a mission upload that runs on wall time. Here the ground station is
 stepped once per tick in simulated time, right before the autopilot serves its links, and the
-autopilot's GCS server is stepped on every serve (``gcs_step_s`` tiny), so upload, arming and
+autopilot's GCS server is stepped on every serve in simulated time (``gcs_time: simulated``,
+``gcs_step_s`` tiny: heartbeats, GCS-loss timeouts and retries all count simulated time), so upload, arming and
 MISSION_START complete in the first ticks, whatever the host's speed, and a run is the same for
 the same seed. With ``realtime`` the autopilot serves from a thread and the plant is paced
 by the clock; the ground station is still stepped at each tick boundary.
@@ -84,7 +85,8 @@ def mission_config(mission: Mission, base: RunConfig, *, seed: int | None = None
         gcs = {"connection": station_url, "origin": {"lat_deg": config.autopilot.decoder.origin_lat_deg,
                                                      "lon_deg": config.autopilot.decoder.origin_lon_deg, "alt_m": 0.0}}
         base_gcs = config.autopilot.gcs.model_dump() if config.autopilot.gcs is not None else {}
-        config = with_overrides(config, {"autopilot.gcs": {**base_gcs, **gcs}, "autopilot.gcs_step_s": _GCS_STEP_S},
+        config = with_overrides(config, {"autopilot.gcs": {**base_gcs, **gcs}, "autopilot.gcs_time": "simulated",
+                                         "autopilot.gcs_step_s": _GCS_STEP_S},
                                 source=f"{source}: ground station")
     return config
 
