@@ -231,6 +231,8 @@ class Child:
         handler, or by the user's Ctrl-C reaching it first (the CLI's exit code 130)."""
         if self.returncode in (0, None, _INTERRUPTED):
             return False
+        if self.terminated and self.returncode == -signal.SIGKILL and self.summary_path.exists():
+            return False  # it stopped and reported; only its interpreter's teardown outlasted the grace (seconds on a busy host)
         return not (self.terminated and self.returncode == -signal.SIGTERM)
 
     def summary(self) -> dict:
