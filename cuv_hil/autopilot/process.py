@@ -60,6 +60,9 @@ class GcsHost(Protocol):
 
     def step(self, now_ns: int) -> None: ...
 
+    @property
+    def link(self) -> Link: ...  # its socket also wakes the loop's idle wait
+
 
 @dataclass
 class AutopilotCounters:
@@ -145,13 +148,16 @@ class AutopilotProcess:
 
     def serve_once(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` (wall time, I/O) for the HIL link, handle all pending, serve the GCS."""
-        if self.link.wait(timeout_s, self.params.spin_wait_s):
-            msgs = self.link.receive()
-            if msgs:
-                self._heard_ns = self.io_clock.now_ns()
-                self._lost = False
-            for msg in msgs:
-                self.handle(msg)
+        also = (self.gcs.link,) if self.gcs is not None else ()
+        if not self.link.wait(timeout_s, self.params.spin_wait_s, also=also):
+            self._serve_gcs(at_once=True)  # idle, or woken by the ground station: answer it now
+            return
+        msgs = self.link.receive()
+        if msgs:
+            self._heard_ns = self.io_clock.now_ns()
+            self._lost = False
+        for msg in msgs:
+            self.handle(msg)
         self._serve_gcs()
 
     def handle(self, msg) -> None:
@@ -161,11 +167,12 @@ class AutopilotProcess:
         else:
             handler(msg)
 
-    def _serve_gcs(self) -> None:
+    def _serve_gcs(self, at_once: bool = False) -> None:
+        """Between HIL ticks at most every ``gcs_step_s`` (a tick must stay cheap); ``at_once`` when idle."""
         if self.gcs is None:
             return
         now_ns = self._gcs_now()
-        if now_ns >= self._gcs_due_ns:
+        if at_once or now_ns >= self._gcs_due_ns:
             self._gcs_due_ns = now_ns + round(self.params.gcs_step_s * 1e9)
             self.gcs.step(now_ns)
 

@@ -143,8 +143,11 @@ class Link:
                 self.tap.received(data, out[first:])
         return out
 
-    def wait(self, timeout_s: float, spin_s: float = 0.0) -> bool:
+    def wait(self, timeout_s: float, spin_s: float = 0.0, *, also: Sequence["Link"] = ()) -> bool:
         """Block until bytes are readable or ``timeout_s`` (wall time: this is I/O) has passed.
+
+        ``also``: other links whose bytes end the wait too (the autopilot's GCS link); the
+        answer is still whether THIS link is readable.
 
         ``spin_s`` > 0 polls without sleeping for up to that long first: a sleeping
         process takes ~0.1-0.3 ms to be woken on a small VM, which is most of a
@@ -158,11 +161,12 @@ class Link:
             while time.monotonic() < end:
                 if select.select([fd], [], [], 0)[0]:
                     return True
+        others = [link._conn.fd for link in also if link._conn.fd is not None]
         try:
-            readable, _, _ = select.select([fd], [], [], timeout_s)
+            readable, _, _ = select.select([fd, *others], [], [], timeout_s)
         except (OSError, ValueError):
             return False
-        return bool(readable)
+        return fd in readable
 
     def _parse(self, data: bytes, out: list[MAVLinkMessage]) -> None:
         try:

@@ -14,7 +14,8 @@ import statistics
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from functools import partial
+from typing import Callable, Sequence
 
 from cuv_hil.analysis.benchmarks import Progress, Row
 from cuv_hil.autopilot.modes import Mode
@@ -317,9 +318,29 @@ def connect_once(n_params: int, n_items: int) -> ConnectReport:
         with_overrides(GcsParams(), {"connection": f"udpout:127.0.0.1:{client.port}"}), BenchVehicle(), BenchStore(n_params)
     )
     stop = threading.Event()
-    thread = threading.Thread(
-        target=server.run, args=(MonotonicClock(),), kwargs={"until_ns": 60 * 10**9, "stop": stop}, daemon=True
+    serve = partial(server.run, MonotonicClock(), until_ns=60 * 10**9, stop=stop)
+    return _connect(client, n_items, serve, stop, server.close)
+
+
+def connect_autopilot_once(n_items: int) -> tuple[ConnectReport, int]:
+    """The same against the real autopilot process (``build_autopilot`` of the shipped config, its
+    loop in a thread, no plant: parked and disarmed); the report and its parameter count."""
+    from cuv_hil.launch import with_free_port
+    from cuv_hil.system import build_autopilot, close_all, load_run_config
+
+    client = QgcLikeClient()
+    config = with_free_port(
+        with_overrides(load_run_config(), {"autopilot.gcs.connection": f"udpout:127.0.0.1:{client.port}"})
     )
+    process, closers = build_autopilot(config)
+    stop = threading.Event()
+    count = process.gcs.parameters.count
+    return _connect(client, n_items, partial(process.run, stop.is_set), stop, partial(close_all, closers)), count
+
+
+def _connect(client: QgcLikeClient, n_items: int, serve: Callable[[], object], stop: threading.Event,
+             close: Callable[[], None]) -> ConnectReport:  # fmt: skip
+    thread = threading.Thread(target=serve, daemon=True)
     thread.start()
     try:
         # Setup, untimed: the same socket uploads the mission, then drops what it has heard,
@@ -332,7 +353,7 @@ def connect_once(n_params: int, n_items: int) -> ConnectReport:
     finally:
         stop.set()
         thread.join(timeout=5)
-        server.close()
+        close()
         client.close()
 
 
@@ -363,4 +384,16 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         rows.append(Row(f"  step {name} (median)", statistics.median(values) * 1e3, "ms"))
     complete = all(len(r.params) == n_params and len(r.mission) == n_items for r in reports)
     rows.append(Row("every run got all params and items", float(complete), "bool", "== 1", complete))
+    real = []
+    for i in range(runs):
+        progress(f"real autopilot connect {i + 1}/{runs}: its parameters, {n_items} mission items")
+        real.append(connect_autopilot_once(n_items))
+    real_totals = [r.total_s - r.steps[0].seconds for r, _ in real]
+    n_real = real[0][1]
+    ok = all(len(r.params) == n and len(r.mission) == n_items and r.retries == 0 for r, n in real)
+    rows.append(Row(
+        f"real autopilot: heartbeat -> its {n_real} params + {n_items}-item mission (median of {runs})",
+        statistics.median(real_totals) * 1e3, "ms", "< 1000 ms", ok and statistics.median(real_totals) < 1.0,
+        f"best {min(real_totals) * 1e3:.1f} ms, worst {max(real_totals) * 1e3:.1f} ms, retries {sum(r.retries for r, _ in real)}",
+    ))  # fmt: skip
     return rows
