@@ -161,6 +161,9 @@ def run_single_process(
             plant["error"] = str(exc)
         plant["stopped"] = bridge.t_ns < config.duration_ns
         autopilot = process.summary()
+        if recorder is not None:  # each side's summary, as a two-process run's segments end
+            recorder.write("/plant/summary", bridge.t_ns, plant)
+            recorder.write("/autopilot/summary", process.t_ns, autopilot)
     finally:
         close_all(plant_closers + ap_closers)
         if recorder is not None:

@@ -86,7 +86,7 @@ def test_every_topic_of_the_issue_is_there_with_one_fixed_schema(flight):
     names = Counter(c.topic for c in log.channels.values())
     assert max(names.values()) == 1
     # the EKF's state and covariance; truth carries nu_dot
-    est = next(iter(log.messages("/autopilot/estimate")))
-    assert len(est.data["x"]) == 6 and len(est.data["P"]) == 6
+    est = next(m for m in log.messages("/autopilot/estimate") if "P" in m.data)
+    assert len(est.data["x"]) == len(est.data["P_diag"]) == 6 and len(est.data["P"]) == 6
     truth = next(iter(log.messages("/plant/truth")))
     assert len(truth.data["nu_dot"]) == 6 and len(truth.data["esc_duty_pct"]) == 6

@@ -42,6 +42,10 @@ def test_report_writes_every_plot_and_a_page_with_the_flights_figures(flight, tm
     assert figs["thrust_squared_n2s"] > 0 and figs["thrust_work_j"] > 0
     assert figs["messages_in_log"] == open_log(flight).message_count
     assert "RMS position error" in page and figs["damaged"] is None
+    # the run summary's link counters and the log's messages, side by side (single process: one file)
+    for side in ("plant", "autopilot"):
+        c = figs["mavlink"][side]
+        assert c["sent"] == c["logged_sent"] > 0 and c["received"] == c["logged_received"] > 0
 
 
 def test_position_error_is_estimate_minus_truth(flight):

@@ -62,8 +62,8 @@ def read_flight(log: FlightLog, progress: Progress | None = None) -> FlightData:
             depth = d.get("depth_m")
             est.append((t_s, d["north_m"], d["east_m"], d["heading_rad"], d.get("surge_mps", math.nan),
                         math.nan if depth is None else depth))
-            P = d.get("P")
-            est_var.append((P[X][X], P[Y][Y]) if P else (math.nan, math.nan))
+            var = d.get("P_diag")
+            est_var.append((var[X], var[Y]) if var else (math.nan, math.nan))
         elif m.topic == "/autopilot/output":
             modes.append((t_s, d["mode"]))
         elif m.topic == "/autopilot/navigation":

@@ -34,8 +34,10 @@ ESTIMATE_SCHEMA = {
         "surge_mps": {"type": "number"}, "surge_accel_mps2": {"type": "number"},
         "position_sigma_m": {"type": "number"},
         "depth_m": _NUMBER_OR_NULL, "depth_rate_mps": _NUMBER_OR_NULL,
-        # the EKF's state of eq. (25) and its covariance; absent for the raw estimator
+        # the EKF's state of eq. (25), its variances every step, the whole covariance at 25 Hz;
+        # absent for the raw estimator
         "x": {"type": "array", "items": {"type": "number"}},
+        "P_diag": {"type": "array", "items": {"type": "number"}},
         "P": _MATRIX,
     },
     "required": ["t_ns", "heading_rad", "north_m", "east_m"],
@@ -87,11 +89,14 @@ class AutopilotTelemetry:
         if estimate is not None:
             record = {name: getattr(estimate, name) for name in _ESTIMATE_FIELDS}
             ekf = getattr(estimator, "filter", None)
+            pose_step = self._steps % _POSE_EVERY_STEPS == 0
             if ekf is not None:
                 record["x"] = ekf.x.ravel()
-                record["P"] = ekf.P
+                record["P_diag"] = ekf.P.diagonal().copy()
+                if pose_step:
+                    record["P"] = ekf.P
             rec.write("/autopilot/estimate", t_ns, record)
-            if self._steps % _POSE_EVERY_STEPS == 0:
+            if pose_step:
                 self._pose(t_ns, estimate)
         if snapshot:
             rec.write("/autopilot/navigation", t_ns, snapshot)
