@@ -12,6 +12,7 @@ from gcs_support import Client
 
 from cuv_hil.autopilot.modes import Mode
 from cuv_hil.esc.emulator import EscFault
+from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
 from cuv_hil.mavlink.gcs.dialect import mavlink
 
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
@@ -132,3 +133,62 @@ def test_gcs_loss_with_continue_keeps_the_mode():
         s.run(3.0)
         assert s.loop.process.mode is Mode.POSITION_HOLD
         assert s.loop.adapter.snapshot(0).failsafe == "GCS lost: continuing POSITION_HOLD"
+
+
+def _upload(s, items) -> int:
+    s.conn.mav.mission_count_send(1, 1, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+    for _ in range(20):
+        msgs = s.run(0.1)
+        for m in msgs:
+            if m.get_type() == "MISSION_ACK":
+                return m.type
+            if m.get_type() == "MISSION_REQUEST_INT":
+                s.send(items[m.seq])
+    raise AssertionError("upload stalled")
+
+
+def _item(seq: int, north_m: float, east_m: float, depth_m: float, origin):
+    lat, lon = ned_to_lat_lon(north_m, east_m, origin)
+    return mavlink.MAVLink_mission_item_int_message(
+        1, 1, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1,
+        0.0, 1.0, 0.0, math.nan, round(lat * 1e7), round(lon * 1e7), -depth_m, mavlink.MAV_MISSION_TYPE_MISSION,
+    )  # fmt: skip
+
+
+def test_mission_start_reposition_return_to_launch_and_speed():
+    with station() as s:
+        origin = GeoOrigin(s.loop.config.autopilot.gcs.origin.lat_deg, s.loop.config.autopilot.gcs.origin.lon_deg)
+        s.run(3.0)
+        s.arm_when_ready()
+        launch = s.loop.adapter.launch_ned  # the estimate when it armed
+        # GIVEN a two-item mission a couple of metres ahead, started with MISSION_START
+        items = [_item(0, launch[0] + 1.5, launch[1], 0.5, origin), _item(1, launch[0] + 3.0, launch[1], 0.5, origin)]
+        assert _upload(s, items) == mavlink.MAV_MISSION_ACCEPTED
+        ack, _ = s.command(mavlink.MAV_CMD_MISSION_START, 0, 1)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and s.loop.process.mode is Mode.AUTO
+        # THEN both items are reported reached
+        reached = []
+        for _ in range(40):
+            reached += [m.seq for m in s.run(0.5) if m.get_type() == "MISSION_ITEM_REACHED"]
+            if len(reached) == 2:
+                break
+        assert reached == [0, 1]
+        # DO_CHANGE_SPEED: refused, with the reason (no speed setpoint)
+        ack, texts = s.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 0.5)
+        assert ack.result == mavlink.MAV_RESULT_FAILED and "no speed setpoint" in texts
+        # DO_REPOSITION: POSITION_HOLD at the target, at its depth
+        lat, lon = ned_to_lat_lon(launch[0] + 4.0, launch[1] + 2.0, origin)
+        msgs = s.exchange(lambda: s.conn.mav.command_int_send(
+            1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0,
+            -1, 0, 0, math.nan, round(lat * 1e7), round(lon * 1e7), -1.0), 0.3)  # fmt: skip
+        (ack,) = [m for m in msgs if m.get_type() == "COMMAND_ACK"]
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and s.loop.process.mode is Mode.POSITION_HOLD
+        snap = s.loop.process.navigator.last_snapshot
+        assert math.isclose(snap["target_north_m"], launch[0] + 4.0, abs_tol=0.05)
+        assert math.isclose(snap["target_east_m"], launch[1] + 2.0, abs_tol=0.05)
+        assert math.isclose(snap["depth_target_m"], 1.0, abs_tol=0.01)
+        # RTL: back to the launch point, at the surface
+        ack, _ = s.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        snap = s.loop.process.navigator.last_snapshot
+        assert (snap["target_north_m"], snap["target_east_m"], snap["depth_target_m"]) == (*launch, 0.0)

@@ -67,6 +67,11 @@ class GcsAdapter:
         self._gcs_lost_at_ns: int | None = None
         self._gcs_failsafe: str | None = None
 
+    @property
+    def launch_ned(self) -> tuple[float, float] | None:
+        """Where the vehicle was armed (north, east m): RTL's destination."""
+        return self._launch
+
     # ---------------------------------------------------------------- state
 
     def modes(self) -> Sequence[ModeInfo]:
