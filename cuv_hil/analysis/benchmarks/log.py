@@ -21,13 +21,71 @@ from cuv_hil.log.reader import open_log
 from cuv_hil.log.recorder import Recorder
 from cuv_hil.log.segment_writer import SegmentWriter
 
-HELP = "flight log: us per write(), bytes per flight-minute, merge and read throughput"
+HELP = "flight log: us per write(), bytes per flight-minute, merge and read throughput, loop overhead, replay speed"
 
 _STEP_NS = 4_000_000  # 250 Hz
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--minutes", type=float, default=1.0, help="simulated flight length for the size figure")
+    parser.add_argument("--loop-seconds", type=_positive, default=20.0,
+                        help="simulated seconds of each lockstep run for the logging overhead (with and without --log)")
+    parser.add_argument("--replay-minutes", type=_positive, default=10.0,
+                        help="simulated minutes of the real flight that is logged, then replayed")
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text}: must be > 0")
+    return value
+
+
+def _lockstep_wall_s(config, log_path: Path | None) -> float:
+    """Wall seconds of a single-process lockstep run's loop (start-up excluded)."""
+    from cuv_hil.launch import run_single_process
+
+    result = run_single_process(config, should_stop=lambda: False, log_path=None if log_path is None else str(log_path))
+    if not result["ok"]:
+        raise RuntimeError(f"benchmark run failed: {result['failed']}")
+    return result["plant"]["wall_time_s"]
+
+
+def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progress) -> list[Row]:
+    """Logging overhead on the real loop, size of a real flight, replay speed of it."""
+    from cuv_hil.config import with_overrides
+    from cuv_hil.mission.replay import read_flight, replay_config, run_replay
+    from cuv_hil.system import load_run_config
+
+    base = load_run_config()
+    config = with_overrides(base, {"duration_s": loop_s})
+    progress(f"lockstep loop, {loop_s:g} s, with and without the flight log (alternating, best of 3 each)")
+    plain, logged = [], []
+    for i in range(3):  # interleaved so a busy spell of the shared host hits both alike
+        plain.append(_lockstep_wall_s(config, None))
+        logged.append(_lockstep_wall_s(config, tmp_path / f"loop{i}.mcap"))
+    overhead = min(logged) / min(plain) - 1
+    rows = [
+        Row("lockstep loop, no log", loop_s / min(plain), "x real time", note="single process, best of 3"),
+        Row("lockstep loop, with --log", loop_s / min(logged), "x real time", note="every topic of docs/logging.md"),
+        Row("logging overhead on the loop", overhead * 100, "%", "<= 10 %", overhead <= 0.10, "same config, same run"),
+    ]
+    progress(f"a real {replay_min:g}-minute flight, logged")
+    flight_path = tmp_path / "flight10.mcap"
+    _lockstep_wall_s(with_overrides(base, {"duration_s": replay_min * 60}), flight_path)
+    size = flight_path.stat().st_size
+    progress("replaying it")
+    flight = read_flight(open_log(flight_path))
+    answers, capture, wall_s = run_replay(flight, replay_config(flight))
+    identical = answers == flight.tx
+    speed = replay_min * 60 / wall_s
+    rows += [
+        Row("real flight log per flight-minute", size / replay_min / 1e6, "MB/min",
+            note=f"{open_log(flight_path).message_count / replay_min:.0f} messages/min, both sides, all topics"),
+        Row(f"replay of a {replay_min:g}-minute flight", speed, "x real time", ">= 100 x", speed >= 100,
+            f"{len(flight.rx)} datagrams in {wall_s:.1f} s; outputs {'identical' if identical else 'DIFFER'}"),
+    ]
+    return rows
 
 
 def _message_20(rng: np.random.Generator) -> dict:
@@ -141,4 +199,5 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
             Row("merge throughput", seg_msgs / merge_s, "msg/s", note=f"{seg_msgs} messages, two segments"),
             Row("index + decode throughput", read / read_s, "msg/s", note="open_log + messages()"),
         ]
+        rows += _loop_rows(tmp_path, getattr(args, "loop_seconds", 20.0), getattr(args, "replay_minutes", 10.0), progress)
     return rows
