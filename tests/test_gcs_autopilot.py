@@ -7,13 +7,20 @@ from __future__ import annotations
 import math
 import re
 
+import pytest
+
 from gcs_loop import Loop, loop_config, station, statustext
 from gcs_support import Client
 
+from cuv_hil.autopilot.esc_monitor import EscMonitor
 from cuv_hil.autopilot.modes import Mode
+from cuv_hil.config import with_overrides
+from cuv_hil.errors import ConfigError
 from cuv_hil.esc.emulator import EscFault
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
+from cuv_hil.mavlink import hil
 from cuv_hil.mavlink.gcs.dialect import mavlink
+from cuv_hil.system import load_run_config
 
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
 SET_MODE = mavlink.MAV_CMD_DO_SET_MODE
@@ -192,3 +199,32 @@ def test_mission_start_reposition_return_to_launch_and_speed():
         assert ack.result == mavlink.MAV_RESULT_ACCEPTED
         snap = s.loop.process.navigator.last_snapshot
         assert (snap["target_north_m"], snap["target_east_m"], snap["depth_target_m"]) == (*launch, 0.0)
+
+
+def test_esc_monitor_battery_dead_escs_and_garbage():
+    def status(first, volts, amps):
+        return hil.esc_status(0, first, [hil.EscTelemetry(first + i, 1000, v, a) for i, (v, a) in enumerate(zip(volts, amps))])
+
+    mon = EscMonitor(timeout_ns=500_000_000)
+    assert mon.battery(0) is None and mon.dead(0) == ()  # nothing heard: no battery, no verdict
+    mon.on_status(status(0, [16.0, 16.2, 15.8, 16.0], [1.0, 2.0, 0.5, 0.5]), 0)
+    mon.on_status(status(4, [16.0, 16.0], [0.25, 0.25]), 0)
+    b = mon.battery(100_000_000)
+    assert math.isclose(b.voltage_v, 16.0) and math.isclose(b.current_a, 4.5)
+    # ESC 1 goes silent (the plant sends NaN): dead after the timeout, left out of the battery
+    for t in range(1, 8):
+        mon.on_status(status(0, [16.0, math.nan, 16.0, 16.0], [1.0, math.nan, 0.5, 0.5]), t * 100_000_000)
+        mon.on_status(status(4, [16.0, 16.0], [0.25, 0.25]), t * 100_000_000)
+    assert mon.dead(700_000_000) == (1,)
+    assert math.isclose(mon.battery(700_000_000).current_a, 2.5)
+    # a peer's garbage: an index that starts no group of our ESCs is counted and dropped
+    before = mon.messages
+    mon.on_status(status(2, [99.0] * 4, [99.0] * 4), 800_000_000)
+    mon.on_status(status(200, [99.0] * 4, [99.0] * 4), 800_000_000)
+    assert mon.bad == 2 and mon.messages == before and mon.battery(800_000_000).voltage_v < 17
+
+
+def test_a_gcs_origin_other_than_the_estimates_is_a_one_line_config_error():
+    with pytest.raises(ConfigError) as err:
+        with_overrides(load_run_config(), {"autopilot.gcs.origin.lat_deg": -43.5225})
+    assert "must equal the decoder's origin" in str(err.value) and "\n" not in str(err.value)

@@ -23,8 +23,12 @@ class EscMonitor:
         self._fresh_ns: list[int | None] = [None] * N_ESC
         self._first_ns: int | None = None
         self.messages = 0
+        self.bad = 0  # ESC_STATUS whose index is not the first of a group of four of our ESCs: dropped
 
     def on_status(self, msg, t_ns: int) -> None:
+        if msg.index % hil.ESCS_PER_MESSAGE or msg.index >= N_ESC:
+            self.bad += 1
+            return
         self.messages += 1
         if self._first_ns is None:
             self._first_ns = t_ns

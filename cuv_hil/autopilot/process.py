@@ -303,6 +303,7 @@ class AutopilotProcess:
             "sim_time_s": self.t_ns / 1e9,
             "link": self.link.counters.as_dict(),
             "autopilot": asdict(self.counters),
+            "escs": {"messages": self.escs.messages, "bad": self.escs.bad},
         }
         if self.gcs is not None and hasattr(self.gcs, "all_counters"):
             out["gcs"] = self.gcs.all_counters()

@@ -21,7 +21,7 @@ from typing import Sequence
 import cuv_hil.mavlink  # noqa: F401  (MAVLINK20 before any mavutil import)
 from pymavlink.dialects.v20 import common as mavlink2
 
-from cuv_hil.mavlink.esc_status import ESCS_PER_MESSAGE, MAVLINK_MSG_ID_ESC_STATUS, MAVLink_esc_status_message
+from cuv_hil.mavlink.esc_status import ESCS_PER_MESSAGE, MAVLINK_MSG_ID_ESC_STATUS, MAVLink_esc_status_message  # noqa: F401
 
 Vec3 = tuple[float, float, float]
 
