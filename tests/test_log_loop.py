@@ -90,3 +90,20 @@ def test_every_topic_of_the_issue_is_there_with_one_fixed_schema(flight):
     assert len(est.data["x"]) == len(est.data["P_diag"]) == 6 and len(est.data["P"]) == 6
     truth = next(iter(log.messages("/plant/truth")))
     assert len(truth.data["nu_dot"]) == 6 and len(truth.data["esc_duty_pct"]) == 6
+
+
+def test_bench_log_rows_on_the_real_loop():
+    # a smoke test of the benchmark's loop rows on tiny runs: the rows exist, the replay is identical
+    import argparse
+
+    from cuv_hil.analysis.benchmarks import log as bench
+
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = parser.parse_args(["--minutes", "0.02", "--loop-seconds", "0.5", "--replay-minutes", "0.02"])
+    rows = {row.name: row for row in bench.run(args, lambda _: None)}
+    for name in ("logging overhead on the loop", "real flight log per flight-minute", "replay of a 0.02-minute flight"):
+        assert name in rows and rows[name].value > 0
+    assert "outputs identical" in rows["replay of a 0.02-minute flight"].note
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--loop-seconds", "0"])
