@@ -228,3 +228,27 @@ def test_a_gcs_origin_other_than_the_estimates_is_a_one_line_config_error():
     with pytest.raises(ConfigError) as err:
         with_overrides(load_run_config(), {"autopilot.gcs.origin.lat_deg": -43.5225})
     assert "must equal the decoder's origin" in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("run", "--gcs", "udpout:10.0.0.1:14550"), "is not a loopback address"),
+        (("run", "--set", "autopilot.gcs_loss_action=panic"), "gcs_loss_action"),
+        (("run", "--gcs", "udpout:127.0.0.1:14550", "--no-gcs"), "not allowed with"),
+    ],
+)
+def test_a_bad_gcs_option_is_one_line_and_exit_2(args, message, capsys):
+    from cuv_hil.cli import main
+
+    assert main(list(args)) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_no_gcs_runs_without_a_ground_station_link():
+    from cuv_hil.launch import run_single_process
+
+    config = with_overrides(load_run_config(), {"autopilot.gcs": None, "duration_s": 0.2})
+    result = run_single_process(config, should_stop=lambda: False)
+    assert result["ok"] and "gcs" not in result["autopilot"]

@@ -9,7 +9,9 @@ from pydantic import Field, model_validator
 from cuv_hil.autopilot.modes import Mode
 from cuv_hil.autopilot.params import NavigationParams
 from cuv_hil.config import Model
+from cuv_hil.errors import ConfigError
 from cuv_hil.mavlink.gcs.gcs_params import GcsParams
+from cuv_hil.mavlink.gcs.server import check_loopback
 
 Six = tuple[float, float, float, float, float, float]
 ModeName = Literal["DISARMED", "MANUAL", "DEPTH_HOLD", "POSITION_HOLD", "AUTO", "SURFACE"]
@@ -132,6 +134,11 @@ class AutopilotProcessParams(Model):
         # The GCS places the estimate (NED about the decoder's origin) on its map and sends
         # waypoints back in lat/lon: both conversions must use the one origin.
         g, d = self.gcs, self.decoder
+        if g is not None:
+            try:  # refused here, at load, not later in a child process
+                check_loopback(g.connection, g.allow_non_loopback)
+            except ConfigError as exc:
+                raise ValueError(str(exc)) from None
         if g is not None and (g.origin.lat_deg, g.origin.lon_deg) != (d.origin_lat_deg, d.origin_lon_deg):
             raise ValueError(
                 f"gcs.origin = ({g.origin.lat_deg}, {g.origin.lon_deg}): must equal the decoder's origin "

@@ -60,6 +60,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
     p.add_argument("--seed", type=int, help="the run's seed")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    gcs = p.add_mutually_exclusive_group()
+    gcs.add_argument("--gcs", metavar="URL", help="ground-station link of the autopilot (default udpout:127.0.0.1:14550)")
+    gcs.add_argument("--no-gcs", action="store_true", help="no ground-station link")
     p.add_argument(
         "--set",
         action="append",
@@ -108,6 +111,10 @@ def _config(args: argparse.Namespace):
             overrides[key.strip()] = yaml.safe_load(text)
         except yaml.YAMLError:
             raise UserError(f"--set {item!r}: VALUE is not valid YAML") from None
+    if getattr(args, "gcs", None):
+        overrides["autopilot.gcs.connection"] = args.gcs
+    if getattr(args, "no_gcs", False):
+        overrides["autopilot.gcs"] = None
     if getattr(args, "link", None):
         overrides["bridge.link" if args.handler is _plant else "autopilot.link"] = args.link
     return with_overrides(config, overrides, source="command line") if overrides else config
