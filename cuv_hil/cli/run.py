@@ -24,6 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--log", metavar="FILE", help="flight log (default runs/<date-time>.mcap)")
     run.add_argument("--no-log", action="store_true", help="write no flight log")
     run.add_argument("--single-process", action="store_true", help="both sides in this process (lockstep only)")
+    _gcs_options(run)
     run.set_defaults(handler=_run)
 
     demo = sub.add_parser(
@@ -48,7 +49,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     autopilot.add_argument("--log", metavar="FILE", help="flight log segment")
     autopilot.add_argument("--summary-json", metavar="FILE", help=argparse.SUPPRESS)
     autopilot.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    _gcs_options(autopilot)
     autopilot.set_defaults(handler=_autopilot)
+
+
+def _gcs_options(p: argparse.ArgumentParser) -> None:
+    gcs = p.add_mutually_exclusive_group()
+    gcs.add_argument("--gcs", metavar="URL", help="ground-station link of the autopilot (default udpout:127.0.0.1:14550)")
+    gcs.add_argument("--no-gcs", action="store_true", help="no ground-station link")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -60,9 +68,6 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds")
     p.add_argument("--seed", type=int, help="the run's seed")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    gcs = p.add_mutually_exclusive_group()
-    gcs.add_argument("--gcs", metavar="URL", help="ground-station link of the autopilot (default udpout:127.0.0.1:14550)")
-    gcs.add_argument("--no-gcs", action="store_true", help="no ground-station link")
     p.add_argument(
         "--set",
         action="append",
