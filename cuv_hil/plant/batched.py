@@ -83,6 +83,11 @@ class BatchedDecoupled:
         self._stage = np.empty((rows, k))
         self._ks = [np.empty((rows, k)) for _ in range(3)]
         self._t = np.empty(k)
+        self._t2 = np.empty((2, k))
+        self._signs = np.ones((rows, 1))
+        self._signs[_C] = -1.0  # the cos ψ row of a derivative is stored negated
+        self._factors_h = math.nan
+        self._factors: tuple[np.ndarray, np.ndarray, np.ndarray] = ()  # type: ignore[assignment]
         self._clip = np.empty((6, k))
         self._rel = np.empty((n_dof, k))  # ν_r rows u, w, r, v
         self._drag = np.empty((n_dof, k))
@@ -143,41 +148,53 @@ class BatchedDecoupled:
     def _rk4(self, h: float, current: np.ndarray | None) -> None:
         rows, dyn = self._rows, self._dyn
         x, stage, (a, b, c) = self._x, self._stage[:rows], self._ks
+        half, full, sixth = self._stage_factors(h)
         self._derivative(x, a, current)  # a = k1
-        np.multiply(a[dyn], 0.5 * h, out=stage[dyn])
+        np.multiply(a[dyn], half[dyn], out=stage[dyn])
         stage[dyn] += x[dyn]
         self._derivative(stage, b, current)  # b = k2
-        np.multiply(b[dyn], 0.5 * h, out=stage[dyn])
+        np.multiply(b[dyn], half[dyn], out=stage[dyn])
         stage[dyn] += x[dyn]
         self._derivative(stage, c, current)  # c = k3
         b += c  # b = k2 + k3
-        np.multiply(c[dyn], h, out=stage[dyn])
+        np.multiply(c[dyn], full[dyn], out=stage[dyn])
         stage[dyn] += x[dyn]
         self._derivative(stage, c, current)  # c = k4
         a += c
         b *= 2.0
         a += b
-        a *= h / 6.0
+        a *= sixth
         x += a
 
+    def _stage_factors(self, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """h/2, h and h/6 as (rows, 1) columns, negated on the cos ψ row (see ``_derivative``)."""
+        if self._factors_h != h:
+            self._factors_h = h
+            self._factors = (self._signs * (0.5 * h), self._signs * h, self._signs * (h / 6.0))
+        return self._factors
+
     def _derivative(self, s: np.ndarray, k: np.ndarray, current: np.ndarray | None) -> None:
-        c, sn, u, w, r = s[_C], s[_S], s[_U], s[_W], s[_R]
-        t0 = self._t
-        np.multiply(u, c, out=k[_X])
-        np.multiply(u, sn, out=k[_Y])
+        """k = ds/dt, except the cos ψ row, which holds -d(cos ψ)/dt = r·sin ψ.
+
+        Stored so, (ẋ, ẏ) and (-d cos ψ/dt, d sin ψ/dt) are one numpy call each; ``_rk4``
+        applies the sign in its step factors, where it costs nothing (IEEE rounding is
+        symmetric, so the result is bit for bit that of the plain form).
+        """
+        u, w, r = s[_U], s[_W], s[_R]
+        sin_cos = s[_S:_C - 1:-1]  # the rows (sin ψ, cos ψ), a view
+        np.multiply(s[_C:_S + 1], u, out=k[_X:_Y + 1])  # u·(cos ψ, sin ψ)
         if self._sway:
             v = s[_V]
-            np.multiply(v, sn, out=t0)
-            k[_X] -= t0
-            np.multiply(v, c, out=t0)
-            k[_Y] += t0
+            t2 = self._t2
+            np.multiply(sin_cos, v, out=t2)
+            k[_X] -= t2[0]
+            k[_Y] += t2[1]
         k[_Z] = w
-        np.multiply(sn, r, out=k[_C])
-        np.negative(k[_C], out=k[_C])
-        np.multiply(c, r, out=k[_S])
+        np.multiply(sin_cos, r, out=k[_C:_S + 1])  # r·(sin ψ, cos ψ)
         if current is None:
             rel = s[self._vel]
         else:  # ν_r = ν - R^T·current (r is not changed by an irrotational current)
+            c, sn, t0 = s[_C], s[_S], self._t
             rel = self._rel
             ur, wr, rr, vr = rel
             cn, ce, cd = current
