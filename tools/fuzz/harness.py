@@ -23,7 +23,7 @@ import atheris
 
 ROOT = Path(__file__).resolve().parents[2]
 CORPUS = ROOT / "tests" / "fuzz_corpus"
-INSTRUMENTED = ["cuv_hil", "pymavlink"]  # coverage of our code and the parser; not numpy, scipy, pydantic
+INSTRUMENTED = ["cuv_hil"]  # coverage of our code only: instrumenting pymavlink's dialect (30k lines) costs a minute of start-up on a busy host
 
 
 def corpus_dir(name: str) -> Path:
