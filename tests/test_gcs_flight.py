@@ -1,6 +1,6 @@
 """A lockstep `cuv-hil run` (plant and autopilot as two processes) flown entirely from a
 pymavlink ground station over real UDP on 127.0.0.1: heartbeat, mission upload (three
-waypoints 6 m apart at 1.5 m depth), arm, AUTO by DO_SET_MODE, every MISSION_ITEM_REACHED,
+waypoints 5 m apart at 1 m depth), arm, AUTO by DO_SET_MODE, every MISSION_ITEM_REACHED,
 disarm.
 
 Why lockstep with the GCS on wall time (``autopilot.gcs_time: wall``, the default):
@@ -9,8 +9,10 @@ machine), while this client lives in wall time. The GCS services run on the wall
 so the mission protocol's 250 ms item timeout and the 5 s GCS-heartbeat timeout are what
 a real ground station gets, however fast the simulation runs; the client keeps its
 heartbeat going while it waits. The vehicle floats disarmed until the client arms it, so
-how far the simulation ran ahead does not matter. The flight itself is ~40 s simulated:
-under 60 s wall even at 1x, and every wait below is bounded. ``--realtime --speed N``
+how far the simulated time ran ahead does not matter. The flight itself is ~27 s simulated
+(measured: ~35 s wall from AUTO to the last item at a load average of 16 on 2 cores, where
+lockstep ran at 0.8x; the two children's start-up took another 20 s there, ~5 s when idle).
+Every wait below is bounded. ``--realtime --speed N``
 would also work but would fail on a machine slower than N x; lockstep cannot.
 """
 
@@ -29,8 +31,8 @@ from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
 from cuv_hil.mavlink.gcs.dialect import mavlink
 
 LYTTELTON = GeoOrigin(-43.615, 172.730)  # configs/default.yaml: autopilot.decoder origin = gcs.origin
-WAYPOINTS_NED = ((6.0, 0.0), (6.0, 6.0), (0.0, 6.0))
-DEPTH_M = 1.5
+WAYPOINTS_NED = ((5.0, 0.0), (10.0, 0.0), (15.0, 0.0))  # 5 m apart, straight ahead (north): no turns to wait for
+DEPTH_M = 1.0
 AUTO, POSITION_HOLD = 4, 3
 
 
