@@ -252,3 +252,17 @@ def test_no_gcs_runs_without_a_ground_station_link():
     config = with_overrides(load_run_config(), {"autopilot.gcs": None, "duration_s": 0.2})
     result = run_single_process(config, should_stop=lambda: False)
     assert result["ok"] and "gcs" not in result["autopilot"]
+
+
+def test_servo_output_raw_follows_the_output_channel_map():
+    channels = (3, 4, 5, 6, 7, 8)  # thruster i on output channel channels[i]
+    with station(**{"autopilot.output.channels": channels}) as s:
+        s.run(3.0)
+        s.arm_when_ready()
+        s.conn.mav.manual_control_send(1, 500, 0, 500, 0, 0)
+        s.command(SET_MODE, CUSTOM, int(Mode.MANUAL))
+        s.conn.mav.manual_control_send(1, 500, 0, 500, 0, 0)
+        s.run(0.2)
+        pwm = s.loop.adapter.snapshot(0).servo_pwm_us
+        # channels 1-2 carry nothing; HL and HR (50 % surge) are on 3 and 4, above neutral
+        assert len(pwm) == 8 and pwm[:2] == (0, 0) and pwm[2] > 1500 and pwm[3] > 1500

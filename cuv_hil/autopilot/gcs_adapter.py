@@ -34,6 +34,7 @@ from cuv_hil.autopilot.allocation import duty_pct_to_pwm_us, thrust_to_duty_pct
 from cuv_hil.autopilot.guidance import Waypoint, WaypointMission
 from cuv_hil.autopilot.modes import Mode, mode_from_custom
 from cuv_hil.autopilot.navigation import Navigator
+from cuv_hil.autopilot.outputs import by_channel
 from cuv_hil.autopilot.process import AutopilotProcess
 from cuv_hil.geo import GeoOrigin, lat_lon_to_ned
 from cuv_hil.mavlink.gcs.dialect import mavlink
@@ -102,7 +103,8 @@ class GcsAdapter:
             speed_through_water_mps=speed,
             throttle_pct=int(round(max((abs(d) for d in duty[:2]), default=0.0))),
             battery=p.escs.battery(t_ns),
-            servo_pwm_us=tuple(duty_pct_to_pwm_us(d, pwm, r) for d, r in zip(duty, pwm.reversed)),
+            servo_pwm_us=tuple(by_channel([duty_pct_to_pwm_us(d, pwm, r) for d, r in zip(duty, pwm.reversed)],
+                                          p.params.output.channels, 0)),
             mission_seq=self._current_seq(),
         )
 

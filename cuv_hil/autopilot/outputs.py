@@ -16,7 +16,7 @@ from cuv_hil.autopilot.process_params import OutputParams
 from cuv_hil.mavlink import hil
 
 
-def _by_channel(values: Sequence, channels: Sequence[int], fill) -> list:
+def by_channel(values: Sequence, channels: Sequence[int], fill) -> list:
     out = [fill] * max(channels)
     for v, c in zip(values, channels):
         out[c - 1] = v
@@ -26,13 +26,13 @@ def _by_channel(values: Sequence, channels: Sequence[int], fill) -> list:
 def _servo_output_raw(time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):
     duty = duty_pct if armed else (0.0,) * 6
     values = [duty_pct_to_pwm_us(d, pwm, rev) for d, rev in zip(duty, pwm.reversed)]
-    return hil.servo_output_raw(time_usec, _by_channel(values, out.channels, 0))
+    return hil.servo_output_raw(time_usec, by_channel(values, out.channels, 0))
 
 
 def _hil_actuator_controls(time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):
     controls = [(-d if rev else d) / 100.0 if armed else 0.0 for d, rev in zip(duty_pct, pwm.reversed)]
     return hil.hil_actuator_controls(
-        time_usec, _by_channel(controls, out.channels, 0.0), armed=armed, lockstep=out.lockstep_flag
+        time_usec, by_channel(controls, out.channels, 0.0), armed=armed, lockstep=out.lockstep_flag
     )
 
 
