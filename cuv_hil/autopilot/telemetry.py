@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields
-from typing import Callable, Protocol, Sequence
+from typing import Callable, Sequence
 
 from cuv_hil.autopilot.estimate import NavEstimate
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
 from cuv_hil.log import schemas
-from cuv_hil.log.link_tap import MavlinkTap
+from cuv_hil.log.link_tap import MavlinkTap, RecorderLike
 from cuv_hil.mavlink import hil
 
 _POSE_EVERY_STEPS = 10  # 25 Hz at the 250 Hz HIL rate
@@ -51,11 +51,6 @@ SNAPSHOT_SCHEMA = {
 }
 
 
-class _Recorder(Protocol):
-    def write(self, topic: str, t_ns: int, message: dict, **kwargs) -> object: ...
-    def channel(self, topic: str, schema_name: str, json_schema: dict | None = None) -> None: ...
-
-
 def hil_sensor_time_ns(msgs: Sequence) -> int | None:
     """The simulated time a datagram brings: that of its (last) HIL_SENSOR."""
     t_ns = None
@@ -66,7 +61,7 @@ def hil_sensor_time_ns(msgs: Sequence) -> int | None:
 
 
 class AutopilotTelemetry:
-    def __init__(self, recorder: _Recorder, origin: GeoOrigin, now: Callable[[], int]) -> None:
+    def __init__(self, recorder: RecorderLike, origin: GeoOrigin, now: Callable[[], int]) -> None:
         self._rec = recorder
         self._origin = origin
         self._now = now

@@ -22,9 +22,12 @@ from cuv_hil.log.errors import LogSchemaError
 Now = Callable[[], int]
 
 
-class _Recorder(Protocol):
-    def write(self, topic: str, t_ns: int, message: dict) -> object: ...
+class RecorderLike(Protocol):
+    """What the taps and the processes' telemetry need of a :class:`~cuv_hil.log.Recorder`."""
+
+    def write(self, topic: str, t_ns: int, message: dict, **kwargs: Any) -> object: ...
     def write_raw(self, topic: str, t_ns: int, data: bytes, **kwargs: Any) -> object: ...
+    def channel(self, topic: str, schema_name: str, json_schema: dict | None = None) -> None: ...
 
 
 def _plain(value: Any) -> Any:
@@ -43,7 +46,7 @@ class MavlinkTap:
 
     def __init__(
         self,
-        recorder: _Recorder,
+        recorder: RecorderLike,
         prefix: str,
         link: str,
         now: Now,
@@ -95,7 +98,7 @@ def _one(name: str) -> Callable:
 class CanTap:
     """Logs one CAN node's frames on ``topic`` (``cuv_hil.LinkBytes``, identifier in ``ids``)."""
 
-    def __init__(self, recorder: _Recorder, topic: str, link: str, now: Now) -> None:
+    def __init__(self, recorder: RecorderLike, topic: str, link: str, now: Now) -> None:
         self._rec = recorder
         self._topic = topic
         self._link = link

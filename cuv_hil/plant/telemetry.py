@@ -9,11 +9,11 @@ and the gateway's CAN frames are logged by taps (``cuv_hil.log.link_tap``).
 from __future__ import annotations
 
 from dataclasses import fields
-from typing import Callable, Protocol
+from typing import Callable
 
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
 from cuv_hil.log import schemas
-from cuv_hil.log.link_tap import CanTap, MavlinkTap
+from cuv_hil.log.link_tap import CanTap, MavlinkTap, RecorderLike
 from cuv_hil.mavlink import hil
 from cuv_hil.plant.state import Truth
 
@@ -23,13 +23,8 @@ _ESC_NAMES = ("hl", "hr", "vfl", "vfr", "vbl", "vbr")
 _NO_COMMAND = (0,) * len(_ESC_NAMES)
 
 
-class _Recorder(Protocol):
-    def write(self, topic: str, t_ns: int, message: dict, **kwargs) -> object: ...
-    def write_raw(self, topic: str, t_ns: int, data: bytes, **kwargs) -> object: ...
-
-
 class PlantTelemetry:
-    def __init__(self, recorder: _Recorder, origin: GeoOrigin, now: Callable[[], int]) -> None:
+    def __init__(self, recorder: RecorderLike, origin: GeoOrigin, now: Callable[[], int]) -> None:
         self._rec = recorder
         self._origin = origin
         self._now = now
