@@ -1,0 +1,94 @@
+"""`cuv-hil bench campaign`: campaign throughput, 1 vs 2 local workers, and the batched open-loop path.
+
+- closed loop: the ellipse mission (``configs/missions/ellipse.yaml``, optionally cut to
+  ``--duration`` s) in lockstep, ``--runs`` seeds, on a local pool of 1 and then 2 worker
+  processes; missions per minute and the scaling (target >= 1.8x on 2 cores; the pools'
+  start-up is part of the figure, as it is of a campaign);
+- open loop: the surge step response over +-20 % Table 2 draws on the batched plant,
+  runs per minute with 1 worker.
+The 1-minute load average is reported with each row: on a shared host it moves the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+from cuv_hil.analysis.benchmarks import Progress, Row
+
+HELP = "campaign throughput: ellipse missions/min with 1 and 2 workers (lockstep), batched open-loop runs/min"
+_ROOT = Path(__file__).resolve().parents[3]
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text}: must be >= 1")
+    return value
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text}: must be > 0")
+    return value
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--runs", type=_positive_int, default=4, help="closed-loop missions per pool size (default 4)")
+    p.add_argument("--duration", type=_positive, help="cut the ellipse mission to this many simulated s (default: all of it)")
+    p.add_argument("--open-loop-draws", type=_positive_int, default=4, help="parameter draws of the open-loop campaign (x 20 seeds)")
+
+
+def _load() -> str:
+    return f"load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+
+
+def _timed(campaign, base, workers: int, out: Path) -> tuple[float, int, int]:
+    from cuv_hil.mission.campaign import run_campaign
+    from cuv_hil.mission.executors import LocalPool
+
+    start = time.monotonic()
+    rows = run_campaign(campaign, base, LocalPool(workers), out)
+    return time.monotonic() - start, len(rows), sum(bool(r.error) for r in rows)
+
+
+def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
+    import tempfile
+
+    from cuv_hil.mission.campaign import Campaign, OpenLoop, Scale, Seeds
+    from cuv_hil.mission.mission_file import load_mission
+    from cuv_hil.system import load_run_config
+
+    runs = getattr(args, "runs", 4)
+    duration = getattr(args, "duration", None)
+    draws = getattr(args, "open_loop_draws", 4)
+    base = load_run_config()
+    mission = load_mission(_ROOT / "configs" / "missions" / "ellipse.yaml")
+    if duration is not None:
+        mission = mission.model_copy(update={"duration_s": duration})
+    closed = Campaign(name="bench", mission=mission, seeds=Seeds(start=1, count=runs))
+    rows: list[Row] = []
+    per_minute = {}
+    with tempfile.TemporaryDirectory(prefix="cuv-hil-bench-campaign-") as tmp:
+        for workers in (1, 2):
+            progress(f"{runs} ellipse missions ({mission.duration_s:g} s simulated each), {workers} worker(s)")
+            wall, n, errors = _timed(closed, base, workers, Path(tmp) / f"w{workers}")
+            per_minute[workers] = 60.0 * n / wall
+            rows.append(Row(f"ellipse missions, lockstep, {workers} worker(s)", per_minute[workers], "missions/min",
+                            note=f"{n} runs in {wall:.0f} s, {errors} errors; {_load()}"))
+        scaling = per_minute[2] / per_minute[1]
+        rows.append(Row("scaling, 2 workers vs 1", scaling, "x", ">= 1.8x", scaling >= 1.8, _load()))
+        open_loop = Campaign(
+            name="bench_open_loop", kind="open_loop", seeds=Seeds(start=1, count=20), draws=draws,
+            open_loop=OpenLoop(duty_pct=100.0, duration_s=15.0),
+            perturbations=(Scale(kind="scale", field="vehicle.hydrodynamics.surge.mass_kg", spread_pct=20),
+                           Scale(kind="scale", field="vehicle.hydrodynamics.surge.drag_linear_kg_s", spread_pct=20)),
+        )
+        progress(f"open-loop step responses on the batched plant: {draws} draws x 20 seeds, 1 worker")
+        wall, n, errors = _timed(open_loop, base, 1, Path(tmp) / "ol")
+        rows.append(Row("open-loop step responses (15 s), batched plant, 1 worker", 60.0 * n / wall, "runs/min",
+                        note=f"{n} runs in {wall:.0f} s, {errors} errors; {_load()}"))
+    return rows
