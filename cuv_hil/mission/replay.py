@@ -74,27 +74,20 @@ def read_flight(log: FlightLog) -> Flight:
     return flight
 
 
-class _Capture:
-    """The fresh autopilot's recorder: keeps estimates and outputs, forwards all to a log if any."""
+@dataclass
+class Replayed:
+    """What the fresh autopilot did, per control step (keyed by simulated time, as the log is)."""
 
-    def __init__(self, recorder: Recorder | None) -> None:
-        self.recorder = recorder
-        self.estimates: dict[int, tuple[float, float, float]] = {}
-        self.thrusts: dict[int, tuple[float, ...]] = {}
+    estimates: dict[int, tuple[float, float, float]] = field(default_factory=dict)
+    thrusts: dict[int, tuple[float, ...]] = field(default_factory=dict)
 
-    def write(self, topic: str, t_ns: int, message: dict, **kwargs: Any) -> bool:
-        if topic == "/autopilot/estimate":
-            self.estimates[t_ns] = (message["north_m"], message["east_m"], message["heading_rad"])
-        elif topic == "/autopilot/output":
-            self.thrusts[t_ns] = tuple(message["thrust_n"])
-        return self.recorder is None or self.recorder.write(topic, t_ns, message, **kwargs)
-
-    def write_raw(self, topic: str, t_ns: int, data: bytes, **kwargs: Any) -> bool:
-        return self.recorder is None or self.recorder.write_raw(topic, t_ns, data, **kwargs)
-
-    def channel(self, topic: str, schema_name: str, json_schema: dict | None = None) -> None:
-        if self.recorder is not None:
-            self.recorder.channel(topic, schema_name, json_schema)
+    def take(self, process) -> None:
+        """The step just taken: its thrusts, and the estimate as telemetry logs it."""
+        self.thrusts[process.t_ns] = tuple(process.thrust_n)
+        estimator = getattr(process.navigator, "estimator", None)
+        est = estimator.estimate() if estimator is not None else None
+        if est is not None:
+            self.estimates[process.t_ns] = (est.north_m, est.east_m, est.heading_rad)
 
 
 def replay_config(flight: Flight, *, config=None, overrides: dict[str, Any] | None = None):
@@ -122,8 +115,11 @@ def run_replay(
     out: str | None = None,
     argv: tuple[str, ...] = (),
     progress: Callable[[int, int], None] | None = None,
-) -> tuple[list[bytes], _Capture, float]:
-    """Feed the flight's input to a fresh autopilot; its answers, what it logged, wall seconds."""
+) -> tuple[list[bytes], Replayed, float]:
+    """Feed the flight's input to a fresh autopilot; its answers, what it did, wall seconds.
+
+    Without ``out`` the autopilot logs nothing (replay at full speed); with it, everything.
+    """
     from cuv_hil.launch import FollowClock
     from cuv_hil.system import build_autopilot, close_all
 
@@ -135,8 +131,8 @@ def run_replay(
     if out is not None:
         meta = run_metadata(config=config, seed=config.seed, argv=argv, segment="replay")
         recorder = Recorder(out, metadata=meta, clock=log_clock)
-    capture = _Capture(recorder)
-    process, closers = build_autopilot(config, recorder=capture)
+    replayed = Replayed()
+    process, closers = build_autopilot(config, recorder=recorder)
     log_clock.source = lambda: process.t_ns
     answers: list[bytes] = []
     clock = MonotonicClock(speed) if speed else None
@@ -150,8 +146,11 @@ def run_replay(
         for i, (t_ns, data) in enumerate(flight.rx):
             if clock is not None:
                 clock.sleep_until_ns(t_ns - t0_ns)
+            steps = process.counters.steps
             sock.send(data)
             process.serve_once(_TICK_TIMEOUT_S)
+            if process.counters.steps != steps:
+                replayed.take(process)
             while True:
                 try:
                     answers.append(sock.recv(65536))
@@ -164,7 +163,7 @@ def run_replay(
         close_all(closers)
         if recorder is not None:
             recorder.close()
-    return answers, capture, wall.now_ns() / 1e9
+    return answers, replayed, wall.now_ns() / 1e9
 
 
 def _position_errors(estimates: dict, truth: dict) -> dict:
@@ -191,17 +190,17 @@ def _effort(thrusts: dict[int, tuple[float, ...]]) -> float:
     return sum(sum(f * f for f in thrusts[a]) * (b - a) * 1e-9 for a, b in zip(times, times[1:]))
 
 
-def compare(flight: Flight, answers: list[bytes], capture: _Capture) -> dict:
+def compare(flight: Flight, answers: list[bytes], replayed: Replayed) -> dict:
     """Logged vs replayed: outputs byte for byte, estimates, commands and effort."""
     first_diff = next((i for i, (a, b) in enumerate(zip(flight.tx, answers)) if a != b), None)
     # a damaged log may end between a datagram and its logged answer: compare what both have
     if first_diff is None and len(flight.tx) != len(answers) and not (flight.damage and len(answers) > len(flight.tx)):
         first_diff = min(len(flight.tx), len(answers))
     outputs_identical = first_diff is None
-    estimates_identical = all(capture.estimates.get(t) == v for t, v in flight.estimates.items()) and (
-        bool(flight.damage) or len(flight.estimates) == len(capture.estimates))
-    common = sorted(set(flight.thrusts) & set(capture.thrusts))
-    diffs = [max(abs(a - b) for a, b in zip(flight.thrusts[t], capture.thrusts[t])) for t in common]
+    estimates_identical = all(replayed.estimates.get(t) == v for t, v in flight.estimates.items()) and (
+        bool(flight.damage) or len(flight.estimates) == len(replayed.estimates))
+    common = sorted(set(flight.thrusts) & set(replayed.thrusts))
+    diffs = [max(abs(a - b) for a, b in zip(flight.thrusts[t], replayed.thrusts[t])) for t in common]
     return {
         "identical": outputs_identical and estimates_identical,
         "outputs": {
@@ -214,9 +213,9 @@ def compare(flight: Flight, answers: list[bytes], capture: _Capture) -> dict:
         "estimate": {
             "identical": estimates_identical,
             "logged": _position_errors(flight.estimates, flight.truth),
-            "replayed": _position_errors(capture.estimates, flight.truth),
+            "replayed": _position_errors(replayed.estimates, flight.truth),
         },
-        "effort_n2s": {"logged": _effort(flight.thrusts), "replayed": _effort(capture.thrusts)},
+        "effort_n2s": {"logged": _effort(flight.thrusts), "replayed": _effort(replayed.thrusts)},
     }
 
 
@@ -236,11 +235,11 @@ def replay(
     if not flight.rx:
         raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
     cfg = replay_config(flight, config=config, overrides=overrides)
-    answers, capture, wall_s = run_replay(
+    answers, replayed, wall_s = run_replay(
         flight, cfg, speed=speed, out=out, argv=argv,
         progress=None if progress is None else lambda done, total: progress("replaying", done, total),
     )
-    result = compare(flight, answers, capture)
+    result = compare(flight, answers, replayed)
     sim_s = (flight.rx[-1][0] - flight.rx[0][0]) / 1e9
     result.update({
         "log": str(path),

@@ -76,7 +76,7 @@ def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progr
     size = flight_path.stat().st_size
     progress("replaying it")
     flight = read_flight(open_log(flight_path))
-    answers, capture, wall_s = run_replay(flight, replay_config(flight))
+    answers, _, wall_s = run_replay(flight, replay_config(flight))
     identical = answers == flight.tx
     speed = replay_min * 60 / wall_s
     rows += [
