@@ -15,6 +15,7 @@ Both are dropped; receiving never raises because of a peer's bytes.
 
 from __future__ import annotations
 
+import ipaddress
 import select
 import socket
 import time
@@ -52,6 +53,13 @@ class LinkTap(Protocol):
     def received(self, data: bytes, msgs: Sequence) -> None: ...
 
 
+def _is_loopback(host: str) -> bool:
+    try:
+        return host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 class Link:
     """One MAVLink 2 connection: ``send``/``send_many``, non-blocking ``receive``, ``wait``.
 
@@ -80,6 +88,10 @@ class Link:
         except (OSError, ValueError) as exc:
             raise UserError(f"link {name}: cannot open {url!r}: {exc}") from None
         self._datagrams = isinstance(self._conn, mavutil.mavudp)
+        if self._datagrams and not self._conn.udp_server and _is_loopback(self._conn.destination_addr[0]):
+            # Left unbound, a sending socket is bound by the kernel to 0.0.0.0 at its first
+            # datagram, and every interface can then reach it: a loopback peer gets a loopback socket.
+            self._conn.port.bind(("127.0.0.1", 0))
         if self._datagrams:
             # A burst beyond the receive buffer is lost silently by the kernel; ask for
             # room for a few thousand datagrams (the kernel caps it at net.core.rmem_max).
