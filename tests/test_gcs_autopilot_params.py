@@ -107,3 +107,11 @@ def test_parameters_survive_a_restart(tmp_path):
         assert nav.params.control.depth.kp == 75.0 and nav.estimator._channels["position"].params.sigma == 0.5
         msgs = s.exchange(lambda: s.conn.mav.param_request_read_send(1, 1, b"DEPTH_KP", -1))
         assert _values(msgs, "DEPTH_KP")[0].param_value == 75.0
+
+
+def test_a_qgroundcontrol_like_connect_to_the_real_autopilot_needs_no_retry():
+    from cuv_hil.analysis.benchmarks.gcs import connect_autopilot_once
+
+    report, count = connect_autopilot_once(n_items=5)
+    assert count == len(PARAMETERS) + 1 and len(report.params) == count
+    assert len(report.mission) == 5 and report.retries == 0
