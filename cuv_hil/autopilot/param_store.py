@@ -125,9 +125,7 @@ class AutopilotParamStore:
             self._entries[name] = _Entry(ParamDef(name, default, lo, hi, text), field_path, index, apply)
         actions = ParamDef("FS_GCS_ACTION", float(_LOSS_ACTIONS.index(params.gcs_loss_action)), 0.0, 1.0,
                            "GCS heartbeat lost while armed: 0 continue, 1 surface")
-        self._entries[actions.name] = _Entry(
-            actions, "gcs_loss_action", None, _read_live
-        )
+        self._entries[actions.name] = _Entry(actions, "gcs_loss_action", None, _read_live)  # the adapter reads it
 
     def definitions(self) -> Sequence[ParamDef]:
         return [e.definition for e in self._entries.values()]
