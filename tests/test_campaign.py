@@ -134,3 +134,10 @@ def test_open_loop_campaign_on_the_batched_plant_matches_the_closed_form_termina
     # AND in still water the seeds of one draw fly identically
     assert rows[0].metrics == rows[1].metrics == rows[2].metrics
     assert rows[0].metrics != rows[3].metrics
+
+
+def test_bench_campaign_options_are_checked_at_parse_time(capsys):
+    from cuv_hil.cli import main
+
+    assert main(["bench", "campaign", "--runs", "0"]) == 2
+    assert "--runs" in capsys.readouterr().err

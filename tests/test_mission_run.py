@@ -63,6 +63,7 @@ def test_cli_exit_code_is_the_verdict_and_outputs_are_written(tmp_path, capsys):
         assert Path(doc["log"]).stat().st_size > 0 and (out / "tiny-seed3.json").exists()
         final = next(v for v in doc["verdicts"] if v["criterion"] == "final error (m)")
         assert final["ok"] is (code == 0) and 0.0 < final["value"] < 3.0  # it started moving towards the point
+        assert Path(doc["report"]).name == "index.html" and Path(doc["report"]).exists()
 
 
 def test_same_seed_same_flight_other_seed_differs(tmp_path):

@@ -78,15 +78,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _report(log_path: str, out_dir: Path) -> str | None:
-    """cuv_hil.analysis.report's page for the flight, where that module exists."""
-    try:
-        from cuv_hil.analysis import report
-    except ImportError:
+    """The flight report's HTML page (``cuv_hil.analysis.report``)."""
+    from cuv_hil.analysis.report import write_report
+
+    if not Path(log_path).exists():
         return None
-    make = getattr(report, "write_report", None)
-    if make is None or not Path(log_path).exists():
-        return None
-    return str(make(log_path, out_dir))
+    return write_report(log_path, out_dir)["html"]
 
 
 def _check(args: argparse.Namespace) -> int:
