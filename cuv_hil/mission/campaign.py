@@ -28,6 +28,7 @@ from pydantic import Field, model_validator
 
 from cuv_hil.config import Model, load, with_overrides
 from cuv_hil.mission.mission_file import Mission
+from cuv_hil.system import RunConfig
 
 
 class Scale(Model):
@@ -97,7 +98,7 @@ class RunSpec:
     labels: dict  # the perturbation values, for the results table
 
 
-def load_campaign(path: str | Path) -> tuple[Campaign, "RunConfigT"]:
+def load_campaign(path: str | Path) -> tuple[Campaign, RunConfig]:
     """The campaign and its base run config (the campaign's ``config``, else the default one)."""
     from cuv_hil.system import load_run_config
 
@@ -105,9 +106,6 @@ def load_campaign(path: str | Path) -> tuple[Campaign, "RunConfigT"]:
     campaign = load(path, Campaign)
     base = load_run_config(path.parent / campaign.config if campaign.config else None)
     return campaign, base
-
-
-RunConfigT = Any
 
 
 def _get(model: Model, dotted: str) -> Any:
@@ -134,7 +132,7 @@ def _grid_axes(campaign: Campaign) -> list[list[tuple[dict, dict]]]:
     return axes
 
 
-def plan_runs(campaign: Campaign, base: RunConfigT) -> list[RunSpec]:
+def plan_runs(campaign: Campaign, base: RunConfig) -> list[RunSpec]:
     """Every run: the grid (Values, Current) × ``draws`` of the Scale perturbations × seeds."""
     scales = [p for p in campaign.perturbations if isinstance(p, Scale)]
     for p in scales:  # a wrong name is the user's mistake: say so before any run starts
@@ -195,7 +193,7 @@ class RunRow:
         return out
 
 
-def execute_run(mission: Mission, base: RunConfigT, spec: RunSpec, out_dir: str) -> RunRow:
+def execute_run(mission: Mission, base: RunConfig, spec: RunSpec, out_dir: str) -> RunRow:
     """One closed-loop run; its flight log kept under ``out_dir/failed`` only if it failed."""
     import tempfile
 
@@ -222,7 +220,7 @@ def execute_run(mission: Mission, base: RunConfigT, spec: RunSpec, out_dir: str)
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def execute_open_loop(campaign: Campaign, base: RunConfigT, specs: list[RunSpec]) -> list[RunRow]:
+def execute_open_loop(campaign: Campaign, base: RunConfig, specs: list[RunSpec]) -> list[RunRow]:
     """Specs sharing one parameter draw, flown at once on the batched plant (one column per seed)."""
     from cuv_hil.analysis.open_loop import terminal_surge_speed_mps
     from cuv_hil.plant.batched import BatchedDecoupled
@@ -275,7 +273,7 @@ def open_loop_groups(specs: list[RunSpec]) -> list[list[RunSpec]]:
 # ------------------------------------------------------------------ the whole campaign
 
 
-def jobs(campaign: Campaign, base: RunConfigT, specs: list[RunSpec], out_dir: str) -> tuple[list, list[list[RunSpec]]]:
+def jobs(campaign: Campaign, base: RunConfig, specs: list[RunSpec], out_dir: str) -> tuple[list, list[list[RunSpec]]]:
     """The executor's jobs, and the specs each job answers for."""
     if campaign.kind == "open_loop":
         groups = open_loop_groups(specs)
@@ -283,7 +281,7 @@ def jobs(campaign: Campaign, base: RunConfigT, specs: list[RunSpec], out_dir: st
     return [(execute_run, (campaign.mission, base, s, out_dir)) for s in specs], [[s] for s in specs]
 
 
-def run_campaign(campaign: Campaign, base: RunConfigT, executor, out_dir: str | Path, progress=None) -> list[RunRow]:
+def run_campaign(campaign: Campaign, base: RunConfig, executor, out_dir: str | Path, progress=None) -> list[RunRow]:
     """Every run on ``executor``; rows sorted by run index. ``progress(done, total)`` after each job."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
