@@ -20,7 +20,7 @@ pytest.importorskip("atheris", reason="atheris (the test extra) is not installed
 
 ROOT = Path(__file__).resolve().parent.parent
 CORPUS = ROOT / "tests" / "fuzz_corpus"
-TARGETS = ("hil_autopilot", "hil_plant", "gcs_server", "dronecan_frames", "config_loader", "mcap_reader")
+TARGETS = ("hil_autopilot", "hil_plant", "gcs_server", "dronecan_frames", "config_loader", "mission_loader", "mcap_reader")
 FUZZ_SECONDS = 2  # each; the harness's start-up (imports, instrumentation) comes on top
 REGRESSIONS = sorted(p for p in (CORPUS / "regressions").glob("*/*") if p.is_file())
 

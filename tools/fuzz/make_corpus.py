@@ -1,4 +1,5 @@
-"""Write the seed corpora of tests/fuzz_corpus/ from real traffic (deterministic).
+"""Write the seed corpora of tests/fuzz_corpus/ from real traffic (deterministic but for the
+MCAP file, whose metadata holds the wall-clock time it was written).
 
 - hil_autopilot: the plant's real tick datagrams (tick_messages of the shipped config,
   packed as the plant's Link packs them), a MANUAL_CONTROL, a re-sent and an old tick;
@@ -7,6 +8,7 @@
   manual control, FTP), signed with the harness's key where the seed's flag says so;
 - dronecan_frames: the frames of tests/vectors/reassembly.json;
 - config_loader: the shipped run config and its parts;
+- mission_loader: the shipped missions, as YAML, QGC .plan and .waypoints;
 - mcap_reader: a small flight log written by the real Recorder.
 
     .venv/bin/python tools/fuzz/make_corpus.py
@@ -142,6 +144,20 @@ def config() -> None:
         _write("config_loader", text.replace(f"{key}: {part}", f"{key}:\n{body}").encode())
 
 
+def mission_loader() -> None:
+    from cuv_hil.geo import GeoOrigin
+    from cuv_hil.mission.mission_file import load_mission
+    from cuv_hil.mission.qgc_plan import export_plan
+    from cuv_hil.mission.wpl import export_wpl
+
+    origin = GeoOrigin(-43.615, 172.730)  # the harness's run origin
+    for path in sorted((ROOT / "configs" / "missions").glob("*.yaml")):
+        _write("mission_loader", b"\x00" + path.read_bytes())
+        mission = load_mission(path)
+        _write("mission_loader", b"\x01" + export_plan(mission, origin).encode())
+        _write("mission_loader", b"\x02" + export_wpl(mission, origin).encode())
+
+
 def mcap() -> None:
     sys.path.insert(0, str(ROOT / "tests"))
     from log_fixtures import write_flight
@@ -155,5 +171,5 @@ def mcap() -> None:
 
 
 if __name__ == "__main__":
-    for make in (hil_autopilot, hil_plant, gcs, dronecan, config, mcap):
+    for make in (hil_autopilot, hil_plant, gcs, dronecan, config, mission_loader, mcap):
         make()

@@ -8,7 +8,7 @@ seconds="${1:-300}"
 jobs="${2:-2}"
 python="${PYTHON:-.venv/bin/python}"
 mkdir -p runs/fuzz
-targets="hil_autopilot hil_plant gcs_server dronecan_frames config_loader mcap_reader"
+targets="hil_autopilot hil_plant gcs_server dronecan_frames config_loader mission_loader mcap_reader"
 printf '%s\n' $targets | xargs -P "$jobs" -I{} sh -c \
     "$python tools/fuzz/{}.py -max_total_time=$seconds -timeout=30 > runs/fuzz/{}.log 2>&1; echo \"{}: exit \$?\""
 status=0
