@@ -141,3 +141,18 @@ def test_bench_campaign_options_are_checked_at_parse_time(capsys):
 
     assert main(["bench", "campaign", "--runs", "0"]) == 2
     assert "--runs" in capsys.readouterr().err
+
+
+def test_cli_campaign_writes_table_summary_and_plots(tmp_path, capsys):
+    import json
+
+    from cuv_hil.cli import main
+
+    path = _campaign(tmp_path, seeds=2, draws=1)
+    code = main(["campaign", str(path), "--workers", "1", "--out", str(tmp_path / "out"), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == (0 if doc["passed"] == 2 else 1) and doc["runs"] == 2
+    assert doc["executor"] == "local process pool, 1 workers"
+    assert len(_table(tmp_path / "out/results.csv")) == 2
+    assert json.loads((tmp_path / "out/summary.json").read_text())["runs"] == 2
+    assert (tmp_path / "out/distributions.png").stat().st_size > 0
