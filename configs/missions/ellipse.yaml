@@ -3,7 +3,7 @@
 # yaw as in the paper, at the surface: the paper's runs are 2-D, and there GPS bounds the EKF's position error.
 name: ellipse
 description: one lap of the Fig. 5 ellipse as waypoints, clockwise from the north end
-duration_s: 200.0            # s; *assumed*: ~50 m of path at the 0.5 m/s cruise, plus the turns, x2 margin
+duration_s: 140.0            # s; *assumed*: ~50 m of path at the 0.5 m/s cruise plus the turns (all reached at 109 s), margin
 seed: 1
 waypoints:                   # 8 cos(k 30 deg), 5 sin(k 30 deg), k = 0..11, then back to the north end
   - {north_m: 8.000, east_m: 0.000, depth_m: 0.0}
@@ -20,7 +20,7 @@ waypoints:                   # 8 cos(k 30 deg), 5 sin(k 30 deg), k = 0..11, then
   - {north_m: 6.928, east_m: -2.500, depth_m: 0.0}
   - {north_m: 8.000, east_m: 0.000, depth_m: 0.0}
 criteria:
-  all_reached_by_s: 190.0    # s
+  all_reached_by_s: 130.0    # s
   max_cross_track_m: 3.0     # m; *assumed*: the 1 m acceptance radius cuts corners of a 12-gon lap
   max_final_error_m: 2.0     # m
   no_failsafe: true
