@@ -26,7 +26,7 @@ def _fly(name: str):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["short_leg", "thruster_loss", "dvl_dropout", "gcs_loss"])
+@pytest.mark.parametrize("name", ["short_leg", "thruster_loss", "dvl_dropout", "gcs_loss", "cross_current"])
 def test_scenario_gives_the_verdict_its_criteria_predict(name):
     # GIVEN a shipped mission (a fault scenario says which verdict it expects)
     # WHEN it is flown in lockstep, uploaded over the GCS link by the ground station
@@ -42,6 +42,8 @@ def test_scenario_gives_the_verdict_its_criteria_predict(name):
         assert result.metrics["failsafe"] == "autopilot left AUTO for SURFACE"
     if name == "dvl_dropout":
         assert ("DVL dropped out" in texts) and ("DVL back" in texts)
+    if name == "cross_current":  # set to the east, where the current goes
+        assert result.track[-1][2] > 1.0 and result.metrics["failsafe"] is None
 
 
 @pytest.mark.slow
