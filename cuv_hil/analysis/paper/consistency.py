@@ -7,7 +7,9 @@ turns them into measurements, exactly as on the link but without the socket. Eac
 stream feeds the EKF with eq. (28)'s Q and with ``tuned_q.yaml``'s. No GPS (submerged).
 
 NEES_k = eₖᵀ Pₖ⁻¹ eₖ with e = x̂ − x (ψ wrapped); its average over N seeds, N·ANEES ~ χ²(6N) if the
-filter is consistent: the 95 % bounds are χ²(6N) quantiles / N (Wilson–Hilferty).
+filter is consistent: the 95 % bounds are χ²(6N) quantiles / N (Wilson–Hilferty). Per state,
+eᵢ²/Pᵢᵢ averaged over the seeds against χ²(N)/N: above the band the filter is over-confident in
+that state, below it too cautious. Judged after 5 s (past the start from x̂₀, P₀).
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ def _erfinv(y: float) -> float:
 
 
 def nees_one_seed(seed: int, duration_s: float, navs: list[NavigationParams]) -> np.ndarray:
-    """(len(navs), samples) NEES of each filter along one seed's stream."""
+    """(len(navs), 7, samples): per filter, the NEES and each state's eᵢ²/Pᵢᵢ along one seed's stream."""
     config = scenario("paper_fig4", {"seed": seed})
     sensor_seed, environment_seed = np.random.SeedSequence(seed).spawn(2)
     vehicle = Vehicle(config.vehicle, config.dynamics,
@@ -65,7 +67,7 @@ def nees_one_seed(seed: int, duration_s: float, navs: list[NavigationParams]) ->
     profile = [(round(s["start_s"] * 1e9), tuple(s["thrust_n"])) for s in fig3_thrust_profile(config.vehicle.hydrodynamics.surge)]
     tick_ns = config.bridge.tick_ns
     ticks = int(round(duration_s * 1e9)) // tick_ns
-    out = np.empty((len(navs), ticks // SAMPLE_EVERY))
+    out = np.empty((len(navs), 1 + len(STATES), ticks // SAMPLE_EVERY))
     dvl_var = config.sensors.dvl.sigma_mps ** 2
     for k in range(ticks):
         truth = vehicle.truth()
@@ -80,12 +82,13 @@ def nees_one_seed(seed: int, duration_s: float, navs: list[NavigationParams]) ->
         for f in filters:
             for m in measurements:
                 f.on_measurement(m)
-        if k % SAMPLE_EVERY == 0 and k // SAMPLE_EVERY < out.shape[1]:
+        if k % SAMPLE_EVERY == 0 and k // SAMPLE_EVERY < out.shape[2]:
             x_true = np.array([truth.eta[5], truth.nu[5], truth.eta[0], truth.eta[1], truth.nu[0], truth.nu_dot[0]])
             for i, f in enumerate(filters):
                 e = f.filter.x[:, 0] - x_true
                 e[0] = wrap_pi(e[0])
-                out[i, k // SAMPLE_EVERY] = float(e @ np.linalg.solve(f.filter.P, e))
+                out[i, 0, k // SAMPLE_EVERY] = float(e @ np.linalg.solve(f.filter.P, e))
+                out[i, 1:, k // SAMPLE_EVERY] = e * e / np.diag(f.filter.P)
         thrust = next(t for start, t in reversed(profile) if start <= truth.t_ns)
         vehicle.step(thrust, tick_ns)
     return out
@@ -95,18 +98,21 @@ def run(out_dir: Path, *, quick: bool = False, progress=lambda s: None, mapper=m
     seeds = list(range(1, (6 if quick else 51)))
     duration_s = 10.0 if quick else 30.0
     progress(f"consistency: {len(seeds)} seeds × {duration_s:g} s, estimator alone")
-    nees = np.stack(list(mapper(_one, [(s, duration_s) for s in seeds])))  # (seeds, filters, samples)
-    anees = nees.mean(axis=0)
+    nees = np.stack(list(mapper(_one, [(s, duration_s) for s in seeds])))  # (seeds, filters, 7, samples)
+    anees = nees[:, :, 0, :].mean(axis=0)
+    per_state = nees[:, :, 1:, :].mean(axis=0)  # (filters, 6, samples)
     n = len(seeds)
     lo, hi = chi2_quantile(0.025, 6 * n) / n, chi2_quantile(0.975, 6 * n) / n
+    lo1, hi1 = chi2_quantile(0.025, n) / n, chi2_quantile(0.975, n) / n
     t_s = np.arange(anees.shape[1]) * SAMPLE_EVERY * 0.004
     names = ("eq. (28) Q", "tuned Q")
     settled = t_s >= 5.0  # past the start-up transient from x̂₀
-    out = {"seeds": n, "duration_s": duration_s, "bounds_95": [lo, hi], "dof": 6}
-    for name, a in zip(names, anees):
+    out = {"seeds": n, "duration_s": duration_s, "bounds_95": [lo, hi], "dof": 6, "state_bounds_95": [lo1, hi1]}
+    for name, a, ps in zip(names, anees, per_state):
         inside = (a[settled] >= lo) & (a[settled] <= hi)
         out[name] = {"mean_anees": float(a[settled].mean()), "median_anees": float(np.median(a[settled])),
-                     "fraction_inside_bounds": float(inside.mean()), "consistent": bool(inside.mean() >= 0.9)}
+                     "fraction_inside_bounds": float(inside.mean()), "consistent": bool(inside.mean() >= 0.9),
+                     "mean_normalised_error_per_state": {st: float(v[settled].mean()) for st, v in zip(STATES, ps)}}
     plotting.nees(out_dir / "nees.png", t_s, dict(zip(names, anees)), (lo, hi))
     out["figures"] = ["nees.png"]
     return out

@@ -90,16 +90,16 @@ def verdict_table(metrics: dict) -> str:
 
 
 def doc_verdict_block(doc_text: str) -> str:
-    m = re.search(re.escape(BEGIN) + r"\n(.*?)\n" + re.escape(END), doc_text, re.S)
+    m = re.search(re.escape(BEGIN) + r"\n(.*?)" + re.escape(END), doc_text, re.S)
     if m is None:
         raise ValueError(f"no {BEGIN} … {END} block")
-    return m.group(1)
+    return m.group(1).rstrip("\n")
 
 
 def update_doc(doc_path: Path, metrics: dict) -> None:
     text = doc_path.read_text()
     doc_verdict_block(text)  # it must be there
-    new = re.sub(re.escape(BEGIN) + r"\n.*?\n" + re.escape(END), lambda _: f"{BEGIN}\n{verdict_table(metrics)}\n{END}",
+    new = re.sub(re.escape(BEGIN) + r"\n.*?" + re.escape(END), lambda _: f"{BEGIN}\n{verdict_table(metrics)}\n{END}",
                  text, flags=re.S)
     doc_path.write_text(new)
 
