@@ -214,8 +214,12 @@ def _count(index: Index, channel_id: int, log_time: int) -> None:
 
 def chunk_records(chunk: Chunk) -> bytes:
     """The checked, uncompressed records of a chunk (raises on bad data or CRC)."""
+    if chunk.uncompressed_size > _MAX_RECORD_BYTES:
+        raise ValueError(f"chunk claims {chunk.uncompressed_size} uncompressed bytes")
     if chunk.compression == "zstd":
-        data = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        # a stream decompressor grows with what the data holds: decompress(max_output_size=the
+        # header's claim) allocates the claim up front when the frame does not state its size
+        data = zstandard.ZstdDecompressor().decompressobj().decompress(chunk.data)
     elif chunk.compression == "":
         data = chunk.data
     else:
