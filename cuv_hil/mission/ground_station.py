@@ -93,7 +93,7 @@ class GroundStation:
     def step(self, now_ns: int) -> None:
         if self._state != "connect":  # udpin learns where the vehicle is from its first message
             self._play_events(now_ns)
-        if self._silent_until_ns is not None and now_ns < self._silent_until_ns:
+        if self._silent(now_ns):
             return
         self._silent_until_ns = None
         for msg in self._receive():
@@ -111,8 +111,13 @@ class GroundStation:
                 out.append(msg)
         return out
 
+    def _silent(self, now_ns: int) -> bool:
+        return self._silent_until_ns is not None and now_ns < self._silent_until_ns
+
     def _play_events(self, now_ns: int) -> None:
         while self._events and round(self._events[0].at_s * 1e9) <= now_ns:
+            if isinstance(self._events[0], ParamChange) and self._silent(now_ns):
+                break  # an operator without a link cannot set a parameter: held until it is back
             e = self._events.pop(0)
             if isinstance(e, GcsLoss):
                 self._silent_until_ns = (now_ns + round(e.duration_s * 1e9)) if e.duration_s else 1 << 62
@@ -140,6 +145,7 @@ class GroundStation:
         if kind == "HEARTBEAT":
             self.log.heartbeats_seen += 1
             if self._state == "connect" and msg.get_srcSystem() == self.target[0]:
+                self._next_heartbeat_ns = now_ns  # ours before sent went nowhere: one now, so the vehicle sees us
                 self._to("upload", now_ns)
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and self._state == "upload":
             if 0 <= msg.seq < len(self.items):
