@@ -28,6 +28,7 @@ def ellipse_points(centre_ne: tuple[float, float], semi_axes_m: tuple[float, flo
     a = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
     return np.column_stack((centre_ne[0] + semi_axes_m[0] * np.cos(a), centre_ne[1] + semi_axes_m[1] * np.sin(a)))
 
+
 def cross_track_error_m(ne: np.ndarray, curve: np.ndarray, chunk: int = 2048) -> np.ndarray:
     """Distance of each point (N, 2) to a closed curve given as dense points (M, 2)."""
     out = np.empty(len(ne))
