@@ -147,7 +147,7 @@ def _walk(f: io.BufferedReader, index: Index, progress: Progress | None) -> None
             return
         try:
             ended = _record(f, index, opcode, length, body_at)
-        except (McapError, ValueError, struct.error, zstandard.ZstdError) as exc:
+        except (McapError, ValueError, OverflowError, struct.error, zstandard.ZstdError) as exc:  # OverflowError: a length field past 2**63
             f.seek(body_at + length)  # the framing held: skip this record only
             name = Opcode(opcode).name if opcode in _VALID_OPCODES else f"0x{opcode:02x}"
             index.damage.append(Damage(pos, f"bad {name.lower()} record: {exc}"))
