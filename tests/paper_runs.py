@@ -7,6 +7,7 @@ noise-free point-to-point run of the closed-loop tests; about 500 s of simulated
 from __future__ import annotations
 
 import functools
+import multiprocessing
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -36,7 +37,7 @@ def point_clean(duration_s: float = 100.0) -> dict:
 
 @functools.lru_cache(maxsize=1)
 def results() -> dict:
-    with ProcessPoolExecutor(max_workers=1) as side:
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as side:
         point = side.submit(point_clean)
         quick = run_experiments(QUICK, OUT, quick=True, jobs=3)
         return {"quick": quick, "point_clean": point.result(), "out": OUT}

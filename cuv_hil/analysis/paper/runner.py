@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable
@@ -16,7 +17,9 @@ def run_experiments(names: tuple[str, ...], out: Path, *, quick: bool, jobs: int
                     done: Callable[[str, dict], None] = lambda name, result: None) -> dict[str, dict]:
     """{name: metrics}; ``done(name, metrics)`` as each finishes (the caller saves it at once)."""
     results: dict[str, dict] = {}
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    # spawn, not fork: the pool's workers start from the experiments' threads, and a fork while
+    # another thread holds a lock (import, logging, allocator) can leave the child waiting forever
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         def one(name: str) -> None:
             result = experiment(name).run(out, quick=quick, progress=progress(name), mapper=pool.map)
             results[name] = result
