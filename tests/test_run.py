@@ -40,8 +40,10 @@ def test_lockstep_in_two_processes_is_deterministic_and_matches_single_process()
     for run in (a, b):
         plant, autopilot = run["plant"]["link"], run["autopilot"]["link"]
         assert autopilot["sent"] == plant["received"]
-        # (tick 0 carries at most 4 messages: truth, GPS, DVL, HIL_SENSOR)
-        assert 0 <= plant["sent"] - autopilot["received"] <= 4 * run["plant"]["actuators"]["resent_ticks"]
+        # (tick 0 carries at most 6 messages: truth, GPS, DVL, two ESC_STATUS, HIL_SENSOR; its
+        # first send may be lost as well as each re-send, if the autopilot was not yet bound)
+        lost_sends = 1 + run["plant"]["actuators"]["resent_ticks"]
+        assert 0 <= plant["sent"] - autopilot["received"] <= 6 * lost_sends
         assert plant["bad"] == autopilot["bad"] == 0
 
 
