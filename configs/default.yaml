@@ -21,7 +21,7 @@ bridge:
 
 autopilot:
   link: udpin:127.0.0.1:14560
-  initial_mode: MANUAL         # the demo flies the scripted profile below, open loop
+  initial_mode: MANUAL         # flies the scripted profile below, open loop (`cuv-hil demo` flies configs/demo.yaml)
   startup_timeout_s: 60.0      # s wall time to the first HIL_SENSOR; *assumed*: the plant may be started by hand
   peer_timeout_s: 5.0          # s wall time of silence counted as "plant lost"
   navigation: autopilot/default.yaml

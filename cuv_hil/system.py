@@ -31,7 +31,7 @@ from cuv_hil.autopilot.process_params import (
     PointReference,
     Reference,
 )
-from cuv_hil.config import Model, load
+from cuv_hil.config import Model, load, with_overrides
 from cuv_hil.esc.params import EscParams
 from cuv_hil.geo import GeoOrigin
 from cuv_hil.mavlink.connection import Link
@@ -67,6 +67,15 @@ class RunConfig(Model):
 
 def load_run_config(path: str | Path | None = None) -> RunConfig:
     return load(path or DEFAULT_CONFIG, RunConfig)
+
+
+def load_demo_config() -> RunConfig:
+    """The shipped run config with the demo mission of ``configs/demo.yaml`` (dotted overrides)."""
+    import yaml
+
+    demo_path = DEFAULT_CONFIG.with_name("demo.yaml")
+    overrides = yaml.safe_load(demo_path.read_text(encoding="utf-8"))
+    return with_overrides(load_run_config(), overrides, source=str(demo_path))
 
 
 # ------------------------------------------------------------------ the plant side

@@ -38,3 +38,12 @@ def test_building_the_parser_does_not_import_the_estimator():
     code = "import sys, cuv_hil.cli as c; c.build_parser(); print('filterpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_demo_config_flies_a_waypoint_mission_in_auto():
+    from cuv_hil.autopilot.modes import Mode
+    from cuv_hil.system import load_demo_config
+
+    config = load_demo_config()
+    assert config.autopilot.reference.kind == "waypoints" and len(config.autopilot.reference.waypoints) == 4
+    assert config.autopilot.mode_schedule[0].mode == Mode.AUTO.name and config.autopilot.manual.profile == ()

@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     demo = sub.add_parser(
         "demo",
-        help="the whole loop on the shipped defaults: lockstep, demo profile, flight log, summary table",
+        help="the whole loop on the shipped defaults: lockstep, a demo mission (10 m square in AUTO), flight log, summary table",
     )
     demo.add_argument("--log", metavar="FILE", help="flight log (default runs/demo-<date-time>.mcap)")
     demo.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -194,9 +194,9 @@ def _exit_code(result: dict, stop: _StopOnSignal) -> int:
 
 def _demo(args: argparse.Namespace) -> int:
     from cuv_hil.launch import launch_run
-    from cuv_hil.system import load_run_config
+    from cuv_hil.system import load_demo_config
 
-    config = load_run_config()
+    config = load_demo_config()
     stop = _StopOnSignal()
     log_path = args.log or _default_log("demo-")
     progress = None if args.json else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
