@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
 
 from cuv_hil.errors import UserError
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
@@ -108,3 +110,13 @@ def estimated_duration_s(waypoints: tuple[Waypoint, ...], origin: GeoOrigin, spe
 
 def imported_mission(name: str, waypoints: tuple[Waypoint, ...], origin: GeoOrigin) -> Mission:
     return Mission(name=name, duration_s=estimated_duration_s(waypoints, origin), waypoints=waypoints)
+
+
+def load_items_file(path: str | Path, parse: Callable[[str, str], list[Item]], run_origin: GeoOrigin) -> Mission:
+    """A mission from a planner's file (.plan, WPL 110): read, parse to items, to waypoints."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: cannot read: {exc}") from None
+    return imported_mission(path.stem, to_waypoints(parse(text, str(path)), str(path)), run_origin)

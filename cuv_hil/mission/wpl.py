@@ -14,7 +14,7 @@ from pathlib import Path
 
 from cuv_hil.errors import UserError
 from cuv_hil.geo import GeoOrigin
-from cuv_hil.mission.items import Item, imported_mission, to_items, to_waypoints
+from cuv_hil.mission.items import Item, load_items_file, to_items
 from cuv_hil.mission.mission_file import Mission
 
 HEADER = "QGC WPL 110"
@@ -61,10 +61,4 @@ def parse_wpl(text: str, source: str) -> list[Item]:
 
 
 def load_wpl(path: str | Path, run_origin: GeoOrigin) -> Mission:
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: cannot read: {exc}") from None
-    waypoints = to_waypoints(parse_wpl(text, str(path)), str(path))
-    return imported_mission(path.stem, waypoints, run_origin)
+    return load_items_file(path, parse_wpl, run_origin)
