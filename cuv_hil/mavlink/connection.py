@@ -3,7 +3,10 @@
 pymavlink's ``mavutil.mavlink_connection`` opens the transport (``udpin:``,
 ``udpout:``, ``tcp:``, ``tcpin:``, a serial device); this module packs and
 parses with its own parser of the v2 ``common`` dialect, so the link speaks
-MAVLink 2 whatever dialect mavutil picked, and it counts everything a peer
+MAVLink 2 whatever dialect mavutil picked. The HIL link's hot messages go
+through :mod:`cuv_hil.mavlink.codec` (the same bytes and message objects,
+several times faster); everything else, and every datagram that is not all
+good hot frames, through pymavlink's parser. It counts everything a peer
 sends that it cannot use:
 
 - ``bad``: bytes that are no MAVLink frame (garbage, CRC errors, unknown ids,
@@ -27,6 +30,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from cuv_hil.errors import UserError
+from cuv_hil.mavlink.codec import FrameCodec
 
 MAVLinkMessage = mavlink2.MAVLink_message
 _STREAM_READ = 65536
@@ -98,6 +102,7 @@ class Link:
             self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_RCVBUF_BYTES)
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
+        self._codec = FrameCodec(self._mav)
 
     @property
     def mav(self) -> mavlink2.MAVLink:
@@ -117,9 +122,11 @@ class Link:
     def send_many(self, msgs: Sequence[MAVLinkMessage]) -> None:
         """Write the messages as one write (one datagram on UDP: a tick's messages travel together)."""
         frames = []
+        mav = self._mav
+        pack = self._codec.pack
         for msg in msgs:
-            frames.append(msg.pack(self._mav))
-            self._mav.seq = (self._mav.seq + 1) & 0xFF
+            frames.append(pack(msg))
+            mav.seq = (mav.seq + 1) & 0xFF
         if not frames:
             return
         data = b"".join(frames)
@@ -181,6 +188,22 @@ class Link:
         return fd in readable
 
     def _parse(self, data: bytes, out: list[MAVLinkMessage]) -> None:
+        mav = self._mav
+        # Whole good hot frames with nothing of a stream's earlier read pending: the fast codec.
+        msgs = self._codec.parse(data) if len(mav.buf) == mav.buf_index else None
+        if msgs is None:
+            msgs = self._parse_pymavlink(data)
+        peer = self.peer
+        for msg in msgs:
+            if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
+                self.counters.bad += 1
+            elif peer is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != peer:
+                self.counters.unexpected_source += 1
+            else:
+                self.counters.received += 1
+                out.append(msg)
+
+    def _parse_pymavlink(self, data: bytes) -> Sequence[MAVLinkMessage]:
         try:
             msgs = self._mav.parse_buffer(data) or ()
         except Exception:  # pymavlink raises on some malformed headers even when robust
@@ -192,15 +215,7 @@ class Link:
             # and keeping it would corrupt the next datagram's first frame.
             self.counters.bad += 1
             self._reset_parser()
-        peer = self.peer
-        for msg in msgs:
-            if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
-                self.counters.bad += 1
-            elif peer is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != peer:
-                self.counters.unexpected_source += 1
-            else:
-                self.counters.received += 1
-                out.append(msg)
+        return msgs
 
     def _reset_parser(self) -> None:
         self._mav.buf = bytearray()

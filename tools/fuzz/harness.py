@@ -92,3 +92,28 @@ def fix_checksums(datagram: bytes) -> bytes:
         buf[pos + 10 + n : pos + 12 + n] = crc.crc.to_bytes(2, "little")
         pos = end
     return bytes(buf)
+
+
+def check_fast_codec(datagram: bytes) -> None:
+    """Property of the HIL link's fast codec: a datagram it takes, it parses as pymavlink does.
+
+    ``cuv_hil.mavlink.codec`` answers ``None`` for anything but whole good hot frames (then
+    the link hands the datagram to pymavlink); for the rest its message objects must equal
+    pymavlink's, attribute for attribute (NaN and -0.0 told apart by ``repr``).
+    """
+    from pymavlink.dialects.v20 import common as mavlink2
+    from cuv_hil.mavlink.codec import FrameCodec
+
+    fast = FrameCodec(mavlink2.MAVLink(None)).parse(datagram)
+    if fast is None:
+        return
+    reference = mavlink2.MAVLink(None)
+    reference.robust_parsing = True
+    expected = reference.parse_buffer(datagram) or []
+
+    def attributes(msg) -> tuple:
+        fields = {k: v for k, v in vars(msg).items() if k != "_header"}
+        return type(msg), vars(msg._header), repr(sorted(fields.items()))
+
+    if [attributes(m) for m in fast] != [attributes(m) for m in expected]:
+        raise AssertionError(f"fast codec and pymavlink disagree on {datagram.hex()}")

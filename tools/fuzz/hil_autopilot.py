@@ -1,7 +1,8 @@
 """Fuzz the autopilot's side of the HIL link: raw UDP datagrams into a real Link, through
 ``AutopilotProcess.serve_once`` (parser, HilDecoder, the navigator's EKF, modes, the answer).
 
-Property: nothing raises (a peer's garbage is counted and dropped), no hang.
+Property: nothing raises (a peer's garbage is counted and dropped), no hang, and the
+link's fast codec parses each datagram it takes as pymavlink does (``harness.check_fast_codec``).
 Each input gets a fresh process (and navigator) on the same socket, so an input's
 outcome does not depend on the ones before it.
 
@@ -56,6 +57,7 @@ def test_one_input(data: bytes) -> None:
             process.request_mode(MODES[mode])
         if not flags & 2:
             datagram = harness.fix_checksums(datagram)
+        harness.check_fast_codec(datagram)
         if datagram:
             SENDER.sendto(datagram, ("127.0.0.1", LINK.local_port))
             process.serve_once(0.05)  # on loopback the datagram is readable at once

@@ -4,8 +4,9 @@ the PWM→DroneCAN gateway, the ESC nodes and the vehicle step behind them.
 
 One plant serves the whole run (its state carries over between inputs; a crash
 input is replayed on a fresh one by the regression tests). Each tick the harness sends the input's next datagram, then the real answer to the tick
-(so the tick ends whatever the datagram was). Property: nothing raises, no hang, and
-the vehicle's state stays finite (garbage must not reach the physics).
+(so the tick ends whatever the datagram was). Property: nothing raises, no hang,
+the vehicle's state stays finite (garbage must not reach the physics), and the link's
+fast codec parses each datagram it takes as pymavlink does (``harness.check_fast_codec``).
 
     .venv/bin/python tools/fuzz/hil_plant.py -atheris_runs=20000
 """
@@ -53,6 +54,7 @@ def test_one_input(data: bytes) -> None:
     for datagram in items[:8]:
         if not flags & 2:
             datagram = harness.fix_checksums(datagram)
+        harness.check_fast_codec(datagram)
         time_usec = hil.t_ns_to_usec(bridge.t_ns)
         answer = hil.servo_output_raw(time_usec, (1500,) * 6).pack(PACKER)
 
