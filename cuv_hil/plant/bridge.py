@@ -42,7 +42,7 @@ from cuv_hil.plant.bridge_params import BridgeParams
 from cuv_hil.plant.hil_encoder import esc_status_messages, tick_messages
 from cuv_hil.plant.state import Truth
 from cuv_hil.plant.telemetry import PlantTelemetry
-from cuv_hil.plant.timing import TickTiming
+from cuv_hil.plant.timing import TickTiming, frozen_heap
 
 _TRUTH_RECORD = struct.Struct("<q12d")
 _STOP_CHECK_S = 0.1  # a blocking wait looks at the stop flag this often (wall time)
@@ -189,21 +189,22 @@ class PlantBridge:
         self._advance(0)
         self.t_ns = self._tick_ns
         self._wall_start_ns = self.io_clock.now_ns()
-        base_ns = clock.now_ns() - self._tick_ns  # the clock's time of tick 0
-        while self.t_ns < duration_ns and not should_stop():
-            t_ns = self.t_ns
-            clock.sleep_until_ns(base_ns + t_ns)
-            start_ns = clock.now_ns() - base_ns
-            if self.events is not None:
-                self.events(t_ns)
-            self._take_latest(self.link.receive(), t_ns)
-            self._emit(t_ns)
-            self._advance(t_ns)
-            end_ns = clock.now_ns() - base_ns
-            self.timing.record(round(start_ns / speed), round(end_ns / speed), round(t_ns / speed))
-            self.t_ns = t_ns + self._tick_ns
-            if progress is not None and self.t_ns % second_ns < self._tick_ns:
-                progress(self.t_ns)
+        with frozen_heap():  # a full GC of the start-up objects stopped the loop for ~85 ms
+            base_ns = clock.now_ns() - self._tick_ns  # the clock's time of tick 0
+            while self.t_ns < duration_ns and not should_stop():
+                t_ns = self.t_ns
+                clock.sleep_until_ns(base_ns + t_ns)
+                start_ns = clock.now_ns() - base_ns
+                if self.events is not None:
+                    self.events(t_ns)
+                self._take_latest(self.link.receive(), t_ns)
+                self._emit(t_ns)
+                self._advance(t_ns)
+                end_ns = clock.now_ns() - base_ns
+                self.timing.record(round(start_ns / speed), round(end_ns / speed), round(t_ns / speed))
+                self.t_ns = t_ns + self._tick_ns
+                if progress is not None and self.t_ns % second_ns < self._tick_ns:
+                    progress(self.t_ns)
         self._wall_end_ns = self.io_clock.now_ns()
         return self.summary()
 
