@@ -14,17 +14,12 @@ from __future__ import annotations
 
 from functools import partial
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import Field
 
-from cuv_hil.autopilot.ekf import EkfEstimator
-from cuv_hil.autopilot.navigation import Navigator
-from cuv_hil.autopilot.guidance import EllipseTrajectory, PointTarget, Waypoint, WaypointMission
 from cuv_hil.autopilot.params import GuidanceParams, NavigationParams
-from cuv_hil.autopilot.process import AutopilotProcess
-from cuv_hil.autopilot.raw_estimator import RawEstimator
 from cuv_hil.autopilot.process_params import (
     AutopilotProcessParams,
     EllipseReference,
@@ -43,6 +38,12 @@ from cuv_hil.plant.sensor_params import SensorParams
 from cuv_hil.plant.sensors import SensorSuite
 from cuv_hil.plant.thrusters import duty_to_thrust_n
 from cuv_hil.plant.vehicle import Vehicle
+
+if TYPE_CHECKING:  # the autopilot's modules are imported where it is built: the EKF pulls in
+    # filterpy and scipy (~2 s), which the plant process never needs
+    from cuv_hil.autopilot.guidance import EllipseTrajectory, PointTarget, WaypointMission
+    from cuv_hil.autopilot.navigation import Navigator
+    from cuv_hil.autopilot.process import AutopilotProcess
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 
@@ -123,10 +124,19 @@ def build_plant(config: RunConfig, *, recorder=None) -> tuple[PlantBridge, list]
 
 # -------------------------------------------------------------- the autopilot side
 
-ESTIMATORS = {
-    "ekf": lambda nav: EkfEstimator(nav.ekf, nav.depth_filter),
-    "raw": lambda nav: RawEstimator(nav.ekf.health.imu_timeout_s, nav.depth_filter.timeout_s),
-}
+def _ekf_estimator(nav: NavigationParams):
+    from cuv_hil.autopilot.ekf import EkfEstimator
+
+    return EkfEstimator(nav.ekf, nav.depth_filter)
+
+
+def _raw_estimator(nav: NavigationParams):
+    from cuv_hil.autopilot.raw_estimator import RawEstimator
+
+    return RawEstimator(nav.ekf.health.imu_timeout_s, nav.depth_filter.timeout_s)
+
+
+ESTIMATORS = {"ekf": _ekf_estimator, "raw": _raw_estimator}
 
 
 RETUNE = {  # a PARAM_SET of the navigation config reaching the estimator (the raw one has no noise model)
@@ -136,12 +146,16 @@ RETUNE = {  # a PARAM_SET of the navigation config reaching the estimator (the r
 
 
 def build_navigator(params: NavigationParams, estimator: str) -> Navigator:
+    from cuv_hil.autopilot.navigation import Navigator
+
     return Navigator(params, ESTIMATORS[estimator](params))
 
 
 
 def build_reference(ref: Reference, guidance: GuidanceParams) -> PointTarget | WaypointMission | EllipseTrajectory:
     """AUTO's reference from a run config's ``autopilot.reference``."""
+    from cuv_hil.autopilot.guidance import EllipseTrajectory, PointTarget, Waypoint, WaypointMission
+
     if isinstance(ref, PointReference):
         return PointTarget(ref.north_m, ref.east_m, ref.depth_m)
     if isinstance(ref, EllipseReference):
@@ -151,6 +165,8 @@ def build_reference(ref: Reference, guidance: GuidanceParams) -> PointTarget | W
 
 
 def build_autopilot(config: RunConfig, *, recorder=None) -> tuple[AutopilotProcess, list]:
+    from cuv_hil.autopilot.process import AutopilotProcess
+
     a = config.autopilot
     link = Link(
         a.link,
