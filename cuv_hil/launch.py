@@ -42,6 +42,10 @@ _PR_SET_PDEATHSIG = 1
 _POLL_S = 0.05
 _INTERRUPTED = 130  # the CLI's exit code after Ctrl-C
 _GRACE_S = 5.0  # after SIGTERM, a child gets this long to write its summary before SIGKILL
+# A real-time run's flight log is written in 0.2 s chunks: flushing a 1 s chunk (pack, zstd,
+# message indexes: 4-7 ms of CPU in the tick that crossed the second) ran over the 4 ms
+# tick, a missed deadline every second (tools/soak_stalls.py); a fifth of it fits a tick's slack.
+_REALTIME_FLUSH_NS = 200_000_000
 
 
 # ---------------------------------------------------------------- one side alone
@@ -65,11 +69,13 @@ def open_recorder(path: str | None, config: RunConfig, segment: str, clock: Foll
         return None
     from cuv_hil.log.recorder import Recorder, run_metadata
 
+    flush = {"flush_period_ns": _REALTIME_FLUSH_NS} if config.timing == "realtime" else {}
     return Recorder(
         path,
         metadata=run_metadata(config=config, seed=config.seed, argv=sys.argv, segment=segment),
         clock=clock,
         overwrite=True,
+        **flush,
     )
 
 
