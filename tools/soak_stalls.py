@@ -190,6 +190,8 @@ def run(args: argparse.Namespace) -> dict:
     install(probes, clock)
     follow = FollowClock()
     recorder = None if args.no_log else open_recorder(str(workdir / "plant.mcap"), config, "plant", follow)
+    if recorder is not None and args.flush_period_s is not None:  # an experiment: the chunk period of the plant's log
+        recorder._flush_period_ns = round(args.flush_period_s * 1e9)
     bridge, closers = build_plant(config, recorder=recorder)
     follow.source = lambda: bridge.t_ns
     try:
@@ -226,6 +228,7 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="seconds of real time (default 60)")
     parser.add_argument("--no-log", action="store_true", help="no flight log on either side")
     parser.add_argument("--no-gcs", action="store_true", help="no GCS link on the autopilot")
+    parser.add_argument("--flush-period-s", type=float, help="the plant's flight-log chunk period (default: the recorder's)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     result = run(args)
