@@ -78,23 +78,26 @@ def _wire_fields(cls: type) -> list[tuple[str, int, bool]]:
 def _generate(cls: type) -> tuple[Packer, Builder]:
     """Source for the packer and builder, compiled once (as mavgen writes pymavlink's)."""
     values: list[str] = []  # the packer's struct arguments, as pymavlink's generated pack() passes them
-    fields: list[str] = []  # the builder's field attributes, as pymavlink's decode() makes them
+    fields: dict[str, str] = {}  # each field's value in the builder, as pymavlink's decode() makes it
     i = 0
     for name, count, is_char in _wire_fields(cls):
         if is_char:  # one "Ns" item; decode strips the NUL padding
             values.append(f"m.{name}")
-            fields.append(f"{name!r}: t[{i}].rstrip(b'\\x00')")
+            fields[name] = f"t[{i}].rstrip(b'\\x00')"
             i += 1
         elif count == 1:  # a scalar, or an array of one (pymavlink's decode makes it a scalar too)
             values.append(f"m.{name}" if cls.array_lengths[cls.ordered_fieldnames.index(name)] == 0 else f"m.{name}[0]")
-            fields.append(f"{name!r}: t[{i}]")
+            fields[name] = f"t[{i}]"
             i += 1
         else:
             values.extend(f"m.{name}[{k}]" for k in range(count))
-            fields.append(f"{name!r}: list(t[{i}:{i + count}])")
+            fields[name] = f"list(t[{i}:{i + count}])"
             i += count
     msg_id = cls.id
     id_bytes = bytes((msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16))
+    # Attributes set one by one in the order pymavlink's __init__ sets them: CPython then keeps
+    # them inline with the class's shared keys (assigning a whole __dict__ is twice as slow).
+    field_lines = "".join(f"\n    m.{name} = {fields[name]}" for name in cls.fieldnames)
     source = f"""
 def pack_frame(m, seq, sysid, compid):
     p = PACK({", ".join(values)}).rstrip(b"\\x00") or b"\\x00"
@@ -103,20 +106,17 @@ def pack_frame(m, seq, sysid, compid):
 
 def build(t, msgbuf, mlen, compat, seq, sysid, compid, crc):
     m = NEW(CLS)
-    m.__dict__ = {{
-        "_header": HEADER(ID, 0, compat, mlen, seq, sysid, compid),
-        "_payload": msgbuf[6:-2],
-        "_msgbuf": msgbuf,
-        "_crc": crc,
-        "_fieldnames": FIELDNAMES,
-        "_type": NAME,
-        "_signed": False,
-        "_link_id": None,
-        "_instances": None,
-        "_instance_field": INSTANCE_FIELD,
-        "_instance_offset": INSTANCE_OFFSET,
-        {", ".join(fields)},
-    }}
+    m._header = HEADER(ID, 0, compat, mlen, seq, sysid, compid)
+    m._payload = msgbuf[6:-2]
+    m._msgbuf = msgbuf
+    m._crc = crc
+    m._fieldnames = FIELDNAMES
+    m._type = NAME
+    m._signed = False
+    m._link_id = None
+    m._instances = None
+    m._instance_field = INSTANCE_FIELD
+    m._instance_offset = INSTANCE_OFFSET{field_lines}
     return m
 """
     namespace = {

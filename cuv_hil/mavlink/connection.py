@@ -19,6 +19,7 @@ Both are dropped; receiving never raises because of a peer's bytes.
 from __future__ import annotations
 
 import ipaddress
+import os
 import select
 import socket
 import time
@@ -35,6 +36,7 @@ from cuv_hil.mavlink.codec import FrameCodec
 MAVLinkMessage = mavlink2.MAVLink_message
 _STREAM_READ = 65536
 _UDP_RCVBUF_BYTES = 4 << 20
+_READABLE = select.POLLIN | select.POLLPRI | select.POLLERR | select.POLLHUP  # what select() calls readable
 
 
 @dataclass
@@ -103,6 +105,7 @@ class Link:
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
         self._codec = FrameCodec(self._mav)
+        self._pollers: dict[tuple[int, ...], select.poll] = {}
 
     @property
     def mav(self) -> mavlink2.MAVLink:
@@ -149,18 +152,35 @@ class Link:
     def receive(self) -> list[MAVLinkMessage]:
         """Every message pending now, in arrival order; never blocks."""
         out: list[MAVLinkMessage] = []
+        conn = self._conn
+        if self._datagrams:
+            # Ask the socket before each read: a read that finds nothing costs an exception
+            # (EAGAIN) and two syscalls, a poll one; a lockstep tick reads one datagram.
+            pending = self._poller(()).poll
+            while pending(0):
+                try:
+                    data = conn.recv()
+                except OSError:
+                    break  # the socket is closed
+                if not data:
+                    break  # an error, not data (a refused port): nothing to read now
+                self._received(data, out)
+            return out
         while True:
             try:
-                data = self._conn.recv(_STREAM_READ) if not self._datagrams else self._conn.recv()
+                data = conn.recv(_STREAM_READ)
             except OSError:
                 break  # a stream peer went away: nothing more to read now
             if not data:
                 break
-            first = len(out)
-            self._parse(data, out)
-            if self.tap is not None:
-                self.tap.received(data, out[first:])
+            self._received(data, out)
         return out
+
+    def _received(self, data: bytes, out: list[MAVLinkMessage]) -> None:
+        first = len(out)
+        self._parse(data, out)
+        if self.tap is not None:
+            self.tap.received(data, out[first:])
 
     def wait(self, timeout_s: float, spin_s: float = 0.0, *, also: Sequence["Link"] = ()) -> bool:
         """Block until bytes are readable or ``timeout_s`` (wall time: this is I/O) has passed.
@@ -169,23 +189,39 @@ class Link:
         answer is still whether THIS link is readable.
 
         ``spin_s`` > 0 polls without sleeping for up to that long first: a sleeping
-        process takes ~0.1-0.3 ms to be woken on a small VM, which is most of a
-        lockstep round trip; spinning trades a busy core for it (off by default).
+        process takes ~0.05-0.3 ms to be woken on a small VM, which is most of a
+        lockstep round trip; spinning trades a busy core for it. Between polls the
+        spinner yields the core (``sched_yield``), so a peer or another job runnable
+        on the same core runs at once instead of waiting for the spin to end.
         """
         fd = self._conn.fd
         if fd is None:
             return True
         if spin_s > 0:
+            own = self._poller(()).poll
             end = time.monotonic() + min(spin_s, timeout_s)
-            while time.monotonic() < end:
-                if select.select([fd], [], [], 0)[0]:
+            while True:
+                if own(0):
                     return True
-        others = [link._conn.fd for link in also if link._conn.fd is not None]
+                if time.monotonic() >= end:
+                    break
+                os.sched_yield()
         try:
-            readable, _, _ = select.select([fd, *others], [], [], timeout_s)
+            events = self._poller(also).poll(max(0.0, timeout_s) * 1e3)
         except (OSError, ValueError):
             return False
-        return fd in readable
+        return any(ready_fd == fd and mask & _READABLE for ready_fd, mask in events)
+
+    def _poller(self, also: Sequence["Link"]) -> "select.poll":
+        """A poll object on this link's socket and those of ``also`` (made once per set of sockets)."""
+        fds = (self._conn.fd, *(link._conn.fd for link in also if link._conn.fd is not None))
+        poller = self._pollers.get(fds)
+        if poller is None:
+            poller = select.poll()
+            for fd in fds:
+                poller.register(fd, select.POLLIN | select.POLLPRI)
+            self._pollers[fds] = poller
+        return poller
 
     def _parse(self, data: bytes, out: list[MAVLinkMessage]) -> None:
         mav = self._mav

@@ -15,8 +15,9 @@ compared modulo 2**32 (it wraps after 71 minutes of simulated time).
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import cuv_hil.mavlink  # noqa: F401  (MAVLINK20 before any mavutil import)
 from pymavlink.dialects.v20 import common as mavlink2
@@ -183,7 +184,8 @@ def quaternion_from_euler(phi_rad: float, theta_rad: float, psi_rad: float) -> t
 
 
 def _clamp_i16(value: float) -> int:
-    return max(-_INT16_MAX, min(_INT16_MAX, int(round(value))))
+    v = round(value)  # an int (round of a float without digits); NaN/inf raise as int() would
+    return v if -_INT16_MAX <= v <= _INT16_MAX else (_INT16_MAX if v > 0 else -_INT16_MAX)
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,8 +256,7 @@ def parse_actuators(msg: mavlink2.MAVLink_message, channels: Sequence[int]) -> A
     """The command in an actuator message, or ``None`` if ``msg`` is none."""
     msg_id = msg.get_msgId()
     if msg_id == ID_SERVO_OUTPUT_RAW:
-        pwm = tuple(getattr(msg, f"servo{c}_raw") for c in channels)
-        return ActuatorCommand(msg.time_usec, pwm, None, armed=True)
+        return ActuatorCommand(msg.time_usec, _servo_getter(tuple(channels))(msg), None, armed=True)
     if msg_id == ID_HIL_ACTUATOR_CONTROLS:
         controls = msg.controls
         return ActuatorCommand(
@@ -265,6 +266,25 @@ def parse_actuators(msg: mavlink2.MAVLink_message, channels: Sequence[int]) -> A
             armed=bool(msg.mode & HIL_ACTUATOR_ARMED_MODE),
         )
     return None
+
+
+_SERVO_GETTERS: dict[tuple[int, ...], Callable] = {}
+
+
+def _servo_getter(channels: tuple[int, ...]) -> Callable:
+    """``msg -> (servo<c>_raw for c in channels)``, made once per channel map (a tick reads one)."""
+    get = _SERVO_GETTERS.get(channels)
+    if get is None:
+        names = [f"servo{c}_raw" for c in channels]
+        if len(names) > 1:
+            get = operator.attrgetter(*names)
+        elif names:
+            one = operator.attrgetter(names[0])
+            get = lambda msg: (one(msg),)  # noqa: E731
+        else:
+            get = lambda msg: ()  # noqa: E731
+        _SERVO_GETTERS[channels] = get
+    return get
 
 
 @dataclass(frozen=True, slots=True)
