@@ -208,8 +208,8 @@ def test_a_failed_part_makes_the_run_exit_non_zero_and_says_which():
     # GIVEN an autopilot that expects the plant under another system id: it drops everything
     done = cli(
         "run", "--duration", "2", "--no-log", "--json",
-        "--set", "autopilot.plant_system_id=99", "--set", "bridge.startup_timeout_s=2",
-    )
+        "--set", "autopilot.plant_system_id=99", "--set", "bridge.startup_timeout_s=10",
+    )  # 10 s: the plant starts in ~1 s, the autopilot (EKF: filterpy, scipy) takes seconds more on a busy host
     result = json.loads(done.stdout)
     # THEN the plant gives up with a clear error, the run exits 1 naming it, the drops are counted
     assert done.returncode == 1
