@@ -138,8 +138,8 @@ class SimpleVehicle:
         self.mode = Mode.POSITION_HOLD
         return True, ""
 
-    def change_speed(self, speed_mps: float) -> Outcome:
-        if speed_mps > 2.0:
+    def change_speed(self, speed_mps: float | None) -> Outcome:
+        if speed_mps is not None and speed_mps > 2.0:
             return False, "faster than 2 m/s"
         self.speed_mps = speed_mps
         return True, ""

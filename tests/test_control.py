@@ -155,3 +155,19 @@ def test_ellipse_is_tracked_with_small_cross_track_error(params):
     # sideways offset from arriving along the path stays: within hold_release_radius_m)
     end_n, end_e = ep.centre_north_m + ep.semi_axis_north_m, ep.centre_east_m
     assert math.hypot(n[-1] - end_n, e[-1] - end_e) < 1.0
+
+
+def test_speed_cap_is_the_drag_at_the_limit_trimmed_by_the_speed_error(params):
+    from cuv_hil.autopilot.control import speed_cap_bounds_n
+
+    p = params.control.speed_limit
+    drag = p.drag_linear_kg_s * 0.3 + p.drag_quadratic_kg_m * 0.3**2  # what holds the vehicle at 0.3 m/s
+    # AT the limit the cap is the drag there: forward thrust holds the speed, no more
+    lo, hi = speed_cap_bounds_n(p, 0.3, 0.3)
+    assert hi == pytest.approx(drag) and lo == pytest.approx(-drag - p.kp_n_per_mps * 0.6)
+    # below it a little more (it gets there), above it less (it slows); backing up, mirrored
+    assert speed_cap_bounds_n(p, 0.3, 0.1)[1] > drag > speed_cap_bounds_n(p, 0.3, 0.5)[1]
+    assert speed_cap_bounds_n(p, 0.3, -0.3)[0] == pytest.approx(-drag)
+    # far above the limit the cap is a brake (negative); lo < hi always
+    lo, hi = speed_cap_bounds_n(p, 0.1, 2.0)
+    assert hi < 0.0 and lo < hi

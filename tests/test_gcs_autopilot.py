@@ -154,51 +154,195 @@ def _upload(s, items) -> int:
     raise AssertionError("upload stalled")
 
 
-def _item(seq: int, north_m: float, east_m: float, depth_m: float, origin):
+def _item(seq: int, north_m: float, east_m: float, depth_m: float, origin, hold_s: float = 0.0, radius_m: float = 1.0):
     lat, lon = ned_to_lat_lon(north_m, east_m, origin)
     return mavlink.MAVLink_mission_item_int_message(
         1, 1, seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1,
-        0.0, 1.0, 0.0, math.nan, round(lat * 1e7), round(lon * 1e7), -depth_m, mavlink.MAV_MISSION_TYPE_MISSION,
+        hold_s, radius_m, 0.0, math.nan, round(lat * 1e7), round(lon * 1e7), -depth_m, mavlink.MAV_MISSION_TYPE_MISSION,
     )  # fmt: skip
 
 
-def test_mission_start_reposition_return_to_launch_and_speed():
+def _fly(s, seconds: float, samples: list, step_s: float = 0.1) -> list:
+    """Advance ``seconds``; per step: t_s, north_m, east_m, horizontal speed m/s (truth), messages, estimated north, east."""
+    msgs = []
+    for _ in range(round(seconds / step_s)):
+        got = s.run(step_s, step_s)
+        truth = s.loop.bridge.vehicle.truth()
+        est = s.loop.process.navigator.estimator.estimate()
+        samples.append((truth.t_ns * 1e-9, truth.eta[0], truth.eta[1], math.hypot(truth.nu[0], truth.nu[1]), got,
+                        est.north_m, est.east_m))
+        msgs += got
+    return msgs
+
+
+def _start_leg(s, origin, north_m: float):
+    """Armed, a one-waypoint mission ``north_m`` ahead of the launch point at 0.5 m depth, AUTO."""
+    s.run(3.0)
+    s.arm_when_ready()
+    launch = s.loop.adapter.launch_ned
+    assert _upload(s, [_item(0, launch[0] + north_m, launch[1], 0.5, origin)]) == mavlink.MAV_MISSION_ACCEPTED
+    ack, _ = s.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED and s.loop.process.mode is Mode.AUTO
+    return launch
+
+
+SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+SPEED_TOLERANCE_MPS = 0.05  # the limit acts on the EKF's surge estimate; the truth may differ by its error
+
+
+def test_do_change_speed_caps_the_speed_over_ground_and_minus_2_lifts_it():
+    with station() as s:
+        origin = GeoOrigin(s.loop.config.autopilot.gcs.origin.lat_deg, s.loop.config.autopilot.gcs.origin.lon_deg)
+        _start_leg(s, origin, 30.0)  # far enough that the surge PI asks for full thrust all along
+        # WHEN the operator limits the speed over ground to 0.25 m/s
+        ack, texts = s.command(SPEED, mavlink.SPEED_TYPE_GROUNDSPEED, 0.25, -1)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and "Speed limit 0.25 m/s" in texts
+        samples: list = []
+        _fly(s, 25.0, samples)
+        # THEN the vehicle cruises up to it and never beyond (full thrust alone gives ~0.55 m/s)
+        speeds = [v for _, _, _, v, *_ in samples]
+        assert max(speeds) <= 0.25 + SPEED_TOLERANCE_MPS, max(speeds)
+        assert min(speeds[-50:]) >= 0.25 - 0.06, speeds[-50:]  # and it is not just crawling
+        # AND -2 returns to the default (no limit): the vehicle speeds up past the old limit
+        ack, texts = s.command(SPEED, mavlink.SPEED_TYPE_GROUNDSPEED, -2, -1)
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and "default" in texts
+        after: list = []
+        _fly(s, 8.0, after)
+        assert max(v for _, _, _, v, *_ in after) > 0.4
+        # -1 changes nothing; 0, a negative speed and a climb speed are refused, with the reason
+        assert s.command(SPEED, 1, -1, -1)[0].result == mavlink.MAV_RESULT_ACCEPTED
+        for kind, speed, why in ((1, 0.0, "must be > 0"), (1, -3.0, "must be > 0"), (2, 0.2, "speed type 2")):
+            ack, texts = s.command(SPEED, kind, speed, -1)
+            assert ack.result == mavlink.MAV_RESULT_DENIED and why in texts, texts
+        assert s.loop.process.navigator.speed_limit_mps(Mode.AUTO) is None
+
+
+def test_a_commanded_speed_lasts_until_the_mode_changes_and_reposition_carries_one():
+    with station() as s:
+        origin = GeoOrigin(s.loop.config.autopilot.gcs.origin.lat_deg, s.loop.config.autopilot.gcs.origin.lon_deg)
+        s.run(3.0)
+        ack, texts = s.command(SPEED, 1, 0.2, -1)  # disarmed: nothing to limit
+        assert ack.result == mavlink.MAV_RESULT_FAILED and "no speed to limit" in texts
+        launch = _start_leg(s, origin, 30.0)
+        assert s.command(SPEED, 0, 0.3, -1)[0].result == mavlink.MAV_RESULT_ACCEPTED
+        nav = s.loop.process.navigator
+        assert nav.speed_limit_mps(Mode.AUTO) == pytest.approx(0.3)  # REAL32 on the wire
+        # a mode change ends it (MAVLink: "persists until it is overridden or there is a mode change")
+        ack, _ = s.command(SET_MODE, CUSTOM, int(Mode.POSITION_HOLD))
+        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+        s.run(0.2)
+        assert nav.speed_limit_mps(Mode.POSITION_HOLD) is None and nav.speed_limit_mps(Mode.AUTO) is None
+        # DO_REPOSITION's param1 (ground speed) limits the go-to: the vehicle goes there at <= 0.2 m/s
+        lat, lon = ned_to_lat_lon(launch[0] + 25.0, launch[1], origin)
+        s.exchange(lambda: s.conn.mav.command_int_send(
+            1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0,
+            0.2, 0, 0, math.nan, round(lat * 1e7), round(lon * 1e7), -0.5), 0.3)  # fmt: skip
+        assert nav.speed_limit_mps(Mode.POSITION_HOLD) == pytest.approx(0.2)
+        samples: list = []
+        _fly(s, 20.0, samples)
+        speeds = [v for _, _, _, v, *_ in samples[30:]]  # after the braking from the earlier leg's speed
+        assert max(speeds) <= 0.2 + SPEED_TOLERANCE_MPS and min(speeds[-30:]) >= 0.2 - 0.06, speeds
+
+
+def _reached(samples) -> dict[int, int]:
+    """Mission seq -> index of the sample whose step brought its MISSION_ITEM_REACHED."""
+    out = {}
+    for k, (_, _, _, _, msgs, *_) in enumerate(samples):
+        for m in msgs:
+            if m.get_type() == "MISSION_ITEM_REACHED":
+                out.setdefault(m.seq, k)
+    return out
+
+
+def test_mission_items_are_reached_inside_their_own_radius_and_held_for_their_hold_time():
     with station() as s:
         origin = GeoOrigin(s.loop.config.autopilot.gcs.origin.lat_deg, s.loop.config.autopilot.gcs.origin.lon_deg)
         s.run(3.0)
         s.arm_when_ready()
-        launch = s.loop.adapter.launch_ned  # the estimate when it armed
-        # GIVEN a two-item mission a couple of metres ahead, started with MISSION_START
-        items = [_item(0, launch[0] + 1.5, launch[1], 0.5, origin), _item(1, launch[0] + 3.0, launch[1], 0.5, origin)]
+        ln, le = s.loop.adapter.launch_ned
+        # GIVEN wp 0 with a tight 0.3 m radius and a 6 s hold, wp 1 with a wide 2.5 m radius, wp 2 the default (1 m)
+        wps = ((ln + 4.0, le, 6.0, 0.3), (ln + 10.0, le, 0.0, 2.5), (ln + 10.0, le + 5.0, 0.0, 0.0))
+        items = [_item(i, n, e, 0.5, origin, hold, radius) for i, (n, e, hold, radius) in enumerate(wps)]
         assert _upload(s, items) == mavlink.MAV_MISSION_ACCEPTED
-        ack, _ = s.command(mavlink.MAV_CMD_MISSION_START, 0, 1)
-        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and s.loop.process.mode is Mode.AUTO
-        # THEN both items are reported reached
-        reached = []
-        for _ in range(40):
-            reached += [m.seq for m in s.run(0.5) if m.get_type() == "MISSION_ITEM_REACHED"]
-            if len(reached) == 2:
+        assert s.command(mavlink.MAV_CMD_MISSION_START, 0, 2)[0].result == mavlink.MAV_RESULT_ACCEPTED
+        samples: list = []
+        for _ in range(14):
+            _fly(s, 5.0, samples)
+            if 2 in _reached(samples):
                 break
-        assert reached == [0, 1]
-        # DO_CHANGE_SPEED: refused, with the reason (no speed setpoint)
-        ack, texts = s.command(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 0.5)
-        assert ack.result == mavlink.MAV_RESULT_FAILED and "no speed setpoint" in texts
-        # DO_REPOSITION: POSITION_HOLD at the target, at its depth
-        lat, lon = ned_to_lat_lon(launch[0] + 4.0, launch[1] + 2.0, origin)
-        msgs = s.exchange(lambda: s.conn.mav.command_int_send(
-            1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_DO_REPOSITION, 0, 0,
-            -1, 0, 0, math.nan, round(lat * 1e7), round(lon * 1e7), -1.0), 0.3)  # fmt: skip
-        (ack,) = [m for m in msgs if m.get_type() == "COMMAND_ACK"]
-        assert ack.result == mavlink.MAV_RESULT_ACCEPTED and s.loop.process.mode is Mode.POSITION_HOLD
-        snap = s.loop.process.navigator.last_snapshot
-        assert math.isclose(snap["target_north_m"], launch[0] + 4.0, abs_tol=0.05)
-        assert math.isclose(snap["target_east_m"], launch[1] + 2.0, abs_tol=0.05)
-        assert math.isclose(snap["depth_target_m"], 1.0, abs_tol=0.01)
-        # RTL: back to the launch point, at the surface
-        ack, _ = s.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-        assert ack.result == mavlink.MAV_RESULT_ACCEPTED
-        snap = s.loop.process.navigator.last_snapshot
-        assert (snap["target_north_m"], snap["target_east_m"], snap["depth_target_m"]) == (*launch, 0.0)
+        reached = _reached(samples)
+        assert sorted(reached) == [0, 1, 2]
+
+        def est_dist(k: int, i: int) -> float:  # what the autopilot judges by
+            return math.hypot(samples[k][5] - wps[i][0], samples[k][6] - wps[i][1])
+
+        def moved(k: int, j: int) -> float:  # the truth's displacement between two samples
+            return math.hypot(samples[j][1] - samples[k][1], samples[j][2] - samples[k][2])
+
+        step = 0.06  # m the vehicle covers in one 0.1 s sample step
+        # THEN wp 0 is reached inside its 0.3 m, well after the vehicle came within the default 1 m
+        k0 = reached[0]
+        assert est_dist(k0, 0) <= 0.3
+        assert all(est_dist(k, 0) > 0.3 - step for k in range(k0 - 1))
+        first_within_1m = next(k for k in range(len(samples)) if est_dist(k, 0) <= 1.0)
+        assert samples[k0][0] - samples[first_within_1m][0] >= 0.5
+        # AND the vehicle holds there for the 6 s hold: the truth stays within 1 m of where it arrived (it
+        # follows its estimate's drift, the DVL's 1 m/s sigma; going on, it would be 2-3 m off in 6 s)
+        hold_end = next(k for k in range(k0, len(samples)) if samples[k][0] - samples[k0][0] >= 6.0 - 0.1)
+        assert max(moved(k0, k) for k in range(k0, hold_end + 1)) <= 1.0
+        assert moved(k0, hold_end + 50) >= 1.5  # and 5 s after the hold it is on its way
+        # AND then goes on (it leaves the 1 m circle within a few seconds of the hold's end)
+        leaves = next(k for k in range(k0, len(samples)) if est_dist(k, 0) > 1.0)
+        assert 6.0 - 0.1 <= samples[leaves][0] - samples[k0][0] <= 6.0 + 5.0
+        # AND wp 1 counts as reached on entering its 2.5 m circle, not later and not before
+        k1 = reached[1]
+        assert 2.5 - 2 * step <= est_dist(k1, 1) <= 2.5
+        assert all(est_dist(k, 1) > 2.5 - step for k in range(k1 - 1))
+        # AND wp 2 inside the configured 1 m
+        assert est_dist(reached[2], 2) <= 1.0
+
+
+def test_a_yaml_missions_speed_hold_and_radius_reach_the_navigator_and_its_speed_caps_auto(tmp_path):
+    from cuv_hil.mission.ground_station import item_int
+    from cuv_hil.mission.items import to_items
+    from cuv_hil.mission.mission_file import load_mission
+
+    with station() as s:
+        origin = GeoOrigin(s.loop.config.autopilot.gcs.origin.lat_deg, s.loop.config.autopilot.gcs.origin.lon_deg)
+        s.run(3.0)
+        s.arm_when_ready()
+        ln, le = s.loop.adapter.launch_ned
+        # GIVEN a YAML mission: a speed on its second waypoint, a hold and a radius on its first
+        path = tmp_path / "m.yaml"
+        path.write_text(f"""name: m
+duration_s: 60.0
+waypoints:
+  - {{north_m: {ln + 3.0!r}, east_m: {le!r}, depth_m: 0.5, hold_s: 4.0, accept_radius_m: 0.5}}
+  - {{north_m: {ln + 20.0!r}, east_m: {le!r}, depth_m: 0.5, speed_mps: 0.2}}
+""")
+        mission = load_mission(path)
+        items = [item_int(it, seq, (1, 1)) for seq, it in enumerate(to_items(mission, origin))]
+        assert [m.command for m in items] == [mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_DO_CHANGE_SPEED,
+                                              mavlink.MAV_CMD_NAV_WAYPOINT]
+        assert _upload(s, items) == mavlink.MAV_MISSION_ACCEPTED
+        # THEN the Navigator's waypoints carry them
+        first, second = s.loop.process.navigator.mission.waypoints
+        assert (first.hold_s, first.accept_radius_m, first.speed_mps) == (4.0, 0.5, None)
+        assert (second.hold_s, second.accept_radius_m) == (0.0, None) and second.speed_mps == pytest.approx(0.2)
+        # AND in AUTO no limit applies until the mission reaches the second leg, then 0.2 m/s does
+        assert s.command(mavlink.MAV_CMD_MISSION_START, 0, 2)[0].result == mavlink.MAV_RESULT_ACCEPTED
+        nav = s.loop.process.navigator
+        samples: list = []
+        _fly(s, 1.0, samples)
+        assert nav.speed_limit_mps(Mode.AUTO) is None
+        while 0 not in _reached(samples) and len(samples) < 400:
+            _fly(s, 1.0, samples)
+        assert 0 in _reached(samples)
+        _fly(s, 4.5, samples)  # the hold, then on to the second waypoint
+        assert nav.speed_limit_mps(Mode.AUTO) == pytest.approx(0.2)
+        start = len(samples)
+        _fly(s, 15.0, samples)
+        assert max(v for _, _, _, v, *_ in samples[start + 50:]) <= 0.2 + SPEED_TOLERANCE_MPS
 
 
 def test_esc_monitor_battery_dead_escs_and_garbage():

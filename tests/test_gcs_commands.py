@@ -126,6 +126,17 @@ def test_set_mode_mission_start_rtl_reposition_and_speed():
         client.command_long(mavlink.MAV_CMD_DO_CHANGE_SPEED, 0, 3.0, -1)
         assert client.ack(mavlink.MAV_CMD_DO_CHANGE_SPEED).result == mavlink.MAV_RESULT_FAILED
         assert "faster than 2 m/s" in client.recv("STATUSTEXT", cond=lambda m: "Speed" in m.text).text
+        # -2: back to the vehicle's default (None to the vehicle); an accepted change is echoed
+        client.command_long(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, -2, -1)
+        assert client.ack(mavlink.MAV_CMD_DO_CHANGE_SPEED).result == ACCEPTED and vehicle.speed_mps is None
+        assert "default" in client.recv("STATUSTEXT", cond=lambda m: "Speed limit" in m.text).text
+        # a climb speed (type 2), 0 m/s and -3 m/s are denied with the reason; -1 changes nothing
+        for kind, speed in ((2, 0.5), (1, 0.0), (0, -3.0)):
+            client.command_long(mavlink.MAV_CMD_DO_CHANGE_SPEED, kind, speed, -1)
+            assert client.ack(mavlink.MAV_CMD_DO_CHANGE_SPEED).result == mavlink.MAV_RESULT_DENIED
+            assert "refused" in client.recv("STATUSTEXT", cond=lambda m: "Speed" in m.text).text
+        client.command_long(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, -1, -1)
+        assert client.ack(mavlink.MAV_CMD_DO_CHANGE_SPEED).result == ACCEPTED and vehicle.speed_mps is None
 
 
 def test_manual_control_reaches_the_vehicle_normalised():

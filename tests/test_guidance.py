@@ -119,3 +119,33 @@ def test_fig3_profile_accelerates_then_cruises():
         a, u, _ = paper_fig3_kinematics(t)
         assert (paper_fig3_kinematics(t + h)[1] - paper_fig3_kinematics(t - h)[1]) / (2 * h) == pytest.approx(a, rel=1e-6)
         assert (paper_fig3_kinematics(t + h)[2] - paper_fig3_kinematics(t - h)[2]) / (2 * h) == pytest.approx(u, rel=1e-6)
+
+
+def test_waypoints_have_their_own_radius_and_hold_before_the_mission_goes_on():
+    # GIVEN wp 0 with a 0.3 m radius and a 5 s hold, wp 1 with 2 m, wp 2 the mission's 1 m
+    m = WaypointMission((Waypoint(10.0, 0.0, hold_s=5.0, accept_radius_m=0.3), Waypoint(20.0, 0.0, accept_radius_m=2.0),
+                         Waypoint(30.0, 0.0)), 1.0)
+    # 0.5 m short of wp 0 is inside the default 1 m but not its 0.3 m: not reached
+    t = m.target(0.0, 9.5, 0.0)
+    assert (t.index, m.reached, t.final) == (0, [], False)
+    # inside 0.3 m: reached at once (MISSION_ITEM_REACHED on arrival), then held: the target stays, final
+    t = m.target(1.0, 9.8, 0.0)
+    assert (t.index, m.reached, t.final) == (0, [0], True)
+    assert m.target(5.9, 9.8, 0.0).index == 0 and m.reached == [0]
+    # the hold over (5 s after it was reached), on to wp 1, not final
+    t = m.target(6.0, 9.8, 0.0)
+    assert (t.index, t.final) == (1, False)
+    # wp 1 counts inside 2 m (1.9 m short), no hold: straight on to wp 2
+    t = m.target(7.0, 18.1, 0.0)
+    assert (t.index, m.reached, t.final) == (2, [0, 1], True)
+    # wp 2 with the mission's 1 m: 1.1 m short is not reached, 0.9 m is
+    m.target(8.0, 28.9, 0.0)
+    assert m.reached == [0, 1]
+    m.target(9.0, 29.1, 0.0)
+    assert m.reached == [0, 1, 2]
+
+
+def test_a_mission_speed_is_the_last_one_set_up_to_a_waypoint():
+    m = WaypointMission((Waypoint(1.0, 0.0), Waypoint(2.0, 0.0, speed_mps=0.3), Waypoint(3.0, 0.0),
+                         Waypoint(4.0, 0.0, speed_mps=0.1)), 1.0)
+    assert [m.speed_in_effect_mps(i) for i in range(4)] == [None, 0.3, 0.3, 0.1]

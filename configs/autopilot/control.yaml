@@ -22,6 +22,11 @@ depth:                               # error: target depth - depth (m) -> heave 
   kd: 0.0                            # PI (the brief); the estimated depth rate is logged, not fed back
   integral_limit: 20.0               # N; *assumed*: four times the buoyancy the feed-forward should cancel
   output_limit: 170.2                # N; four vertical thrusters of 42.55 N
+speed_limit:                         # a commanded speed limit (DO_CHANGE_SPEED) caps |X| at D(limit) + kp·(limit - u)
+  kp_n_per_mps: 10.0                 # N/(m/s); *assumed*: small, the EKF's u follows a 1 m/s-sigma DVL (eq. 27):
+                                     # its ~0.3 m/s of error moves the cap 3 N, the speed ~0.02 m/s
+  drag_linear_kg_s: 60.0             # kg/s, X_u; Table 2 (the autopilot's own copy, as vehicle/canterbury.yaml)
+  drag_quadratic_kg_m: 173.4         # kg/m, X_u|u|; Table 2 (with erratum 1)
 net_buoyancy_n: 5.0                  # N, B - W; *assumed*: "slightly positive buoyancy" (§1), a few newtons
                                      # (the same assumption the vehicle config states; measured on a real vehicle)
 surface_vertical_thrust_n: -10.0     # N per vertical thruster (negative = up); *assumed*: ~4x the buoyancy in

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cuv_hil.autopilot.params import PidGains
+from cuv_hil.autopilot.params import PidGains, SpeedLimitParams
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,3 +50,16 @@ def pid_step(
         bound = gains.integral_limit / gains.ki
         integral = min(bound, max(-bound, integral))
     return PidResult(out, raw, saturated, PidState(integral))
+
+
+
+def speed_cap_bounds_n(params: SpeedLimitParams, limit_mps: float, surge_mps: float) -> tuple[float, float]:
+    """(lo, hi): the surge forces that keep |u| under ``limit_mps`` (a commanded speed limit).
+
+    hi = D(limit) + kp·(limit − u), lo = −(D(limit) + kp·(limit + u)), with D the surge drag of
+    Table 2: the force that holds the vehicle at the limit, so u settles at it from below (a
+    first-order approach, no overshoot) and the small kp on the noisy estimated u only trims
+    it (a larger gain would chase the estimate's noise). lo < hi always (limit > 0).
+    """
+    hold = params.drag_linear_kg_s * limit_mps + params.drag_quadratic_kg_m * limit_mps * limit_mps
+    return -(hold + params.kp_n_per_mps * (limit_mps + surge_mps)), hold + params.kp_n_per_mps * (limit_mps - surge_mps)

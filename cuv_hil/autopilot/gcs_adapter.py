@@ -8,13 +8,16 @@ refusal reasons go back to the operator) and the ``Navigator``'s targets and mis
   POSITION_HOLD at the present estimate, or DEPTH_HOLD when there is no position.
   Other modes are asked for with DO_SET_MODE once armed; DISARMED disarms.
 - Missions: WAYPOINT / LOITER_TIME items become Navigator waypoints (lat/lon → NED about
-  the configured origin, z = −depth), RETURN_TO_LAUNCH a waypoint at the launch point at
-  the surface; DO_CHANGE_SPEED items are accepted and carry no position. The Navigator's
-  waypoint progress (``WaypointMission.reached``) becomes MISSION_ITEM_REACHED.
+  the configured origin, z = −depth) with their hold time (param1) and, for WAYPOINT, their
+  acceptance radius (param2; 0: the configured one); RETURN_TO_LAUNCH a waypoint at the
+  launch point at the surface; a DO_CHANGE_SPEED item (speed type 0 or 1, param2 > 0) sets
+  the speed limit from the next waypoint on. The Navigator's waypoint progress
+  (``WaypointMission.reached``, on arrival, before the hold) becomes MISSION_ITEM_REACHED.
 - RTL: POSITION_HOLD at the launch point (the estimate when armed) at 0 m depth: it
-  surfaces and comes back. DO_REPOSITION: POSITION_HOLD at the target.
-- Speed: the vehicle has no speed setpoint (the surge PI closes the along-track distance),
-  so DO_CHANGE_SPEED is refused with that reason rather than acknowledged and ignored.
+  surfaces and comes back. DO_REPOSITION: POSITION_HOLD at the target, its param1 speed
+  (when > 0) as the speed limit.
+- Speed: DO_CHANGE_SPEED caps |u| (``Navigator.set_speed_limit``) in the present mode, until
+  overridden or the mode changes; None (-2 on the wire) returns to ``guidance.speed_limit_mps``.
 - Failsafes (``snapshot().failsafe``, announced by the GCS status monitor as STATUSTEXT):
   GCS heartbeat lost while armed → ``gcs_loss_action`` (surface, or continue); a dead
   ESC (no fresh ESC_STATUS); the HIL link lost. A GCS-loss failsafe stays until the
@@ -28,6 +31,7 @@ simulated time ``process.t_ns``.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Sequence
 
 from cuv_hil.autopilot.allocation import duty_pct_to_pwm_us, thrust_to_duty_pct
@@ -169,15 +173,21 @@ class GcsAdapter:
         if self._process.mode is Mode.AUTO:
             return False, "mission running: change mode before uploading"
         waypoints, seqs = [], []
+        speed: float | None = None  # from a DO_CHANGE_SPEED item, for the next waypoint
         for item in items:
             if item.command in _POSITION_COMMANDS:
                 n, e = lat_lon_to_ned(item.lat_deg, item.lon_deg, self._origin)
-                waypoints.append(Waypoint(n, e, item.depth_m))
+                radius = item.param2 if item.command == mavlink.MAV_CMD_NAV_WAYPOINT and item.param2 > 0 else None
+                waypoints.append(Waypoint(n, e, item.depth_m, hold_s=item.param1 if item.param1 > 0 else 0.0,
+                                          accept_radius_m=radius, speed_mps=speed))
             elif item.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 n, e = self._launch or (0.0, 0.0)
-                waypoints.append(Waypoint(n, e, 0.0))
+                waypoints.append(Waypoint(n, e, 0.0, speed_mps=speed))
             else:
+                if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and _horizontal_speed(item):
+                    speed = item.param2
                 continue
+            speed = None
             seqs.append(item.seq)
         try:
             self._nav.set_mission(tuple(waypoints))
@@ -201,7 +211,9 @@ class GcsAdapter:
         index = next((i for i, s in enumerate(self._seqs) if s >= seq), None)
         if index is None:
             return False, f"no mission item {seq} with a position"
-        self._nav.set_mission(self._waypoints[index:])
+        rest = self._waypoints[index:]
+        speed = WaypointMission(self._waypoints, 1.0).speed_in_effect_mps(index)  # set by an item before the cut
+        self._nav.set_mission((replace(rest[0], speed_mps=speed), *rest[1:]))
         self._first, self._reported = index, 0
         return True, ""
 
@@ -242,10 +254,22 @@ class GcsAdapter:
             self._nav.set_target(n, e, target.depth_m)
         except ValueError as exc:
             return False, str(exc)
-        return self._request(Mode.POSITION_HOLD)
+        ok, reason = self._request(Mode.POSITION_HOLD)
+        if ok and speed_mps is not None:
+            self._nav.set_speed_limit(speed_mps, Mode.POSITION_HOLD)
+        return ok, reason
 
-    def change_speed(self, speed_mps: float) -> Outcome:
-        return False, "no speed setpoint: the surge PI closes the distance to the target"
+    def change_speed(self, speed_mps: float | None) -> Outcome:
+        mode = self._process.mode
+        if mode not in (Mode.POSITION_HOLD, Mode.AUTO):
+            return False, f"{mode.name} has no speed to limit (POSITION_HOLD and AUTO have)"
+        try:
+            self._nav.set_speed_limit(speed_mps, mode)
+        except ValueError as exc:
+            return False, str(exc)
+        limit = self._nav.speed_limit_mps(mode)
+        self._process.log_event(f"speed limit {limit:g} m/s" if limit is not None else "no speed limit")
+        return True, ""
 
     def manual_control(self, manual: ManualInput, now_ns: int) -> None:
         # back to MANUAL_CONTROL's units (z 0..1000, 500 neutral), which MANUAL's stick law takes
@@ -278,3 +302,9 @@ class GcsAdapter:
     def _clear_gcs_failsafe(self) -> None:
         self._gcs_failsafe = None
         self._gcs_lost_at_ns = None
+
+
+def _horizontal_speed(item: MissionItem) -> bool:
+    """A DO_CHANGE_SPEED item with a speed (param2 > 0) through water (0) or over ground (1), not climb/descent."""
+    kind = item.param1
+    return item.param2 > 0 and (not math.isfinite(kind) or int(kind) in (0, 1))

@@ -1,8 +1,8 @@
 """Guidance of §4.3: where to go (references) and which way to point (line of sight).
 
 - References give a target point at a time: ``PointTarget`` (Fig. 6/7: (0, 0) → (−30, −30)),
-  ``WaypointMission`` (AUTO: waypoints in turn, each reached inside the acceptance radius,
-  holding at the last), ``EllipseTrajectory`` (Fig. 5: an ellipse followed ``laps`` times,
+  ``WaypointMission`` (AUTO: waypoints in turn, each reached inside its own acceptance radius
+  or the mission's, held for its hold time, holding at the last), ``EllipseTrajectory`` (Fig. 5: an ellipse followed ``laps`` times,
   the vehicle starting at its centre, then holding at the trajectory's end point).
 - ``LineOfSight``: ψ_d = atan2(y_t − y_c, x_t − x_c) (x north, y east; PAPER_NOTES erratum 5),
   and the position error the surge PI acts on: the distance to the target projected on the
@@ -74,30 +74,54 @@ class Waypoint:
     north_m: float
     east_m: float
     depth_m: float | None = None
+    hold_s: float = 0.0  # once reached, hold here this long before going on (NAV_WAYPOINT param1)
+    accept_radius_m: float | None = None  # reached inside this; None: the mission's default (param2 = 0)
+    speed_mps: float | None = None  # speed limit from here on (a DO_CHANGE_SPEED item before it); None: unchanged
 
 
 class WaypointMission:
-    """Waypoints in turn; one counts as reached inside the acceptance radius; hold at the last."""
+    """Waypoints in turn; each reached inside its own radius (else the mission's), held ``hold_s``; hold at the last.
+
+    ``reached`` grows when the vehicle comes inside a waypoint's radius (MISSION_ITEM_REACHED
+    then, as PX4 and ArduPilot report it: on arrival, before the hold). While a waypoint is
+    held its target is ``final`` (the line of sight freezes the heading close to it, as at the
+    last point), and the mission goes on once ``hold_s`` has passed since it was reached.
+    """
 
     def __init__(self, waypoints: tuple[Waypoint, ...], acceptance_radius_m: float) -> None:
         if not waypoints:
             raise ValueError("a mission needs at least one waypoint")
         self.waypoints = waypoints
-        self._radius = acceptance_radius_m
+        self.radii_m = tuple(wp.accept_radius_m or acceptance_radius_m for wp in waypoints)
         self.current = 0
-        self.reached: list[int] = []  # indices in the order they were reached
+        self.reached: list[int] = []  # indices in the order they were reached (increasing)
+        self._hold_until_s = 0.0  # the current waypoint, once reached, is held until then
 
     def target(self, t_s: float, north_m: float, east_m: float) -> Target:
         last = len(self.waypoints) - 1
-        while self.current not in self.reached:
-            wp = self.waypoints[self.current]
-            if math.hypot(wp.north_m - north_m, wp.east_m - east_m) > self._radius:
+        reached = self.reached
+        i = self.current
+        while True:
+            if not reached or reached[-1] != i:
+                wp = self.waypoints[i]
+                if math.hypot(wp.north_m - north_m, wp.east_m - east_m) > self.radii_m[i]:
+                    break
+                reached.append(i)
+                self._hold_until_s = t_s + wp.hold_s
+            if i == last or t_s < self._hold_until_s:
                 break
-            self.reached.append(self.current)
-            if self.current < last:
-                self.current += 1
-        wp = self.waypoints[self.current]
-        return Target(wp.north_m, wp.east_m, wp.depth_m, final=self.current == last, index=self.current)
+            i += 1
+        self.current = i
+        wp = self.waypoints[i]
+        holding = i == last or (reached and reached[-1] == i)  # reached and not yet left: hold here
+        return Target(wp.north_m, wp.east_m, wp.depth_m, final=bool(holding), index=i)
+
+    def speed_in_effect_mps(self, index: int) -> float | None:
+        """The speed set by the last waypoint up to ``index`` that sets one (None: none does)."""
+        for wp in reversed(self.waypoints[: index + 1]):
+            if wp.speed_mps is not None:
+                return wp.speed_mps
+        return None
 
 
 class EllipseTrajectory:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 from cuv_hil.autopilot import allocation
-from cuv_hil.autopilot.control import PidResult, PidState, pid_step
+from cuv_hil.autopilot.control import PidResult, PidState, pid_step, speed_cap_bounds_n
 from cuv_hil.autopilot.estimate import Estimator, Health, NavEstimate
 from cuv_hil.autopilot.guidance import LineOfSight, PointTarget, Reference, Target, Waypoint, WaypointMission
 from cuv_hil.autopilot.measurements import Measurement
@@ -53,6 +53,8 @@ class Navigator:
         self._engaged_depth_m: float | None = None
         self._engaged_hold: Reference | None = None
         self._engaged_heading_rad: float | None = None
+        self._speed_cmd: tuple[Mode, float, bool] | None = None  # (mode given in, m/s, from the GCS): the speed limit
+        self._speed_index: int | None = None  # the mission waypoint whose speed was applied; None: none yet
         self.last_snapshot: dict = {}
         self._depth_fresh = False  # this step's depth health, set by command()
         self._serve = {
@@ -95,7 +97,26 @@ class Navigator:
 
     def set_reference(self, reference: Reference) -> None:
         self._auto_reference = reference
+        self._speed_index = None
         self._los.reset()
+
+    def set_speed_limit(self, speed_mps: float | None, mode: Mode) -> None:
+        """DO_CHANGE_SPEED: |u| capped at ``speed_mps`` in POSITION_HOLD and AUTO; None: back to the default.
+
+        ``mode`` is the mode it is given in: it lasts until overridden or the mode changes (the
+        MAVLink command's rule), then ``guidance.speed_limit_mps`` applies again (0: no limit).
+        Raises ``ValueError`` unless a finite speed > 0 (the caller refuses it).
+        """
+        if speed_mps is not None and not (math.isfinite(speed_mps) and speed_mps > 0.0):
+            raise ValueError(f"speed {speed_mps!r}: must be a finite number > 0 m/s")
+        self._speed_cmd = None if speed_mps is None else (mode, speed_mps, True)
+
+    def speed_limit_mps(self, mode: Mode) -> float | None:
+        """The |u| cap in force in ``mode`` (None: none)."""
+        cmd = self._speed_cmd
+        if cmd is not None and cmd[0] is mode:
+            return cmd[1]
+        return self.params.guidance.speed_limit_mps or None
 
     @property
     def mission(self) -> Reference | None:
@@ -135,6 +156,9 @@ class Navigator:
     def _engage(self, mode: Mode, est: NavEstimate | None) -> None:
         self._mode = mode
         self._surge, self._yaw, self._depth = PidState(), PidState(), PidState()
+        self._speed_index = None  # AUTO (re)starts with the speed its mission has in force
+        if self._speed_cmd is not None and self._speed_cmd[0] is not mode:
+            self._speed_cmd = None  # a commanded speed lasts until the mode changes
         self._los.reset()
         self._last_t_ns = None
         depth_now = est.depth_m if est is not None else None
@@ -209,14 +233,39 @@ class Navigator:
         assert est is not None and self._auto_reference is not None
         return self._track(t_ns, dt_s, est, self._auto_reference, snap)
 
+    def _mission_speed(self, ref: Reference, index: int) -> None:
+        """A mission's DO_CHANGE_SPEED takes effect at its waypoint: on arriving there, or starting AUTO there.
+
+        Starting, a speed the GCS already commanded in AUTO is kept (it came after the item);
+        arriving, the waypoint's own speed overrides whatever was in force (it is the newer).
+        """
+        if index == self._speed_index or not isinstance(ref, WaypointMission):
+            return
+        starting = self._speed_index is None
+        self._speed_index = index
+        if starting:
+            cmd = self._speed_cmd
+            speed = None if cmd is not None and cmd[0] is Mode.AUTO and cmd[2] else ref.speed_in_effect_mps(index)
+        else:
+            speed = ref.waypoints[index].speed_mps
+        if speed is not None:
+            self._speed_cmd = (Mode.AUTO, speed, False)
+
     def _track(self, t_ns: int, dt_s: float, est: NavEstimate, ref: Reference, snap: dict) -> allocation.Thrusts:
         alloc = self.params.allocation
         target: Target = ref.target(t_ns * 1e-9, est.north_m, est.east_m)
+        if self._mode is Mode.AUTO:
+            self._mission_speed(ref, target.index)
         g = self._los.step(est.north_m, est.east_m, est.heading_rad, target)
         yaw_error = wrap_pi(g.heading_demand_rad - est.heading_rad)
         yaw = self._yaw_step(yaw_error, dt_s, est)
         headroom = allocation.surge_headroom_n(yaw.output, alloc)
-        surge = pid_step(self.params.control.surge, self._surge, g.along_track_error_m, dt_s, lo=-headroom, hi=headroom)
+        limit = self.speed_limit_mps(self._mode)
+        if limit is None:
+            surge = pid_step(self.params.control.surge, self._surge, g.along_track_error_m, dt_s,
+                             lo=-headroom, hi=headroom)
+        else:
+            surge = self._capped_surge(g.along_track_error_m, dt_s, est.surge_mps, limit, headroom, snap)
         self._surge = surge.state
         hl, hr = allocation.allocate_horizontal(surge.output, yaw.output, alloc)
         verticals = self._verticals(dt_s, est, target.depth_m, snap)
@@ -230,6 +279,17 @@ class Navigator:
             "position_sigma_m": est.position_sigma_m,
         })
         return (hl, hr, *verticals)
+
+    def _capped_surge(self, error_m: float, dt_s: float, surge_mps: float, limit_mps: float, headroom_n: float,
+                      snap: dict) -> PidResult:
+        """The surge PI inside the speed cap's bounds (so it stops integrating while capped)."""
+        cap_lo, cap_hi = speed_cap_bounds_n(self.params.control.speed_limit, limit_mps, surge_mps)
+        lo = max(-headroom_n, min(cap_lo, headroom_n))
+        hi = min(headroom_n, max(cap_hi, -headroom_n))
+        surge = pid_step(self.params.control.surge, self._surge, error_m, dt_s, lo=lo, hi=hi)
+        capped = (surge.unclamped > hi and cap_hi < headroom_n) or (surge.unclamped < lo and cap_lo > -headroom_n)
+        snap.update({"speed_limit_mps": limit_mps, "speed_capped": capped})
+        return surge
 
     def _yaw_step(self, yaw_error: float, dt_s: float, est: NavEstimate) -> PidResult:
         limit = allocation.max_yaw_nm(self.params.allocation)

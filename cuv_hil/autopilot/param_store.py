@@ -53,6 +53,7 @@ PARAMETERS: tuple[tuple[str, str, str], ...] = (
     ("WP_RADIUS_M", "navigation.guidance.acceptance_radius_m", "waypoint acceptance radius (m), next mission"),
     ("HOLD_RADIUS_M", "navigation.guidance.hold_radius_m", "final point: heading held inside (m)"),
     ("HOLD_RELEASE_M", "navigation.guidance.hold_release_radius_m", "final point: re-aim beyond (m)"),
+    ("WP_SPEED_MPS", "navigation.guidance.speed_limit_mps", "speed limit (m/s) unless commanded; 0 none"),
     ("EKF_HDG_SIG", "navigation.ekf.channels.heading.sigma", "EKF heading noise sigma (rad)"),
     ("EKF_YAWR_SIG", "navigation.ekf.channels.yaw_rate.sigma", "EKF yaw-rate noise sigma (rad/s)"),
     ("EKF_VEL_SIG", "navigation.ekf.channels.surge_velocity.sigma", "EKF DVL surge noise sigma (m/s)"),

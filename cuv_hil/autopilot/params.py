@@ -87,6 +87,7 @@ class GuidanceParams(Model):
     acceptance_radius_m: float = Field(gt=0)  # a waypoint counts as reached inside this distance
     hold_radius_m: float = Field(gt=0)  # at the last point: inside this, the heading is held, not re-aimed
     hold_release_radius_m: float = Field(gt=0)  # ... until the vehicle drifts beyond this (hysteresis)
+    speed_limit_mps: float = Field(0.0, ge=0)  # |u| cap in POSITION_HOLD and AUTO when none is commanded; 0: none
     ellipse: EllipseParams
 
 
@@ -101,10 +102,19 @@ class PidGains(Model):
     output_limit: float = Field(gt=0)
 
 
+class SpeedLimitParams(Model):
+    """The cap on |X| that holds |u| under a commanded limit: the drag at the limit plus a P term on u."""
+
+    kp_n_per_mps: float = Field(ge=0)  # N per m/s of limit - u
+    drag_linear_kg_s: float = Field(ge=0)  # the autopilot's copy of X_u (Table 2)
+    drag_quadratic_kg_m: float = Field(ge=0)  # and of X_u|u|
+
+
 class ControlParams(Model):
     surge: PidGains  # error in m (along the heading), output N
     yaw: PidGains  # error in rad, output N·m
     depth: PidGains  # error in m (positive: too shallow), output N (heave, positive down)
+    speed_limit: SpeedLimitParams  # how a commanded speed limit caps the surge force
     net_buoyancy_n: float  # B - W, feed-forward on the heave force; positive = the vehicle floats up
     surface_vertical_thrust_n: float  # per vertical thruster in SURFACE, negative = pushing up; 0 = off
 

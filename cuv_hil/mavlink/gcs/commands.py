@@ -223,8 +223,18 @@ class CommandService:
         return self._outcome(self._vehicle.reposition(GeoTarget(c.lat_deg, c.lon_deg, depth_m), speed, now_ns), "Reposition")
 
     def _change_speed(self, c: Command, now_ns: int) -> tuple[int, list[Message]]:
+        """param1 speed type (0 air = through water, 1 ground; climb/descent not), param2 m/s: -1 no change, -2 default."""
+        if _given(c.p1) and int(c.p1) not in (mavlink.SPEED_TYPE_AIRSPEED, mavlink.SPEED_TYPE_GROUNDSPEED):
+            return mavlink.MAV_RESULT_DENIED, statustext(
+                mavlink.MAV_SEVERITY_WARNING, f"Speed change refused: speed type {c.p1:g}: only 0 (water) or 1 (ground)")
         if not _given(c.p2) or c.p2 == -1.0:
             return mavlink.MAV_RESULT_ACCEPTED, []  # -1: no change
-        if c.p2 < 0:
-            return mavlink.MAV_RESULT_DENIED, []
-        return self._outcome(self._vehicle.change_speed(c.p2), "Speed change")
+        if c.p2 != -2.0 and not c.p2 > 0:
+            return mavlink.MAV_RESULT_DENIED, statustext(
+                mavlink.MAV_SEVERITY_WARNING, f"Speed change refused: {c.p2:g} m/s: must be > 0 (-1 no change, -2 default)")
+        speed = None if c.p2 == -2.0 else c.p2
+        result, msgs = self._outcome(self._vehicle.change_speed(speed), "Speed change")
+        if result == mavlink.MAV_RESULT_ACCEPTED:  # the operator reads what is now in force
+            text = "Speed limit: the vehicle's default" if speed is None else f"Speed limit {speed:.2f} m/s"
+            msgs = statustext(mavlink.MAV_SEVERITY_INFO, text)
+        return result, msgs
