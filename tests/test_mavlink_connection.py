@@ -142,3 +142,25 @@ def test_wait_with_spin_sees_data_and_times_out_without(pair):
     client.send(hil.hil_sensor(4000))
     assert server.wait(1.0, spin_s=0.5)
     assert [m.time_usec for m in server.receive()] == [4000]
+
+
+def test_a_spin_that_runs_out_pauses_spinning(pair):
+    server, client = pair
+    # GIVEN a peer slower than the spin: the spin runs out, and the next waits sleep at once
+    assert not server.wait(0.01, spin_s=0.005)
+    assert server.spin_misses == 1
+    for _ in range(5):
+        assert not server.wait(0.0, spin_s=0.005)
+    assert server.spin_misses == 1
+    # WHEN the peer speaks, a paused wait still sees it
+    client.send(hil.hil_sensor(4000))
+    assert server.wait(1.0, spin_s=0.005)
+    assert [m.time_usec for m in server.receive()] == [4000]
+
+
+def test_a_closed_link_neither_blocks_nor_raises(pair):
+    server, client = pair
+    server.close()
+    assert server.receive() == []
+    assert not server.wait(0.01)
+    assert not server.wait(0.01, spin_s=0.005)

@@ -36,6 +36,7 @@ from cuv_hil.mavlink.codec import FrameCodec
 MAVLinkMessage = mavlink2.MAVLink_message
 _STREAM_READ = 65536
 _UDP_RCVBUF_BYTES = 4 << 20
+_SPIN_PAUSE_WAITS = 50  # after a spin that found nothing, this many waits sleep at once
 _READABLE = select.POLLIN | select.POLLPRI | select.POLLERR | select.POLLHUP  # what select() calls readable
 
 
@@ -106,6 +107,8 @@ class Link:
         self._mav.robust_parsing = True
         self._codec = FrameCodec(self._mav)
         self._pollers: dict[tuple[int, ...], select.poll] = {}
+        self._spin_pause = 0  # waits left that do not spin (after a spin that ran out)
+        self.spin_misses = 0  # spins that ran out (wall-time dependent: not in the run's counters)
 
     @property
     def mav(self) -> mavlink2.MAVLink:
@@ -192,25 +195,39 @@ class Link:
         process takes ~0.05-0.3 ms to be woken on a small VM, which is most of a
         lockstep round trip; spinning trades a busy core for it. Between polls the
         spinner yields the core (``sched_yield``), so a peer or another job runnable
-        on the same core runs at once instead of waiting for the spin to end.
+        on the same core runs at once instead of waiting for the spin to end. A spin
+        that runs out (the peer was slower than ``spin_s``: a loaded host, a start-up)
+        turns spinning off for the next ``_SPIN_PAUSE_WAITS`` waits: a host too busy
+        for spinning to pay does not lose a core to it.
         """
         fd = self._conn.fd
         if fd is None:
             return True
         if spin_s > 0:
-            own = self._poller(()).poll
-            end = time.monotonic() + min(spin_s, timeout_s)
-            while True:
-                if own(0):
-                    return True
-                if time.monotonic() >= end:
-                    break
-                os.sched_yield()
+            if self._spin_pause:
+                self._spin_pause -= 1
+            elif self._spin(min(spin_s, timeout_s)):
+                return True
+            else:
+                self.spin_misses += 1
+                self._spin_pause = _SPIN_PAUSE_WAITS
         try:
             events = self._poller(also).poll(max(0.0, timeout_s) * 1e3)
         except (OSError, ValueError):
             return False
         return any(ready_fd == fd and mask & _READABLE for ready_fd, mask in events)
+
+    def _spin(self, spin_s: float) -> bool:
+        """Poll this link's socket without sleeping for up to ``spin_s``; True once readable."""
+        own = self._poller(()).poll
+        end = time.monotonic() + spin_s
+        while True:
+            events = own(0)
+            if events and events[0][1] & _READABLE:  # (not POLLNVAL: a closed socket)
+                return True
+            if time.monotonic() >= end:
+                return False
+            os.sched_yield()
 
     def _poller(self, also: Sequence["Link"]) -> "select.poll":
         """A poll object on this link's socket and those of ``also`` (made once per set of sockets)."""
