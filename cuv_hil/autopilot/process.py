@@ -204,8 +204,11 @@ class AutopilotProcess:
         while self._schedule and self._schedule[0][0] <= self.t_ns:
             self.request_mode(self._schedule.pop(0)[1])
         self.thrust_n = self._thrust_demand_n(self.t_ns)
-        duty = tuple(thrust_to_duty_pct(f, self.params.navigation.allocation.fit) for f in self.thrust_n)
-        answer = self._encode(time_usec, duty, self.mode.armed, self.params.output, self.params.navigation.allocation.pwm)
+        params = self.params  # read per tick: a PARAM_SET may replace it
+        allocation = params.navigation.allocation
+        fit = allocation.fit
+        duty = tuple([thrust_to_duty_pct(f, fit) for f in self.thrust_n])
+        answer = self._encode(time_usec, duty, self.mode.armed, params.output, allocation.pwm)
         self.link.send(answer)
         self._last_answer = answer
         self.counters.steps += 1

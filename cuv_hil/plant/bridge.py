@@ -122,6 +122,7 @@ class PlantBridge:
         self._tick_ns = params.tick_ns
         self._esc_period_ns = round(1e9 / params.esc_status_hz) if params.esc_status_hz else 0
         self._esc_max_age_ns = round(params.esc_status_max_age_s * 1e9)
+        self._failsafe_timeout_ns = int(params.failsafe_timeout_s * 1e9)
         self._channels = params.esc_channels
         self._command: tuple[bool, tuple] | None = None  # (is PWM, sanitized values) of the last usable one
         self._command_t_ns: int | None = None
@@ -234,6 +235,8 @@ class PlantBridge:
 
     def _await_answer(self, time_usec: int, t_ns: int, should_stop: Callable[[], bool], *, first: bool) -> bool:
         """True once the answer to ``time_usec`` is applied; False if stopped while waiting."""
+        if self._take_answer(self.link.receive(), time_usec, t_ns):
+            return True  # already there (one process: the autopilot answered in peer_step)
         p = self.params
         timeout_ns = int((p.startup_timeout_s if first else p.peer_timeout_s) * 1e9)
         deadline_ns = self.io_clock.now_ns() + timeout_ns
@@ -312,7 +315,7 @@ class PlantBridge:
         self.ticks += 1
 
     def _send_command(self, t_ns: int) -> None:
-        timeout_ns = int(self.params.failsafe_timeout_s * 1e9)
+        timeout_ns = self._failsafe_timeout_ns
         last_ns = 0 if self._command_t_ns is None else self._command_t_ns  # the run's start counts as a command
         if t_ns - last_ns >= timeout_ns:
             if not self._in_failsafe:

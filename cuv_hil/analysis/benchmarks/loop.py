@@ -25,6 +25,7 @@ from pymavlink import mavutil
 from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
 from cuv_hil.launch import free_udp_port, with_free_port
 from cuv_hil.mavlink import hil
+from cuv_hil.mavlink.codec import FrameCodec
 from cuv_hil.plant.hil_encoder import tick_messages
 from cuv_hil.system import build_autopilot, build_plant, close_all, load_run_config
 
@@ -108,7 +109,8 @@ def tick_parts_us() -> list[tuple[str, float]]:
         wire = b"".join(bytes(m.pack(mav)) for m in msgs)
         parser = hil.mavlink2.MAVLink(None)
         parser.robust_parsing = True
-        sensor_msg = parser.parse_buffer(wire)[-1]
+        fast = FrameCodec(hil.mavlink2.MAVLink(None, 1, 51))
+        sensor_msg = fast.parse(wire)[-1]
         t = [0]
 
         def esc_chain() -> None:
@@ -124,8 +126,10 @@ def tick_parts_us() -> list[tuple[str, float]]:
         parts = [
             ("vehicle.step (4 x 1 ms RK4)", lambda: b.vehicle.step((1.0,) * 6, b.params.tick_ns)),
             ("sensors + tick messages", sensors_and_messages),
-            ("MAVLink pack, plant's tick", lambda: [m.pack(mav) for m in msgs]),
-            ("MAVLink parse, plant's tick", lambda: parser.parse_buffer(wire)),
+            (f"MAVLink pack, plant's tick ({len(msgs)} messages, the link's codec)", lambda: [fast.pack(m) for m in msgs]),
+            ("MAVLink parse, plant's tick (the link's codec)", lambda: fast.parse(wire)),
+            ("MAVLink pack, plant's tick, pymavlink alone", lambda: [m.pack(mav) for m in msgs]),
+            ("MAVLink parse, plant's tick, pymavlink alone", lambda: parser.parse_buffer(wire)),
             ("gateway + CAN + 6 ESC nodes", esc_chain),
             ("autopilot step (decode, EKF, output, send)", autopilot_step),
         ]
