@@ -53,6 +53,32 @@ def test_batched_equals_single_vehicles(current, dt_ns):
     assert surfaced.sum() >= 2  # the boundary was exercised
 
 
+@pytest.mark.parametrize("current", [None, (0.1, 0.2, -0.02)])
+def test_deep_fleet_with_one_shared_demand_equals_single_vehicles(current):
+    """GIVEN K vehicles all well below the surface (the batch skips the surface rules) and one (6,)
+    demand for all, turning and diving past saturation WHEN stepped 3 s THEN each equals its single vehicle."""
+    k = 3
+    eta0 = np.array([[0.0, 1.0, -2.0], [0.0, 0.5, 3.0], [4.0, 6.0, 8.0], np.zeros(k), np.zeros(k), [0.0, 1.0, -2.5]])
+    nu0 = np.array([[0.0, 0.2, -0.1], np.zeros(k), [0.0, 0.05, -0.05], np.zeros(k), np.zeros(k), [0.0, 0.1, -0.1]])
+    fleet = BatchedDecoupled(PARAMS, eta0, nu0, current=current is not None)
+    env = environment(mean=current) if current is not None else None
+    singles = [Vehicle(PARAMS, "decoupled", env or still_water(), eta0=tuple(eta0[:, i]), nu0=tuple(nu0[:, i]))
+               for i in range(k)]
+    for step in range(3000):
+        demand = np.array([60.0, 20.0, 3.0, 3.0, -50.0, 3.0]) if step < 1500 else np.array([-10.0, 30.0, 0.0, 0.0, 0.0, 0.0])
+        fleet.step(demand, MS, None if current is None else np.array(current))
+        for vehicle in singles:
+            vehicle.step(tuple(demand.tolist()), MS)
+    eta, nu = fleet.eta_nu()
+    assert eta[2].min() > 3.0  # never near the surface
+    for i, vehicle in enumerate(singles):
+        truth = vehicle.truth()
+        diff = eta[:, i] - truth.eta
+        diff[5] = (diff[5] + np.pi) % (2 * np.pi) - np.pi
+        assert np.abs(diff).max() < 1e-9
+        assert np.allclose(nu[:, i], truth.nu, rtol=0, atol=1e-9)
+
+
 def test_per_vehicle_current_and_broadcast_thrust():
     """GIVEN one thrust for all and a different current per vehicle THEN each drifts with its own current."""
     k = 3

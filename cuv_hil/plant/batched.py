@@ -9,22 +9,26 @@ physics by rounding only (tests/test_plant_batched.py holds it to the single-veh
   them eight times a step. ψ = atan2(sin, cos) is formed only when asked for;
 - the thrust lag runs on the generalised force (F_u, F_v, F_w, N) rather than on each
   thruster: the lag is linear with one time constant, so the two are the same. The net
-  buoyancy rides in the lagged heave force (a constant passes a linear lag unchanged);
-- each derivative is evaluated already multiplied by its stage's step (h/2 or h): the
-  coefficients are scaled once per step length, so a stage value is one add, x + g, and
-  the RK4 sum is (g1 + 2·g2 + g3 + g4)/3 with g4 taken at h/2;
+  buoyancy rides in the lagged heave force (a constant passes a linear lag unchanged),
+  and the lag's factors absorb the thrust -> acceleration coefficients;
+- each derivative is evaluated already multiplied by its stage's step, g_i = c_i·k_i with
+  c = (h/2, h/2, h, h/2): the coefficients are scaled once per step length, a stage value
+  is one add (s_i+1 = x + g_i), and the RK4 sum needs no copy of x:
+  x + (h/6)(k1 + 2k2 + 2k3 + k4) = (g1 + 2·s3 + s4 + g4)/3;
+- the positions x, y feed nothing back, so each stage adds its share (h/6, h/3, h/3, h/6
+  of u·(cos ψ, sin ψ)) straight into them: they take no part in the stage values or the sum;
 - the surface rules (no net buoyancy at z <= 0; z >= 0 and no rising at the surface) are
-  arithmetic on a 0/1 mask, and skipped when a min() says no vehicle is at the surface:
-  numpy's masked ``where=`` loops cost ~20 multiplies per element;
-- saturation is a min()/max() check, and a clip only when some demand exceeds full thrust.
+  arithmetic on a 0/1 mask, skipped when the smallest z says no vehicle is at the
+  surface: numpy's masked ``where=`` loops cost ~20 multiplies per element;
+- saturation is a max/min check, and a clip only when some demand exceeds full thrust.
 
-Arrays are (rows, K), every row contiguous; the state rows are x, y, z, cos ψ, sin ψ, then
+Arrays are (rows, K), every row contiguous; the state rows are x, y, cos ψ, sin ψ, z, then
 the velocity block [v,] u, r, w (sway first, so that without it the block stays one
-slice; u and r adjacent, so one multiply scales both). All work arrays and their views are
-made once; every operation writes into them (``out``), so a step allocates nothing. The
-cost of a numpy call (~0.5 µs) is that of a pass over ~1500 elements, so the passes are few
-and wide: one call covers a block of rows wherever the maths allows. The fleet owns its
-state: ``eta_nu()`` returns copies.
+slice). All work arrays and their views are made once; every operation writes into them
+(``out``), so a step allocates nothing. A numpy call costs ~0.5 µs, a pass over ~1500
+elements, so one call covers a block of rows wherever the maths allows, and constants are
+0-d arrays (numpy converts a Python float anew on every call). At K = 10 000 a step makes
+about 180 passes over (K,) rows. The fleet owns its state: ``eta_nu()`` returns copies.
 """
 
 from __future__ import annotations
@@ -38,16 +42,16 @@ from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.thrusters import configuration_matrix, lag_factors, max_thrust_n
 
 _X, _Y, _C, _S, _Z = range(5)
+_V = 5  # first row of the velocity block (v with sway, else u)
 _THIRD = np.array(1.0 / 3.0)
 _FORCE_ROWS = {"sway": 1, "surge": 0, "yaw": 5, "heave": 2}  # rows of B
 
 
-def _views(a: np.ndarray, v: int, u: int, r: int, w: int, rows: int) -> SimpleNamespace:
-    """The row blocks a derivative reads or writes, made once per buffer (a slice costs ~0.2 µs)."""
+def _views(a: np.ndarray, u: int, r: int, w: int) -> SimpleNamespace:
+    """The row blocks a step reads or writes, made once per buffer (a slice costs ~0.2 µs)."""
     return SimpleNamespace(
-        all=a, xy=a[_X:_Y + 1], c=a[_C], s=a[_S], rest=a[_S:rows], z=a[_Z], cs=a[_C:_S + 1],
-        sc=a[_S:_C - 1:-1],  # (sin ψ, cos ψ): a view
-        vel=a[v:rows], scaled=a[v:r + 1], vu=a[v:u + 1], v=a[v], u=a[u], r=a[r], w=a[w], x=a[_X], y=a[_Y])
+        all=a, xy=a[_X:_Y + 1], dyn=a[_C:], cs=a[_C:_S + 1], sc=a[_S:_C - 1:-1],  # sc: (sin ψ, cos ψ), a view
+        c=a[_C], s=a[_S], z=a[_Z], vel=a[_V:], vu=a[_V:u + 1], v=a[_V], u=a[u], r=a[r], w=a[w])
 
 
 class BatchedDecoupled:
@@ -74,26 +78,14 @@ class BatchedDecoupled:
         self.current = current
         self._sway = current or bool(terms["sway"]) or bool(np.any(nu0[1] != 0.0))
         names = ("sway", "surge", "yaw", "heave") if self._sway else ("surge", "yaw", "heave")
-        self._rows = rows = 5 + len(names)
-        v, u, r, w = 5, rows - 3, rows - 2, rows - 1  # without sway the block starts at u (v is then never used)
-        self._u_in_scaled = u - v  # position of c·u in the scaled (c·[v,] u, r) block
+        self._rows = rows = _V + len(names)
+        u, r, w = rows - 3, rows - 2, rows - 1
         n_vel = len(names)
-        # drag per unit mass, lin + quad·|ν_r|, as columns over the velocity block
-        self._lin = np.array([[dofs[n][1] / dofs[n][0]] for n in names])
+        self._lin = np.array([[dofs[n][1] / dofs[n][0]] for n in names])  # drag per unit mass, columns
         self._quad = np.array([[dofs[n][2] / dofs[n][0]] for n in names])
         self._heave_bias = -params.rigid_body.net_buoyancy_n / h.heave.mass_kg  # (W - B)/(m - Z_ẇ)
         self._limit_n = max_thrust_n(params.thrusters.fit)
-        # each DOF's demand as groups of thrusters sharing |coefficient|: (|c|, [(j, sign)...]), summed then scaled
-        self._groups = []
-        for i, name in enumerate(names):
-            groups: dict[float, list[tuple[int, float]]] = {}
-            for j, c in terms[name]:
-                groups.setdefault(abs(c), []).append((j, math.copysign(1.0, c)))
-            self._groups.append((i, list(groups.items())))
-        lagged = [i for i, (_, g) in enumerate(self._groups) if g] + [n_vel - 1]  # driven DOFs and heave (buoyancy)
-        self._lag = slice(min(lagged), max(lagged) + 1)  # one contiguous span of the velocity block
-        self._groups = [groups for _, groups in self._groups[self._lag]]  # per row of the span
-        self._bias_row = n_vel - 1 - self._lag.start  # heave's row in the span
+        self._lag = self._demand_plan(names, terms)
 
         self._x = np.zeros((rows, k))
         self._x[[_X, _Y, _Z]] = eta0[:3]
@@ -101,40 +93,69 @@ class BatchedDecoupled:
         self._x[_S] = np.sin(eta0[5])
         self._x[[u, r, w]] = nu0[[0, 5, 2]]
         if self._sway:
-            self._x[v] = nu0[1]
-        self._acc = np.empty((rows, k))  # stage 1's g, then the RK4 sum
-        self._g = np.empty((rows, k))
-        self._stage = np.zeros((rows, k))  # rows x, y never used: positions feed nothing back
-        view = lambda a: _views(a, v, u, r, w, rows)  # noqa: E731
-        self._vx, self._vacc, self._vg, self._vst = view(self._x), view(self._acc), view(self._g), view(self._stage)
+            self._x[_V] = nu0[1]
+        self._acc = np.zeros((rows, k))  # g1, then the RK4 sum (rows x, y unused: positions are summed in place)
+        self._g = np.zeros((rows, k))
+        self._stage = np.zeros((rows, k))
+        self._vx, self._vacc, self._vg, self._vst = (_views(a, u, r, w) for a in (self._x, self._acc, self._g, self._stage))
         n_lag = self._lag.stop - self._lag.start
-        self._accel = np.zeros((n_lag, k))  # lagged thrust (and buoyancy) as acceleration
-        self._accel[self._bias_row] = self._heave_bias
-        self._demand = np.empty((n_lag, k))
-        self._demand_col = np.empty((n_lag, 1))  # the same for a demand shared by all vehicles
-        self._diff = np.empty((n_lag, k))
+        self._accel = np.zeros((n_lag, k))  # lagged thrust acceleration, buoyancy included
+        self._accel[n_vel - 1 - self._lag.start] = self._heave_bias
+        self._sums = np.empty((n_lag, k))  # per lagged DOF, the thrusts summed as the plan says
+        self._sums_col = np.empty((n_lag, 1))  # the same for a demand shared by all vehicles
+        self._sum_rows = list(self._sums)
         self._lag_tmp = np.empty((n_lag, k))
         self._m = (np.zeros((n_vel, k)), np.zeros((n_vel, k)))  # h/2 and h times the mean thrust acceleration
         self._m_lag = tuple(m[self._lag] for m in self._m)  # the rows the lag writes (the others stay 0)
-        self._scaled = np.empty((r + 1 - v, k))  # c·[v,] u, r
-        self._t = np.empty((n_vel, k))
+        self._wu = np.empty(k)  # (weight·u) for the positions
+        self._cr = np.empty((2, k))  # c·(-r, r) for the heading
+        self._p = np.empty((2, k))
         self._t1 = np.empty(k)
         self._t2 = np.empty((2, k))
         self._mask = np.empty(k, dtype=bool)
-        self._cur = np.empty((3, 2, k)) if current else None  # ([ce, cn], [-cn, ce], [cd, -]) for ν_r
+        self._cur = np.empty((2, 2, k)) if current else None  # [ce, cn], [-cn, ce]
+        self._body_current = np.zeros((n_vel, k))  # R^T·current per stage: [v_c, u_c, 0, w_c]
+        self._body_vu = self._body_current[0:2]
         self._rel = np.empty((n_vel, k))
-        self._rel_v = SimpleNamespace(vu=self._rel[0:2], r=self._rel[2], w=self._rel[3]) if self._sway else None
         self._clip = np.empty((6, k))
         self._plan_h = math.nan
         self._plan: tuple = ()
         self._constrain()
+
+    def _demand_plan(self, names: tuple[str, ...], terms: dict) -> slice:
+        """How each lagged DOF's thrusts are summed, and its coefficient (the rows the lag spans).
+
+        A DOF whose thrusters all share one |coefficient| (every DOF of the shipped layout)
+        is summed with signs, s = t_a ± t_b ..., and its coefficient goes into the lag's
+        factors; otherwise the sum carries the coefficients and the factor is 1. The
+        heave sum also carries the buoyancy, as bias / coefficient.
+        """
+        driven = [i for i, n in enumerate(names) if terms[n]] + [len(names) - 1]  # heave: the buoyancy
+        span = slice(min(driven), max(driven) + 1)
+        self._sum_ops, coefs = [], []
+        for name in names[span]:
+            groups: dict[float, list[tuple[int, float]]] = {}
+            for j, c in terms[name]:
+                groups.setdefault(abs(c), []).append((j, math.copysign(1.0, c)))
+            if len(groups) == 1:
+                (coef, members), = groups.items()
+                sign0 = members[0][1]
+                self._sum_ops.append([(1.0, [(j, s * sign0) for j, s in members])])
+                coefs.append(coef * sign0)
+            else:
+                self._sum_ops.append([(c * m[0][1], [(j, s * m[0][1]) for j, s in m]) for c, m in groups.items()])
+                coefs.append(1.0)
+        self._bias_index = heave = len(coefs) - 1
+        self._bias_sum = self._heave_bias / coefs[heave]
+        self._coefs = np.array(coefs).reshape(-1, 1)
+        return span
 
     def eta_nu(self) -> tuple[np.ndarray, np.ndarray]:
         """(6, K) copies of η and ν."""
         x = self._vx
         eta = np.zeros((6, self.k))
         nu = np.zeros((6, self.k))
-        eta[0], eta[1], eta[2] = x.x, x.y, x.z
+        eta[0], eta[1], eta[2] = x.xy[0], x.xy[1], x.z
         eta[5] = np.arctan2(x.s, x.c)
         nu[0], nu[2], nu[5] = x.u, x.w, x.r
         if self._sway:
@@ -164,56 +185,61 @@ class BatchedDecoupled:
         h = dt_s / n
         if h != self._plan_h:
             self._make_plan(h)
-        demand = self._demand_of(thrust)
+        sums = self._sums_of(thrust)
         for _ in range(n):
-            self._lag_step(demand)
+            self._lag_step(sums)
             self._rk4(with_current)
             self._constrain()
 
     # ---------------------------------------------------------------- per step
 
     def _make_plan(self, h: float) -> None:
-        """The coefficients for step ``h``: drag and buoyancy times h/2 and h, the lag's factors."""
+        """The factors for step ``h``: the lag's, and per RK4 stage the scaled drag, buoyancy and weights."""
         decay, weight = lag_factors(self.params.thrusters.time_constant_s, h)
-        scalar = np.array  # a 0-d array: numpy converts a Python float anew on every call (~0.4 µs)
-        # per stage scale c: -c·quad, -c·lin (negated: g = t·ν_r + m is then an in-place add), c·(W - B)/m, c
-        self._plan = (scalar(decay), scalar(0.5 * h * weight), scalar(0.5 * h),
-                      tuple((-self._quad * c, -self._lin * c, scalar(self._heave_bias * c), scalar(c)) for c in (0.5 * h, h)))
+        scalar = np.array  # 0-d arrays (see the module docstring)
+        lag = (scalar(0.5 * h * weight), self._coefs * (0.5 * h * (1.0 - weight)), scalar(decay),
+               self._coefs * (1.0 - decay))
+        stages = []
+        for c, position_weight, m in ((0.5 * h, h / 6.0, 0), (0.5 * h, h / 3.0, 0), (h, h / 3.0, 1), (0.5 * h, h / 6.0, 0)):
+            # negated drag: g = -c·(lin + quad·|ν_r|)·ν_r + c·mean is then an in-place add
+            stages.append((scalar(c), np.array([[-c], [c]]), scalar(position_weight), np.array([[-position_weight],
+                           [position_weight]]), -self._quad * c, -self._lin * c, scalar(self._heave_bias * c), self._m[m]))
+        self._plan = (lag, tuple(stages))
         self._plan_h = h
 
-    def _demand_of(self, thrust: np.ndarray) -> np.ndarray:
-        """The saturated thrusts as acceleration demand per lagged DOF (buoyancy included), (n, K) or (n, 1)."""
+    def _sums_of(self, thrust: np.ndarray) -> np.ndarray:
+        """The saturated thrusts summed per lagged DOF (``_demand_plan``), (n, K), or (n, 1) for one shared demand."""
         lim = self._limit_n
         if thrust.ndim == 1:  # one demand for all: plain floats, then a column
             t = [min(max(d, -lim), lim) if d == d else d for d in thrust.tolist()]
-            col = self._demand_col
-            for row, groups in enumerate(self._groups):
-                col[row, 0] = sum(coef * sum(sign * t[j] for j, sign in members) for coef, members in groups)
-            col[self._bias_row, 0] += self._heave_bias
+            col = self._sums_col
+            for row, ops in enumerate(self._sum_ops):
+                col[row, 0] = sum(coef * sum(sign * t[j] for j, sign in members) for coef, members in ops)
+            col[self._bias_index, 0] += self._bias_sum
             return col
-        if not (thrust.max() <= lim and thrust.min() >= -lim):  # NaN fails too, and the clip keeps it
-            thrust = np.clip(thrust, -lim, lim, out=self._clip)
-        demand = self._demand
-        for row, groups in zip(demand, self._groups):
-            if not groups:
-                row.fill(0.0)
-            first = True
-            for coef, members in groups:
-                target = row if first else self._t1
-                (j0, s0), *rest = members
+        if not (np.maximum.reduce(thrust, axis=None) <= lim and np.minimum.reduce(thrust, axis=None) >= -lim):
+            thrust = np.clip(thrust, -lim, lim, out=self._clip)  # NaN fails the check too, and the clip keeps it
+        t1 = self._t1
+        for row, ops in zip(self._sum_rows, self._sum_ops):
+            for n_op, (coef, members) in enumerate(ops):
+                target = row if n_op == 0 else t1
+                (j0, _), *rest = members
                 if rest:
                     (j1, s1), *rest = rest
-                    (np.add if s0 == s1 else np.subtract)(thrust[j0], thrust[j1], target)
+                    (np.add if s1 > 0 else np.subtract)(thrust[j0], thrust[j1], target)
                     for j, s in rest:
-                        (np.add if s == s0 else np.subtract)(target, thrust[j], target)
-                    np.multiply(target, coef * s0, target)
+                        (np.add if s > 0 else np.subtract)(target, thrust[j], target)
                 else:
-                    np.multiply(thrust[j0], coef * s0, target)
-                if not first:
+                    np.copyto(target, thrust[j0])
+                if coef != 1.0:
+                    target *= coef
+                if n_op:
                     row += target
-                first = False
-        demand[self._bias_row] += self._heave_bias
-        return demand
+            if not ops:
+                row.fill(0.0)
+        if self._bias_sum:
+            self._sum_rows[self._bias_index] += self._bias_sum
+        return self._sums
 
     def _set_current(self, current: np.ndarray) -> None:
         """ν_r = ν - R^T·current: [v_c, u_c] = cos ψ·[ce, cn] + sin ψ·[-cn, ce]; w_c = cd."""
@@ -223,85 +249,79 @@ class BatchedDecoupled:
         np.copyto(cur[0, 1], cn)
         np.negative(cn, out=cur[1, 0])
         np.copyto(cur[1, 1], ce)
-        np.copyto(cur[2, 0], cd)
+        np.copyto(self._body_current[-1], cd)
 
-    def _lag_step(self, demand: np.ndarray) -> None:
-        """First-order lag over the step: the mean over it (times h/2, h) and the value at its end."""
-        decay, weight_h2, h2 = self._plan[:3]
-        accel, diff, tmp = self._accel, self._diff, self._lag_tmp
+    def _lag_step(self, sums: np.ndarray) -> None:
+        """First-order lag over the step: (h/2 and h) × the mean acceleration over it, and its value at the end.
+
+        mean = (1 - weight)·demand + weight·accel, end = decay·accel + (1 - decay)·demand,
+        with demand = coef·sums (buoyancy included).
+        """
+        alpha, beta, decay, gamma = self._plan[0]
+        accel, tmp = self._accel, self._lag_tmp
         m_half, m_full = self._m_lag
-        np.subtract(accel, demand, diff)  # mean = demand + diff·weight, end = demand + diff·decay
-        np.multiply(diff, weight_h2, m_half)
-        if demand.shape[1] == 1:
-            m_half += demand * h2
+        np.multiply(accel, alpha, m_half)
+        accel *= decay
+        if sums.shape[1] == 1:
+            m_half += beta * sums
+            accel += gamma * sums
         else:
-            np.multiply(demand, h2, tmp)
+            np.multiply(sums, beta, tmp)
             m_half += tmp
+            np.multiply(sums, gamma, tmp)
+            accel += tmp
         np.add(m_half, m_half, m_full)
-        diff *= decay
-        np.add(demand, diff, accel)
 
     # ---------------------------------------------------------------- RK4
 
     def _rk4(self, with_current: bool) -> None:
         x, acc, g, st = self._vx, self._vacc, self._vg, self._vst
-        self._derivative(x, acc, 0, with_current)  # acc = g1 = (h/2)·k1
-        self._stage_value(acc)
-        self._derivative(st, g, 0, with_current)  # g2 = (h/2)·k2
-        acc.all.__iadd__(g.all)
-        acc.all.__iadd__(g.all)
-        self._stage_value(g)
-        self._derivative(st, g, 1, with_current)  # g3 = h·k3
-        acc.all.__iadd__(g.all)
-        self._stage_value(g)
-        self._derivative(st, g, 0, with_current)  # g4 = (h/2)·k4
-        acc.all.__iadd__(g.all)
-        acc.all.__imul__(_THIRD)  # (h/6)·(k1 + 2·k2 + 2·k3 + k4)
-        x.xy.__iadd__(acc.xy)
-        x.c.__isub__(acc.c)  # the cos ψ row of g is negated
-        x.rest.__iadd__(acc.rest)
+        stage1, stage2, stage3, stage4 = self._plan[1]
+        derivative = self._derivative
+        derivative(x, acc, stage1, with_current)  # acc = g1
+        np.add(x.dyn, acc.dyn, st.dyn)  # s2
+        derivative(st, g, stage2, with_current)
+        g.dyn.__iadd__(x.dyn)  # s3 (in place: two streams, not three)
+        acc.dyn.__iadd__(g.dyn)
+        acc.dyn.__iadd__(g.dyn)
+        derivative(g, st, stage3, with_current)
+        st.dyn.__iadd__(x.dyn)  # s4
+        acc.dyn.__iadd__(st.dyn)
+        derivative(st, g, stage4, with_current)
+        acc.dyn.__iadd__(g.dyn)
+        np.multiply(acc.dyn, _THIRD, x.dyn)  # (g1 + 2·s3 + s4 + g4)/3
 
-    def _stage_value(self, g: SimpleNamespace) -> None:
-        """The next stage's input x + g, for the rows a derivative reads (positions x, y feed nothing back)."""
-        x, st = self._vx, self._vst
-        np.subtract(x.c, g.c, st.c)
-        np.add(x.rest, g.rest, st.rest)
-
-    def _derivative(self, s: SimpleNamespace, g: SimpleNamespace, scale: int, with_current: bool) -> None:
-        """g = c·ds/dt with c = (h/2, h)[scale], except the cos ψ row, which holds c·r·sin ψ = -c·d(cos ψ)/dt.
-
-        Stored so, (ẋ, ẏ) and (-d cos ψ/dt, d sin ψ/dt) are one numpy call each; the RK4 sum
-        adds g for every row alike, and the stage values and the state take the cos ψ row
-        with a minus (a separate call: cheaper than a pass negating it).
-        """
-        quad, lin, bias, c = self._plan[3][scale]
-        scaled = self._scaled
-        np.multiply(s.scaled, c, scaled)  # c·[v,] u, r
-        cu, cr = scaled[self._u_in_scaled], scaled[-1]
-        np.multiply(s.cs, cu, g.xy)  # c·u·(cos ψ, sin ψ)
+    def _derivative(self, s: SimpleNamespace, g: SimpleNamespace, stage: tuple, with_current: bool) -> None:
+        """g = c·ds/dt for the rows past x, y; x, y += weight·(dx/dt, dy/dt) (they feed nothing back)."""
+        c, c_signed, weight, weight_signed, quad, lin, bias, m = stage
+        x = self._vx
+        wu, p = self._wu, self._p
+        np.multiply(s.u, weight, wu)
+        np.multiply(s.cs, wu, p)  # weight·u·(cos ψ, sin ψ)
         if self._sway:
             t2 = self._t2
-            np.multiply(s.sc, scaled[0], t2)  # c·v·(sin ψ, cos ψ)
-            g.x.__isub__(t2[0])
-            g.y.__iadd__(t2[1])
+            np.multiply(weight_signed, s.v, t2)
+            np.multiply(s.sc, t2, t2)  # weight·v·(-sin ψ, cos ψ)
+            p += t2
+        x.xy.__iadd__(p)
+        cr = self._cr
+        np.multiply(c_signed, s.r, cr)
+        np.multiply(s.sc, cr, g.cs)  # c·r·(-sin ψ, cos ψ)
         np.multiply(s.w, c, g.z)
-        np.multiply(s.sc, cr, g.cs)  # c·r·(sin ψ, cos ψ)
         if with_current:
-            rel, rv, cur, t2 = self._rel, self._rel_v, self._cur, self._t2
-            np.multiply(cur[0], s.c, rv.vu)
+            rel, vu, cur, t2 = self._rel, self._body_vu, self._cur, self._t2
+            np.multiply(cur[0], s.c, vu)
             np.multiply(cur[1], s.s, t2)
-            rv.vu.__iadd__(t2)
-            np.subtract(s.vu, rv.vu, rv.vu)
-            np.copyto(rv.r, s.r)
-            np.subtract(s.w, cur[2, 0], rv.w)
+            vu += t2
+            np.subtract(s.vel, self._body_current, rel)
         else:
             rel = s.vel
-        t = self._t
-        np.abs(rel, t)
-        np.multiply(t, quad, t)
-        np.add(t, lin, t)
-        np.multiply(t, rel, g.vel)  # -c·(lin + quad·|ν_r|)·ν_r
-        g.vel.__iadd__(self._m[scale])
+        out = g.vel
+        np.abs(rel, out)
+        out *= quad
+        out += lin
+        out *= rel  # -c·(lin + quad·|ν_r|)·ν_r
+        out += m
         z = s.z
         if not z[z.argmin()] > 0.0:  # some vehicle floats at the surface (or is NaN): no net buoyancy there
             np.less_equal(z, 0.0, self._mask)
