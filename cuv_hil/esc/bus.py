@@ -6,8 +6,9 @@ leave the machine, so it is refused unless ``/proc/self/net/dev`` lists ``lo`` a
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 import can
 
@@ -64,11 +65,60 @@ def can_id_of(message: can.Message) -> int:
     return can_id
 
 
-def message_of(can_id: int, data: bytes) -> can.Message:
+class Frame(can.Message):
+    """A :class:`can.Message` this package built: an extended data frame whose ``data`` is ``bytes``.
+
+    Its data never changes, so a copy may share it: ``copy.deepcopy`` (python-can's
+    ``virtual`` bus deep-copies every frame for every receiving bus) makes a new message
+    with the same fields and the same data object, which costs a tenth of a
+    :class:`can.Message`'s deep copy. A copy is a ``Frame`` again; it is a message like
+    any other (``timestamp``, ``channel``, ``is_rx`` can be set), only ``data[i] = x`` fails.
+    """
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: dict[int, Any] | None) -> "Frame":
+        channel = self.channel
+        if not (channel is None or type(channel) in (str, int)):  # shared when immutable, as deepcopy would
+            channel = copy.deepcopy(channel, memo)
+        return _frame(self.timestamp, self.arbitration_id, self.is_extended_id, self.is_remote_frame,
+                      self.is_error_frame, channel, self.dlc, self.data, self.is_fd, self.is_rx,
+                      self.bitrate_switch, self.error_state_indicator)
+
+    def __copy__(self) -> "Frame":
+        return _frame(self.timestamp, self.arbitration_id, self.is_extended_id, self.is_remote_frame,
+                      self.is_error_frame, self.channel, self.dlc, self.data, self.is_fd, self.is_rx,
+                      self.bitrate_switch, self.error_state_indicator)
+
+
+_new_frame = can.Message.__new__
+
+
+def _frame(timestamp: float, arbitration_id: int, is_extended_id: bool, is_remote_frame: bool, is_error_frame: bool,
+           channel: Any, dlc: int, data: bytes, is_fd: bool, is_rx: bool, bitrate_switch: bool,
+           error_state_indicator: bool) -> Frame:
+    # the fields set directly: can.Message.__init__ would turn the bytes into a bytearray
+    out = _new_frame(Frame)
+    out.timestamp = timestamp
+    out.arbitration_id = arbitration_id
+    out.is_extended_id = is_extended_id
+    out.is_remote_frame = is_remote_frame
+    out.is_error_frame = is_error_frame
+    out.channel = channel
+    out.dlc = dlc
+    out.data = data
+    out.is_fd = is_fd
+    out.is_rx = is_rx
+    out.bitrate_switch = bitrate_switch
+    out.error_state_indicator = error_state_indicator
+    return out
+
+
+def message_of(can_id: int, data: bytes) -> Frame:
     """A python-can message of one codec frame (always an extended data frame)."""
-    # positional (timestamp, arbitration_id, is_extended_id, is_remote_frame, is_error_frame, channel, dlc, data):
-    # a third cheaper than keywords, and this runs for every frame sent
-    return can.Message(0.0, can_id & CAN_EFF_MASK, True, False, False, None, None, data)
+    if type(data) is not bytes:
+        data = bytes(data)
+    return _frame(0.0, can_id & CAN_EFF_MASK, True, False, False, None, len(data), data, False, True, False, False)
 
 
 def pending(bus: can.BusABC, counters: dict[str, int]) -> Iterator[can.Message]:
@@ -87,6 +137,24 @@ def pending(bus: can.BusABC, counters: dict[str, int]) -> Iterator[can.Message]:
         if message is None:
             return
         yield message
+
+
+def receive(bus: can.BusABC, counters: dict[str, int]) -> list[tuple[int, bytes]]:
+    """:func:`pending` as codec frames ``(can_id, data)``, in one list (no generator per frame)."""
+    out = []
+    recv = bus.recv
+    while True:
+        try:
+            message = recv(timeout=0)
+        except can.CanError:
+            counters["bus_errors"] += 1
+            return out
+        if message is None:
+            return out
+        if message.is_extended_id and not (message.is_remote_frame or message.is_error_frame):  # every DroneCAN frame
+            out.append((message.arbitration_id | CAN_EFF_FLAG, bytes(message.data)))
+        else:
+            out.append((can_id_of(message), bytes(message.data)))
 
 
 def drain(bus: can.BusABC) -> list[can.Message]:

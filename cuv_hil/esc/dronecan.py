@@ -12,9 +12,10 @@ The reassembly rules (what is dropped, and which counter it lands in) are writte
 from __future__ import annotations
 
 import binascii
+import struct
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Callable, Iterable, Mapping, NamedTuple
+from typing import Callable, Iterable, Mapping, NamedTuple, Sequence
 
 CAN_EFF_FLAG = 0x8000_0000
 CAN_RTR_FLAG = 0x4000_0000
@@ -103,16 +104,27 @@ def transfer_frames(payload: bytes, crc_seed: int, transfer_id: int) -> list[byt
     A payload of up to 7 bytes goes in one frame; longer ones get the transfer CRC
     (little-endian) in front and are cut into 7-byte pieces, each with a tail byte.
     """
+    return [data for _, data in message_frames(0, payload, crc_seed, transfer_id)]
+
+
+def message_frames(can_id: int, payload: bytes, crc_seed: int, transfer_id: int) -> list[tuple[int, bytes]]:
+    """The frames ``(can_id, data)`` of one transfer: :func:`transfer_frames` with the identifier."""
     tid = transfer_id & TAIL_TID_MASK
     if len(payload) <= FRAME_PAYLOAD_BYTES:
-        return [bytes(payload) + _SINGLE_TAILS[tid]]
-    stream = crc16_ccitt(payload, crc_seed).to_bytes(2, "little") + payload
-    n_frames = -(-len(stream) // FRAME_PAYLOAD_BYTES)
-    tails = _MULTI_FRAME_TAILS.get((n_frames, tid)) or _multi_frame_tails(n_frames, tid)
+        return [(can_id, bytes(payload) + _SINGLE_TAILS[tid])]
+    stream = _CRC_LE.pack(binascii.crc_hqx(payload, crc_seed)) + payload
+    n_frames = (len(stream) + FRAME_PAYLOAD_BYTES - 1) // FRAME_PAYLOAD_BYTES
+    tails = _MULTI_FRAME_TAILS[n_frames][tid] if n_frames < _TABLE_FRAMES else _multi_frame_tails(n_frames, tid)
+    # written out for the two sizes of every control step (RawCommand of 6, esc.Status): it halves the cost
+    if n_frames == 2:
+        return [(can_id, stream[:7] + tails[0]), (can_id, stream[7:] + tails[1])]
+    if n_frames == 3:
+        return [(can_id, stream[:7] + tails[0]), (can_id, stream[7:14] + tails[1]), (can_id, stream[14:] + tails[2])]
     size = FRAME_PAYLOAD_BYTES
-    return [stream[size * i : size * i + size] + tail for i, tail in enumerate(tails)]
+    return [(can_id, stream[size * i : size * i + size] + tail) for i, tail in enumerate(tails)]
 
 
+_CRC_LE = struct.Struct("<H")
 _SINGLE_TAILS = tuple(bytes((TAIL_START | TAIL_END | tid,)) for tid in range(TAIL_TID_MASK + 1))
 
 
@@ -124,8 +136,26 @@ def _multi_frame_tails(n_frames: int, tid: int) -> tuple[bytes, ...]:
     return tuple(bytes((tail,)) for tail in tails)
 
 
-# Every multi-frame transfer up to 64 payload bytes (more than any type here), so the common case is one lookup.
-_MULTI_FRAME_TAILS = {(n, tid): _multi_frame_tails(n, tid) for n in range(2, 11) for tid in range(TAIL_TID_MASK + 1)}
+# Every multi-frame transfer up to 68 payload bytes (more than any type here), so the common case is two lookups.
+_TABLE_FRAMES = 11
+_MULTI_FRAME_TAILS = [[_multi_frame_tails(n, tid) for tid in range(TAIL_TID_MASK + 1)] if n >= 2 else []
+                      for n in range(_TABLE_FRAMES)]
+
+
+class Publisher:
+    """The frames of one data type from one node, with its transfer-ID counter (modulo 32, from 0)."""
+
+    __slots__ = ("can_id", "crc_seed", "next_transfer_id")
+
+    def __init__(self, can_id: int, crc_seed: int) -> None:
+        self.can_id = can_id  # fixed for the (priority, type, node): computed once
+        self.crc_seed = crc_seed
+        self.next_transfer_id = 0
+
+    def frames(self, payload: bytes) -> list[tuple[int, bytes]]:
+        tid = self.next_transfer_id
+        self.next_transfer_id = (tid + 1) & TAIL_TID_MASK
+        return message_frames(self.can_id, payload, self.crc_seed, tid)
 
 
 class Transmitter:
@@ -135,17 +165,18 @@ class Transmitter:
         message_can_id(priority, 0, node_id)  # validates the node ID and priority
         self.node_id = node_id
         self.priority = priority
-        self._next_tid: dict[int, int] = {}
-        self._can_ids: dict[int, int] = {}
+        self._publishers: dict[int, Publisher] = {}
+
+    def publisher(self, data_type: DataType) -> Publisher:
+        """The node's publisher of ``data_type`` (one per type: ``frames`` goes through the same one)."""
+        publisher = self._publishers.get(data_type.data_type_id)
+        if publisher is None:
+            can_id = message_can_id(self.priority, data_type.data_type_id, self.node_id)
+            publisher = self._publishers[data_type.data_type_id] = Publisher(can_id, data_type.crc_seed)
+        return publisher
 
     def frames(self, data_type: DataType, payload: bytes) -> list[tuple[int, bytes]]:
-        dtid = data_type.data_type_id
-        tid = self._next_tid.get(dtid, 0)
-        self._next_tid[dtid] = (tid + 1) & TAIL_TID_MASK
-        can_id = self._can_ids.get(dtid)
-        if can_id is None:
-            can_id = self._can_ids[dtid] = message_can_id(self.priority, dtid, self.node_id)
-        return [(can_id, data) for data in transfer_frames(payload, data_type.crc_seed, tid)]
+        return self.publisher(data_type).frames(payload)
 
 
 # --------------------------------------------------------------------------- reception
@@ -162,15 +193,11 @@ class Transfer(NamedTuple):
     payload: bytes
 
 
-class _RxState:
-    __slots__ = ("transfer_id", "toggle", "start_us", "crc", "buffer")
-
-    def __init__(self, transfer_id: int, start_us: int, crc: int, first: bytes) -> None:
-        self.transfer_id = transfer_id
-        self.toggle = TAIL_TOGGLE  # the toggle the next frame must carry
-        self.start_us = start_us
-        self.crc = crc
-        self.buffer = bytearray(first)
+# A transfer in progress: (transfer_id, toggle the next frame must carry, start_us, crc, payload so far).
+# A plain tuple: never changed once made (a frame makes a new one), so receivers may share it, and
+# cheaper to build than an object for the frame or two each transfer lives.
+_RxState = tuple[int, int, int, int, bytes]
+_START_US = 2  # index of start_us
 
 
 class _Route(NamedTuple):
@@ -183,6 +210,71 @@ class _Route(NamedTuple):
 
 
 _ROUTES_MAX = 4096
+
+# What one frame does to a receiver: (counters to increment, the state of its key afterwards, the
+# transfer it completes). The state afterwards is _KEEP (untouched), None (no transfer in progress)
+# or an _RxState. It is a pure function of (route, state before, t_us, data): receivers in the same
+# state compute it once (accept_each).
+_KEEP = (-1, 0, 0, 0, b"")  # a sentinel, never stored
+_Effect = tuple[tuple[str, ...], "_RxState | None", "Transfer | None"]
+_REFUSED = {name: ((name,), _KEEP, None) for name in COUNTER_NAMES}
+
+
+def _frame_effect(route: _Route, state: _RxState | None, t_us: int, data: bytes) -> _Effect:
+    """The reassembly rules of ``tests/vectors/README.md``, in their order."""
+    refused_by_id, refused_by_type, data_type, priority, source, _ = route
+    if refused_by_id is not None:
+        return _REFUSED[refused_by_id]
+    if not data:
+        return _REFUSED["empty_frame"]
+    n_bytes = len(data)
+    if n_bytes > 8:  # CAN FD: this transport is classic CAN only
+        return _REFUSED["bad_length"]
+    if refused_by_type is not None:
+        return _REFUSED[refused_by_type]
+
+    tail = data[-1]
+    tid = tail & TAIL_TID_MASK
+    bumps: tuple[str, ...] = ()
+    if state is not None and t_us - state[_START_US] > TRANSFER_TIMEOUT_US:
+        bumps = ("timeout",)
+        state = None
+
+    if tail & TAIL_START:
+        if state is not None:
+            bumps += ("unexpected_start",)
+        if tail & TAIL_TOGGLE:
+            return bumps + ("bad_toggle",), None, None
+        if not tail & TAIL_END:
+            if n_bytes != 8:
+                return bumps + ("bad_length",), None, None
+            return bumps, (tid, TAIL_TOGGLE, t_us, data[0] | (data[1] << 8), bytes(data[2:7])), None
+        payload = bytes(data[:-1])  # a single-frame transfer
+        start_us = t_us
+    else:
+        if state is None or state[0] != tid:
+            return bumps + ("missing_start",), state, None  # the one in progress (if any) is kept
+        _, toggle, start_us, crc, buffer = state
+        if (tail & TAIL_TOGGLE) != toggle:
+            return bumps + ("bad_toggle",), None, None
+        end = tail & TAIL_END
+        if not end and n_bytes != 8:
+            return bumps + ("bad_length",), None, None
+        payload = buffer + data[:-1]
+        if len(payload) > data_type.max_payload_bytes:
+            return bumps + ("oversize",), None, None
+        if not end:
+            return bumps, (tid, toggle ^ TAIL_TOGGLE, start_us, crc, payload), None
+        if crc16_ccitt(payload, data_type.crc_seed) != crc:
+            return bumps + ("bad_crc",), None, None
+        payload = bytes(payload)
+
+    # a completed payload
+    if len(payload) > data_type.max_payload_bytes:
+        return bumps + ("oversize",), None, None
+    if not data_type.length_ok(len(payload)):
+        return bumps + ("bad_length",), None, None
+    return bumps + ("transfers",), None, Transfer(start_us, priority, source, data_type.data_type_id, tid, payload)
 
 
 class Receiver:
@@ -207,72 +299,34 @@ class Receiver:
 
     def accept(self, t_us: int, can_id: int, data: bytes) -> Transfer | None:
         """Take one frame; return the transfer it completes, if any."""
-        counters = self.counters
         route = self._routes.get(can_id)
         if route is None:
             route = self._route(can_id)
-        refused_by_id, refused_by_type, data_type, priority, source, key = route
-        if refused_by_id is not None:
-            counters[refused_by_id] += 1
-            return None
-        if not data:
-            counters["empty_frame"] += 1
-            return None
-        if len(data) > 8:  # CAN FD: this transport is classic CAN only
-            counters["bad_length"] += 1
-            return None
-        if refused_by_type is not None:
-            counters[refused_by_type] += 1
-            return None
+        key = route.key
+        rx = self._rx
+        state = rx.get(key)
+        bumps, after, transfer = _frame_effect(route, state, t_us, data)
+        counters = self.counters  # _apply, inlined: this runs for every frame
+        for name in bumps:
+            counters[name] += 1
+        if after is not state and after is not _KEEP:
+            if after is None:
+                del rx[key]
+            else:
+                rx[key] = after
+        return transfer
 
-        tail = data[-1]
-        tid = tail & TAIL_TID_MASK
-        state = self._rx.get(key)
-        if state is not None and t_us - state.start_us > TRANSFER_TIMEOUT_US:
-            counters["timeout"] += 1
-            del self._rx[key]
-            state = None
-
-        if tail & TAIL_START:
-            if state is not None:
-                counters["unexpected_start"] += 1
+    def _apply(self, key: tuple[int, int], state: _RxState | None, effect: _Effect) -> Transfer | None:
+        bumps, after, transfer = effect
+        counters = self.counters
+        for name in bumps:
+            counters[name] += 1
+        if after is not state and after is not _KEEP:
+            if after is None:
                 del self._rx[key]
-            if tail & TAIL_TOGGLE:
-                counters["bad_toggle"] += 1
-                return None
-            if tail & TAIL_END:
-                return self._deliver(data_type, t_us, priority, source, tid, bytes(data[:-1]))
-            if len(data) != 8:
-                counters["bad_length"] += 1
-                return None
-            self._rx[key] = _RxState(tid, t_us, data[0] | (data[1] << 8), data[2:7])
-            return None
-
-        if state is None or state.transfer_id != tid:
-            counters["missing_start"] += 1
-            return None
-        if (tail & TAIL_TOGGLE) != state.toggle:
-            counters["bad_toggle"] += 1
-            del self._rx[key]
-            return None
-        if not tail & TAIL_END and len(data) != 8:
-            counters["bad_length"] += 1
-            del self._rx[key]
-            return None
-        state.buffer += data[:-1]
-        if len(state.buffer) > data_type.max_payload_bytes:
-            counters["oversize"] += 1
-            del self._rx[key]
-            return None
-        if not tail & TAIL_END:
-            state.toggle ^= TAIL_TOGGLE
-            return None
-        del self._rx[key]
-        payload = bytes(state.buffer)
-        if crc16_ccitt(payload, data_type.crc_seed) != state.crc:
-            counters["bad_crc"] += 1
-            return None
-        return self._deliver(data_type, state.start_us, priority, source, tid, payload)
+            else:
+                self._rx[key] = after
+        return transfer
 
     def _route(self, can_id: int) -> _Route:
         """What the identifier alone decides about a frame (the checks in the order ``accept`` counts them)."""
@@ -303,17 +357,29 @@ class Receiver:
         """Drop transfers whose start frame is older than the transfer timeout."""
         if not self._rx:
             return
-        stale = [key for key, state in self._rx.items() if now_us - state.start_us > TRANSFER_TIMEOUT_US]
+        stale = [key for key, state in self._rx.items() if now_us - state[_START_US] > TRANSFER_TIMEOUT_US]
         for key in stale:
             del self._rx[key]
         self.counters["timeout"] += len(stale)
 
-    def _deliver(self, data_type: DataType, t_us: int, priority: int, source: int, tid: int, payload: bytes) -> Transfer | None:
-        if len(payload) > data_type.max_payload_bytes:
-            self.counters["oversize"] += 1
-            return None
-        if not data_type.length_ok(len(payload)):
-            self.counters["bad_length"] += 1
-            return None
-        self.counters["transfers"] += 1
-        return Transfer(t_us, priority, source, data_type.data_type_id, tid, payload)
+
+def accept_each(receivers: Sequence[Receiver], t_us: int, can_id: int, data: bytes) -> list[Transfer | None]:
+    """``[r.accept(t_us, can_id, data) for r in receivers]``, with the reassembly done once for a run of
+    receivers that decide the same about the identifier and hold the same transfer state for it.
+
+    Receivers that have seen the same frames (the ESC nodes of one bank) share their transfer states,
+    which are never changed in place, so the common case costs one reassembly and a few lookups per
+    receiver; one that missed a frame (a dead ESC) or refuses it (its own node ID) simply differs.
+    """
+    out = []
+    last_route = last_state = last_effect = None
+    for receiver in receivers:
+        route = receiver._routes.get(can_id)
+        if route is None:
+            route = receiver._route(can_id)
+        key = route.key
+        state = receiver._rx.get(key)
+        if last_effect is None or state is not last_state or route != last_route:
+            last_route, last_state, last_effect = route, state, _frame_effect(route, state, t_us, data)
+        out.append(receiver._apply(key, state, last_effect))
+    return out

@@ -16,7 +16,9 @@ import can
 
 from cuv_hil.errors import UserError
 from cuv_hil.esc import motor
-from cuv_hil.esc.bus import can_id_of, message_of, pending
+from cuv_hil.esc.bus import message_of, receive
+from cuv_hil.esc.dronecan import accept_each
+from cuv_hil.esc.messages import decode_raw_command
 from cuv_hil.esc.node import DUTY_RAW_MAX, EscNode, EscNodeBackend, EscNodeFactory, ReadTelemetry
 from cuv_hil.esc.params import N_ESC, EscBankParams
 
@@ -89,6 +91,7 @@ class EscBank:
         if not self._full_thrust_n > 0:
             raise ValueError("the thruster map gives no thrust at ±100 % duty")
         self._faults = [NO_FAULT] * N_ESC
+        self._any_fault = False  # then the motors see the nodes' duties as they are
         # What the motors do changes only when a duty or a fault changes: computed then, not per read.
         self._duties: tuple[int, ...] = (0,) * N_ESC
         self._thrusts_n: tuple[float, ...] = (0.0,) * N_ESC
@@ -102,6 +105,8 @@ class EscBank:
             factory(params.node, index, node_id, self._telemetry_reader(index), start_us)
             for index, node_id in enumerate(params.node_ids)
         ]
+        # The Python nodes take frames together (their reassembly shared while they agree); others one by one.
+        self._shared_rx = all(type(node) is EscNode for node in self.nodes)
         self.counters = {"frames_in": 0, "frames_out": 0, "send_errors": 0, "bus_errors": 0}
         self._update_motors(force=True)
 
@@ -109,6 +114,7 @@ class EscBank:
 
     def inject_fault(self, index: int, fault: EscFault) -> None:
         self._faults[index] = fault
+        self._any_fault = any(f != NO_FAULT for f in self._faults)
         self._update_motors(force=True)
 
     def clear_fault(self, index: int) -> None:
@@ -148,35 +154,48 @@ class EscBank:
 
     def _update_motors(self, force: bool = False) -> None:
         """Re-read the duties the motors see; recompute thrust and current if any changed (or a fault)."""
-        duties = tuple(self._motor_duty_raw(i, node.duty_raw) for i, node in enumerate(self.nodes))
+        if self._any_fault:
+            duties = tuple([self._motor_duty_raw(i, node.duty_raw) for i, node in enumerate(self.nodes)])
+        else:
+            duties = tuple([node.duty_raw for node in self.nodes])
         if duties == self._duties and not force:
             return
         self._integrate_temperatures(self._now_ns)  # the old currents flowed until now
         self._duties = duties
         self._thrusts_n = tuple(self._thrust(i, d) for i, d in enumerate(duties))
         self._currents_a = tuple(motor.current_a(t, self._full_thrust_n, self.params.motor) for t in self._thrusts_n)
-        self._total_current_a = sum(self._currents_a)
+        self._total_current_a = total = sum(self._currents_a)
+        # the telemetry of each motor at these duties (what a Status reads, unless its node's duty moved since)
+        self._steady = tuple(
+            (motor.pack_voltage_v(total - current + current, self.params.motor), current,
+             motor.rpm(thrust, duty, self._full_thrust_n, self.params.motor))
+            for duty, thrust, current in zip(duties, self._thrusts_n, self._currents_a)
+        )
 
     def _integrate_temperatures(self, now_ns: int) -> None:
         dt_s = (now_ns - self._thermal_ns) * 1e-9
         if dt_s <= 0:
             return
         self._thermal_ns = now_ns
+        params = self.params.motor
+        temperatures = self._temperature_k
         for i, current in enumerate(self._currents_a):
-            self._temperature_k[i] = motor.winding_temperature_k(self._temperature_k[i], current, dt_s, self.params.motor)
+            temperatures[i] = motor.winding_temperature_k(temperatures[i], current, dt_s, params)
 
     def _telemetry_reader(self, index: int) -> ReadTelemetry:
         def read(duty_raw: int) -> tuple[float, float, float, int]:
-            seen = self._motor_duty_raw(index, duty_raw)
+            seen = self._motor_duty_raw(index, duty_raw) if self._any_fault else duty_raw
             if seen == self._duties[index]:  # as the motors were last updated (the common case): computed then
-                thrust, current = self._thrusts_n[index], self._currents_a[index]
+                voltage, current, rpm = self._steady[index]
             else:
                 thrust = self._thrust(index, seen)
                 current = motor.current_a(thrust, self._full_thrust_n, self.params.motor)
-            # the other motors' currents as they were when this poll began
-            voltage = motor.pack_voltage_v(self._total_current_a - self._currents_a[index] + current, self.params.motor)
-            self._integrate_temperatures(self._now_ns)
-            return voltage, current, self._temperature_k[index], motor.rpm(thrust, seen, self._full_thrust_n, self.params.motor)
+                # the other motors' currents as they were when this poll began
+                voltage = motor.pack_voltage_v(self._total_current_a - self._currents_a[index] + current, self.params.motor)
+                rpm = motor.rpm(thrust, seen, self._full_thrust_n, self.params.motor)
+            if self._now_ns > self._thermal_ns:
+                self._integrate_temperatures(self._now_ns)
+            return voltage, current, self._temperature_k[index], rpm
 
         return read
 
@@ -186,22 +205,42 @@ class EscBank:
         """Take every pending frame, advance the nodes to ``now_ns``, send what they publish."""
         now_us = now_ns // 1000
         self._now_ns = now_ns
-        live = [node for node, fault in zip(self.nodes, self._faults) if not fault.dead]
         bus = self._bus
         counters = self.counters
-        for message in pending(bus, counters):
-            counters["frames_in"] += 1
-            can_id, data = can_id_of(message), bytes(message.data)
-            for node in live:
-                node.on_frame(now_us, can_id, data)
+        frames = receive(bus, counters)
+        if frames:
+            counters["frames_in"] += len(frames)
+            live = [node for node, fault in zip(self.nodes, self._faults) if not fault.dead]
+            if self._shared_rx:
+                self._deliver_shared(now_us, frames, live)
+            else:
+                for can_id, data in frames:
+                    for node in live:
+                        node.on_frame(now_us, can_id, data)
         for node, fault in zip(self.nodes, self._faults):
-            frames = node.poll(now_us)
-            if fault.dead:
+            out = node.poll(now_us)
+            if not out or fault.dead:
                 continue
-            for can_id, data in frames:
+            for can_id, data in out:
                 try:
                     bus.send(message_of(can_id, data))
                     counters["frames_out"] += 1
                 except can.CanError:
                     counters["send_errors"] += 1
         self._update_motors()
+
+    def _deliver_shared(self, now_us: int, frames: list[tuple[int, bytes]], live: list[EscNode]) -> None:
+        """Every frame to every live Python node, as ``on_frame`` would, the common work done once.
+
+        The nodes' receivers reassemble together (``accept_each``: one reassembly while they
+        agree, each keeps its own state and counters) and a RawCommand is decoded once for all.
+        """
+        receivers = [node.receiver for node in live]
+        for can_id, data in frames:
+            decoded = cmd = None
+            for node, transfer in zip(live, accept_each(receivers, now_us, can_id, data)):
+                if transfer is None:
+                    continue
+                if transfer is not decoded:
+                    decoded, cmd = transfer, decode_raw_command(transfer.payload).cmd
+                node.on_raw_command(now_us, transfer.source_node_id, cmd)

@@ -60,7 +60,12 @@ def _float16_bits(value: float) -> int:
     u = _U32.unpack(_F32.pack(value))[0]
     sign = u & 0x8000_0000
     u ^= sign
-    if u >= 0x7F80_0000:
+    if 0x3880_0000 <= u < 0x7F80_0000:
+        # |value| >= 2^-14 (a normal half, or overflow): the scaling below is exact there (a normal
+        # float32 times 2^-112 stays normal), so it is the exponent shift done in integers.
+        u = (u & 0xFFFF_F000) - (112 << 23) + 0x1000
+        out = (min(u, 0x0F80_0000) >> 13) & 0xFFFF
+    elif u >= 0x7F80_0000:
         out = 0x7FFF if u > 0x7F80_0000 else 0x7C00
     else:
         scaled = _F32.unpack(_U32.pack(u & 0xFFFF_F000))[0] * 2.0**-112  # exact in float64
@@ -75,11 +80,20 @@ _float16_bits_memo = lru_cache(maxsize=1024)(_float16_bits)
 
 def float16_saturated(value: float) -> int:
     """DSDL ``float16`` (saturated cast): finite values beyond ±65504, and ±inf, become ±65504."""
+    if value == 0.0:  # see float16_bits
+        return _float16_bits(value)
+    return _float16_saturated_memo(value)
+
+
+def _float16_saturated(value: float) -> int:
     if value > FLOAT16_MAX:
         value = FLOAT16_MAX
     elif value < -FLOAT16_MAX:
         value = -FLOAT16_MAX
-    return float16_bits(value)
+    return _float16_bits(value)
+
+
+_float16_saturated_memo = lru_cache(maxsize=1024)(_float16_saturated)
 
 
 @lru_cache(maxsize=1024)  # pure; keyed on an int, so exact
@@ -99,6 +113,7 @@ def float16_value(bits: int) -> float:
 # little-endian (struct); the sub-byte fields at the ends are packed by hand below.
 
 _STATUS_HEAD = struct.Struct("<IHHHBB")  # error_count, 3 x float16, rpm bits 0-7, rpm bits 8-15
+_STATUS = struct.Struct("<IHHHBBBB")  # the head, then the last 16 bits (big-endian: stream order)
 _NODE_STATUS = struct.Struct("<IBH")  # uptime, health(2) mode(3) sub_mode(3), vendor code
 
 
@@ -178,19 +193,30 @@ def _decode_raw_command(payload: bytes) -> RawCommand:
 
 
 def encode_esc_status(status: EscStatus) -> bytes:
-    rpm = _clamp(status.rpm, INT18_MIN, INT18_MAX) & 0x3FFFF
+    return encode_esc_status_fields(*status)
+
+
+def encode_esc_status_fields(error_count: int, voltage: float, current: float, temperature: float, rpm: int,
+                             power_rating_pct: int, esc_index: int) -> bytes:
+    """:func:`encode_esc_status` of the fields (in EscStatus order) without building the tuple: every
+    ESC node publishes one per status period."""
+    rpm = (INT18_MIN if rpm < INT18_MIN else INT18_MAX if rpm > INT18_MAX else rpm) & 0x3FFFF
+    power = 0 if power_rating_pct < 0 else 127 if power_rating_pct > 127 else power_rating_pct
+    index = 0 if esc_index < 0 else 31 if esc_index > 31 else esc_index
     # after the 80 aligned bits: rpm low byte, rpm middle byte, then 16 bits in stream order:
     # rpm bits 16-17 (2), power_rating_pct (7), esc_index (5), padding (2)
-    tail = ((rpm >> 16) << 14) | (_clamp(status.power_rating_pct, 0, 127) << 7) | (_clamp(status.esc_index, 0, 31) << 2)
-    head = _STATUS_HEAD.pack(
-        _clamp(status.error_count, 0, 0xFFFF_FFFF),
-        float16_saturated(status.voltage),
-        float16_saturated(status.current),
-        float16_saturated(status.temperature),
+    tail = ((rpm >> 16) << 14) | (power << 7) | (index << 2)
+    return _STATUS.pack(
+        0 if error_count < 0 else 0xFFFF_FFFF if error_count > 0xFFFF_FFFF else error_count,
+        # ±0.0 compare equal, so they skip the memo (which would hand one the other's sign bit)
+        _float16_saturated_memo(voltage) if voltage else _float16_bits(voltage),
+        _float16_saturated_memo(current) if current else _float16_bits(current),
+        _float16_saturated_memo(temperature) if temperature else _float16_bits(temperature),
         rpm & 0xFF,
         (rpm >> 8) & 0xFF,
+        tail >> 8,
+        tail & 0xFF,
     )
-    return head + tail.to_bytes(2, "big")
 
 
 def decode_esc_status(payload: bytes | bytearray) -> EscStatus:

@@ -19,10 +19,9 @@ from cuv_hil.esc.messages import (
     MODE_OPERATIONAL,
     NODE_STATUS,
     RAW_COMMAND,
-    EscStatus,
     NodeStatus,
     decode_raw_command,
-    encode_esc_status,
+    encode_esc_status_fields,
     encode_node_status,
 )
 from cuv_hil.esc.params import EscNodeParams
@@ -70,7 +69,13 @@ class EscNode:
         self._read_telemetry = read_telemetry
         self._start_us = start_us
         self._rx = Receiver([RAW_COMMAND], own_node_id=node_id, known_type_ids=DATA_TYPES)
-        self._tx = Transmitter(node_id, FRAME_PRIORITY)
+        tx = Transmitter(node_id, FRAME_PRIORITY)
+        self._status_tx = tx.publisher(ESC_STATUS)
+        self._node_status_tx = tx.publisher(NODE_STATUS)
+        # read on every poll: plain attributes
+        self._command_timeout_us = config.command_timeout_us
+        self._ramp_rate_raw_per_s = config.ramp_rate_raw_per_s
+        self._status_period_us = config.status_period_us
         self._counts = dict.fromkeys(NODE_COUNTERS, 0)
         self._duty_raw = 0
         self._target_raw = 0
@@ -94,14 +99,21 @@ class EscNode:
     def counters(self) -> dict[str, int]:
         return {**self._rx.counters, **self._counts}
 
+    @property
+    def receiver(self) -> Receiver:
+        """The node's frame reassembler (the bank feeds its six nodes' at once: ``accept_each``)."""
+        return self._rx
+
     def on_frame(self, now_us: int, can_id: int, data: bytes) -> None:
         transfer = self._rx.accept(now_us, can_id, data)
-        if transfer is None:
-            return
-        if self._sources and transfer.source_node_id not in self._sources:
+        if transfer is not None:
+            self.on_raw_command(now_us, transfer.source_node_id, decode_raw_command(transfer.payload).cmd)
+
+    def on_raw_command(self, now_us: int, source_node_id: int, cmd: tuple[int, ...]) -> None:
+        """A RawCommand transfer this node's receiver delivered (the receiver checked its length)."""
+        if self._sources and source_node_id not in self._sources:
             self._counts["unexpected_source"] += 1
             return
-        cmd = decode_raw_command(transfer.payload).cmd  # the receiver checked the length
         if len(cmd) <= self._esc_index:
             self._counts["short_command"] += 1
             return
@@ -120,43 +132,48 @@ class EscNode:
 
     def poll(self, now_us: int) -> list[Frame]:
         self._rx.expire(now_us)
-        if self._armed and now_us - self._last_command_us >= self._config.command_timeout_us:
+        if self._armed and now_us - self._last_command_us >= self._command_timeout_us:
             self._armed = False
             self._warning = True
             self._target_raw = self._duty_raw = self._acc = 0
             self._counts["timeouts"] += 1
         self._ramp(now_us)
+        if now_us < self._next_status_us and now_us < self._next_node_status_us:
+            return []
         return self._publish(now_us)
 
     def _ramp(self, now_us: int) -> None:
         dt_us = 0 if self._last_poll_us is None else max(0, now_us - self._last_poll_us)
         self._last_poll_us = now_us
-        self._acc += self._config.ramp_rate_raw_per_s * dt_us
-        step, self._acc = divmod(self._acc, 1_000_000)
-        delta = self._target_raw - self._duty_raw
-        if abs(delta) <= step:
-            self._duty_raw = self._target_raw
-        else:
-            self._duty_raw += step if delta > 0 else -step
-        if self._duty_raw == self._target_raw:
+        duty, target = self._duty_raw, self._target_raw
+        if duty == target:  # the accumulator is 0 then, and stays 0
             self._acc = 0
+            return
+        step, self._acc = divmod(self._acc + self._ramp_rate_raw_per_s * dt_us, 1_000_000)
+        delta = target - duty
+        if abs(delta) <= step:
+            self._duty_raw = target
+            self._acc = 0
+        else:
+            self._duty_raw = duty + step if delta > 0 else duty - step
 
     def _publish(self, now_us: int) -> list[Frame]:
         frames: list[Frame] = []
         if now_us >= self._next_status_us:
-            self._next_status_us += self._config.status_period_us
-            voltage_v, current_a, temperature_k, rpm = self._read_telemetry(self._duty_raw)
+            self._next_status_us += self._status_period_us
+            duty = self._duty_raw
+            voltage_v, current_a, temperature_k, rpm = self._read_telemetry(duty)
             rpm = int(rpm)
-            status = EscStatus(  # positional (keywords cost a microsecond here): the fields' order
+            payload = encode_esc_status_fields(  # the fields of EscStatus, in order
                 self._counts["timeouts"],  # error_count
                 voltage_v,
                 current_a,
                 temperature_k,
                 INT18_MIN if rpm < INT18_MIN else INT18_MAX if rpm > INT18_MAX else rpm,
-                (abs(self._duty_raw) * 100 + DUTY_RAW_MAX // 2) // DUTY_RAW_MAX,  # power_rating_pct
+                ((duty if duty >= 0 else -duty) * 100 + DUTY_RAW_MAX // 2) // DUTY_RAW_MAX,  # power_rating_pct
                 self._esc_index,
             )
-            frames += self._tx.frames(ESC_STATUS, encode_esc_status(status))
+            frames = self._status_tx.frames(payload)
         if now_us >= self._next_node_status_us:
             self._next_node_status_us += self._config.node_status_period_us
             node_status = NodeStatus(
@@ -166,5 +183,5 @@ class EscNode:
                 sub_mode=0,
                 vendor_specific_status_code=0,
             )
-            frames += self._tx.frames(NODE_STATUS, encode_node_status(node_status))
+            frames += self._node_status_tx.frames(encode_node_status(node_status))
         return frames
