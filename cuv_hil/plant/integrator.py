@@ -42,12 +42,12 @@ def rk4_fused(spec: DerivativeSpec) -> Stepper:
     read = [i for i, name in enumerate(spec.states) if not name.startswith("_")]
     lines = [*spec.prologue, f"{', '.join(x)}{',' if n == 1 else ''} = x", "_rk_h2 = 0.5 * h"]
     for stage, factor in enumerate((None, "_rk_h2", "_rk_h2", "h")):
-        if read:
-            names = [spec.states[i] for i in read]
-            values = [x[i] if factor is None else f"{x[i]} + {factor} * {k[stage - 1][i]}" for i in read]
-            lines.append(f"{', '.join(names)}{',' if len(read) == 1 else ''} = {tuple_of(values)}")
+        # one assignment per name: a k-tuple built and unpacked again costs more than the stores
+        # (no value below reads a name assigned beside it, so the order does not matter)
+        for i in read:
+            lines.append(f"{spec.states[i]} = {x[i] if factor is None else f'{x[i]} + {factor} * {k[stage - 1][i]}'}")
         lines += spec.body
-        lines.append(f"{', '.join(k[stage])}{',' if n == 1 else ''} = {tuple_of(spec.result)}")
+        lines += [f"{k[stage][i]} = {expr}" for i, expr in enumerate(spec.result)]
     lines.append("_rk_h6 = h / 6.0")
     lines.append(
         "return " + tuple_of([f"{x[i]} + _rk_h6 * ({k[0][i]} + 2.0 * ({k[1][i]} + {k[2][i]}) + {k[3][i]})" for i in range(n)])
