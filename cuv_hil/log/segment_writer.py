@@ -76,7 +76,10 @@ class SegmentWriter:
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._chunk = bytearray()
-        self._chunk_indices: list[ChunkIndex] = []
+        # each chunk's index record encoded at its flush: ~0.3 kB, where a ChunkIndex object with
+        # its offsets dict kept ~1.9 kB for the whole flight (a soak's resident memory grew with it)
+        self._chunk_index_records = bytearray()
+        self._chunk_count = 0
         self._message_index: dict[int, list[tuple[int, int]]] = {}
         self._chunk_messages = 0
         self._chunk_start_ns = 0
@@ -154,7 +157,7 @@ class SegmentWriter:
             offsets[channel_id] = index_offset + len(index_bytes)
             index_bytes += _message_index(channel_id, records)
         self._stream.write(chunk_bytes + index_bytes)  # one write: a failure leaves a torn tail only
-        self._chunk_indices.append(
+        self._chunk_index_records += _encode(
             ChunkIndex(
                 message_start_time=chunk.message_start_time,
                 message_end_time=chunk.message_end_time,
@@ -167,6 +170,7 @@ class SegmentWriter:
                 uncompressed_size=len(data),
             )
         )
+        self._chunk_count += 1
         if self._start_ns is None or chunk.message_start_time < self._start_ns:
             self._start_ns = chunk.message_start_time
         self._end_ns = max(self._end_ns, chunk.message_end_time)
@@ -207,7 +211,7 @@ class SegmentWriter:
             channel_count=len(self._channels),
             attachment_count=len(self._attachment_indexes),
             metadata_count=len(self._metadata_indexes),
-            chunk_count=len(self._chunk_indices),
+            chunk_count=self._chunk_count,
             message_start_time=self._start_ns or 0,
             message_end_time=self._end_ns,
             channel_message_counts=dict(self._counts),
@@ -216,13 +220,13 @@ class SegmentWriter:
             (Opcode.SCHEMA, list(self._schemas.values())),
             (Opcode.CHANNEL, list(self._channels.values())),
             (Opcode.STATISTICS, [statistics]),
-            (Opcode.CHUNK_INDEX, self._chunk_indices),
+            (Opcode.CHUNK_INDEX, self._chunk_index_records),
             (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
             (Opcode.METADATA_INDEX, self._metadata_indexes),
         ]
         for opcode, records in groups:
             if records:
-                group = _encode(*records)
+                group = records if isinstance(records, bytearray) else _encode(*records)
                 offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + len(summary), group_length=len(group)))
                 summary += group
         summary_offset_start = summary_start + len(summary)
