@@ -110,7 +110,7 @@ def test_bench_log_rows_on_the_real_loop():
 
 
 def test_a_tapped_message_with_bytes_fields_is_logged_as_integers(tmp_path):
-    # GIVEN a FILE_TRANSFER_PROTOCOL message whose payload is bytes (orjson cannot write bytes)
+    # GIVEN a FILE_TRANSFER_PROTOCOL message whose payload is bytes, sent as a real frame
     import cuv_hil.mavlink  # noqa: F401
     from pymavlink.dialects.v20 import common as mavlink2
 
@@ -119,11 +119,12 @@ def test_a_tapped_message_with_bytes_fields_is_logged_as_integers(tmp_path):
     from cuv_hil.log.link_tap import MavlinkTap
 
     msg = mavlink2.MAVLink_file_transfer_protocol_message(0, 1, 1, bytes([1, 2, 3]) + bytes(248))
+    frame = msg.pack(mavlink2.MAVLink(None, srcSystem=1, srcComponent=1))
     with Recorder(tmp_path / "tap.mcap", metadata={}, clock=SimClock()) as rec:
         tap = MavlinkTap(rec, "/x/link/gcs", "gcs", lambda: 5)
-        tap.sent(b"\xfd raw", [msg])
-    # THEN the raw bytes and the decoded message are both in the log, the payload as numbers
+        tap.sent(frame, [msg])
+    # THEN the raw bytes and the decoded message are both in the finished log, the payload as numbers
     (decoded,) = open_log(tmp_path / "tap.mcap").messages("/x/link/gcs/tx/FILE_TRANSFER_PROTOCOL")
     assert decoded.data["payload"][:3] == [1, 2, 3] and decoded.t_ns == 5
     (raw,) = open_log(tmp_path / "tap.mcap").messages("/x/link/gcs")
-    assert base64.b64decode(raw.data["data"]) == b"\xfd raw" and raw.data["direction"] == "tx"
+    assert base64.b64decode(raw.data["data"]) == frame and raw.data["direction"] == "tx"

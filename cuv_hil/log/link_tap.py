@@ -1,18 +1,31 @@
-"""Taps that log what crosses a link: MAVLink datagrams and CAN frames, raw and decoded.
+"""Taps that log what crosses a link: MAVLink datagrams and CAN frames, as compact records.
 
 A :class:`MavlinkTap` is set as ``Link.tap`` (``cuv_hil.mavlink.connection``): for every
-write and every read it logs the raw bytes on ``<prefix>`` (``cuv_hil.LinkBytes``, what
-replay and the tlog export read back) and each message the link counted as sent or
-received on ``<prefix>/tx/<NAME>`` / ``<prefix>/rx/<NAME>`` (one topic per message type,
-its fields as JSON), so the log's message counts equal the link's ``sent``/``received``.
-A :class:`CanTap` does the same for a CAN node's frames (``EscGateway.tap``).
+write and every read it appends the datagram's bytes to a compact channel ``<prefix>``
+(:meth:`Recorder.link_channel`) and nothing else -- no base64, no JSON, no decoding in
+the loop. The finished log gets, from those bytes (:mod:`cuv_hil.log.expand`), the raw
+``cuv_hil.LinkBytes`` messages on ``<prefix>`` (what replay and the tlog export read) and
+each message the link counted as sent or received on ``<prefix>/tx/<NAME>`` /
+``<prefix>/rx/<NAME>`` (one topic per message type, its fields as JSON), so the log's
+message counts equal the link's ``sent``/``received``. Which packets were counted is
+known exactly, cheaply: a write's bytes are its messages' frames (``Link.send_many``
+joins them); a read is the datagram alone when the counted messages' own bytes
+(``_msgbuf``, set by pymavlink's parser and the link's codec) joined are the datagram --
+a healthy peer -- and otherwise (garbage, another sender, a stream read that splits a
+packet) the counted packets follow the datagram in the record. Each record also carries
+how many messages were counted (its MCAP sequence field), which the expansion checks.
+Read messages without their bytes (another parser) are logged decoded at once, as before.
 
-Messages are duck-typed (pymavlink's ``fieldnames``/``get_type``): this package imports
-nothing of ``cuv_hil.mavlink``.
+A :class:`CanTap` does the same for a CAN node's frames (``EscGateway.tap``): the
+identifier and the data bytes of each frame.
+
+Messages are duck-typed (pymavlink's ``fieldnames``/``get_type``/``_msgbuf``): this
+package imports nothing of ``cuv_hil.mavlink`` here.
 """
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Sequence
 from operator import attrgetter
 from typing import Any, Protocol
@@ -20,6 +33,7 @@ from typing import Any, Protocol
 from cuv_hil.log.errors import LogSchemaError
 
 Now = Callable[[], int]
+_U32 = struct.Struct("<I")
 
 
 class RecorderLike(Protocol):
@@ -28,6 +42,8 @@ class RecorderLike(Protocol):
     def write(self, topic: str, t_ns: int, message: dict, **kwargs: Any) -> object: ...
     def write_raw(self, topic: str, t_ns: int, data: bytes, **kwargs: Any) -> object: ...
     def channel(self, topic: str, schema_name: str, json_schema: dict | None = None) -> None: ...
+    def link_channel(self, topic: str, *, protocol: str, link: str, direction: str, payload: str) -> int: ...
+    def append(self, channel_id: int, t_ns: int, data: bytes) -> object: ...
 
 
 def _plain(value: Any) -> Any:
@@ -38,7 +54,7 @@ def _plain(value: Any) -> Any:
 
 
 class MavlinkTap:
-    """Logs a MAVLink link's datagrams (raw) and messages (decoded) in both directions.
+    """Logs a MAVLink link's datagrams in both directions (decoded after the flight).
 
     ``now`` gives the log time (simulated ns); ``rx_time`` may give a read's time from its
     messages instead (the autopilot learns the new time from the HIL_SENSOR it receives).
@@ -53,23 +69,55 @@ class MavlinkTap:
         rx_time: Callable[[Sequence], int | None] | None = None,
     ) -> None:
         self._rec = recorder
+        self._append = recorder.append
         self._prefix = prefix
         self._link = link
         self._now = now
         self._rx_time = rx_time
+        self._channels: dict[tuple[str, str], int] = {}
+        self._tx = self._channel("tx", "mavlink")
+        self._rx = self._channel("rx", "mavlink")
         self._topics: dict[tuple[str, str], str] = {}
         self._getters: dict[str, tuple[tuple[str, ...], Callable]] = {}
 
+    def _channel(self, direction: str, payload: str) -> int:
+        channel_id = self._channels.get((direction, payload))
+        if channel_id is None:
+            channel_id = self._channels[(direction, payload)] = self._rec.link_channel(
+                self._prefix, protocol="mavlink", link=self._link, direction=direction, payload=payload
+            )
+        return channel_id
+
     def sent(self, data: bytes, msgs: Sequence) -> None:
-        self._log("tx", self._now(), data, msgs)
+        # a write's bytes are its messages' frames and nothing else (Link.send_many joins
+        # them): the whole datagram decodes to exactly the messages counted as sent
+        self._append(self._tx, self._now(), data, len(msgs))
 
     def received(self, data: bytes, msgs: Sequence) -> None:
         t_ns = self._rx_time(msgs) if self._rx_time is not None else None
-        self._log("rx", self._now() if t_ns is None else t_ns, data, msgs)
+        if t_ns is None:
+            t_ns = self._now()
+        try:
+            if len(msgs) == 1:
+                if msgs[0]._msgbuf == data:
+                    self._append(self._rx, t_ns, data, 1)
+                    return
+                packets = bytes(msgs[0]._msgbuf)
+            else:
+                packets = b"".join([m._msgbuf for m in msgs])
+                if packets == data:
+                    self._append(self._rx, t_ns, data, len(msgs))
+                    return
+        except AttributeError:  # parsed messages that do not carry their bytes: decode them now
+            self._append(self._channel("rx", "bytes"), t_ns, data)
+            self._log_decoded("rx", t_ns, msgs)
+            return
+        # garbage, another sender's messages or a split stream packet in the read: the
+        # counted messages' own bytes follow the datagram
+        self._append(self._channel("rx", "mavlink-listed"), t_ns, _U32.pack(len(data)) + data + packets, len(msgs))
 
-    def _log(self, direction: str, t_ns: int, data: bytes, msgs: Sequence) -> None:
+    def _log_decoded(self, direction: str, t_ns: int, msgs: Sequence) -> None:
         rec = self._rec
-        rec.write_raw(self._prefix, t_ns, data, protocol="mavlink", link=self._link, direction=direction)
         for msg in msgs:
             name = msg.get_type()
             topic = self._topics.get((direction, name))
@@ -96,23 +144,18 @@ def _one(name: str) -> Callable:
 
 
 class CanTap:
-    """Logs one CAN node's frames on ``topic`` (``cuv_hil.LinkBytes``, identifier in ``ids``)."""
+    """Logs one CAN node's frames on ``topic`` (compact: identifier and data; ``cuv_hil.LinkBytes``
+    with the identifier in ``ids`` in the finished log)."""
 
     def __init__(self, recorder: RecorderLike, topic: str, link: str, now: Now) -> None:
-        self._rec = recorder
-        self._topic = topic
-        self._link = link
+        self._append = recorder.append
         self._now = now
+        self._tx = recorder.link_channel(topic, protocol="can", link=link, direction="tx", payload="can")
+        self._rx = recorder.link_channel(topic, protocol="can", link=link, direction="rx", payload="can")
 
     def sent(self, can_id: int, data: bytes) -> None:
-        self._frame("tx", can_id, data)
+        # the identifier as SocketCAN gives it (extended flag in bit 31): the expansion splits it
+        self._append(self._tx, self._now(), _U32.pack(can_id) + data)
 
     def received(self, can_id: int, data: bytes) -> None:
-        self._frame("rx", can_id, data)
-
-    def _frame(self, direction: str, can_id: int, data: bytes) -> None:
-        extended = 1 if can_id & 0x80000000 else 0  # SocketCAN's CAN_EFF_FLAG
-        self._rec.write_raw(
-            self._topic, self._now(), data, protocol="can", link=self._link, direction=direction,
-            ids={"can_id": can_id & 0x1FFFFFFF, "extended": extended},
-        )
+        self._append(self._rx, self._now(), _U32.pack(can_id) + data)

@@ -4,6 +4,8 @@ Schemas equal in name, encoding and content are stored once; channels equal in t
 encoding, schema and metadata become one channel; every metadata record is kept, and
 attachments equal in name, media type and content once. A damaged segment (a process
 that was killed) contributes everything readable, and the report says what was damaged.
+A segment's compact link channels are expanded on the way (:mod:`cuv_hil.log.expand`):
+the output holds JSON channels only.
 """
 
 from __future__ import annotations
@@ -21,11 +23,15 @@ from mcap.records import Channel
 from cuv_hil.errors import UserError
 from cuv_hil.log.reader import FlightLog, open_log
 from cuv_hil.log.recorder import PROFILE, package_versions
+from cuv_hil.log.expand import Expansion, is_compact
 from cuv_hil.log.scan import Damage, Progress, RawMessage
 from cuv_hil.log.segment_writer import SegmentWriter
 
 _REPORT_EVERY = 5000
 _CHUNK_BYTES = 1 << 20
+#: zstd level of a finished log (merge, recover, a recorder's close): written once, after
+#: the flight, so a level that compresses better than the segments' in-flight level.
+MERGE_ZSTD_LEVEL = 3
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,7 @@ class MergeReport:
     per_topic: dict[str, int]
     segments: tuple[SegmentReport, ...]
     conflicts: tuple[str, ...] = field(default=())  # topics that carry several schemas
+    undecoded: int = 0  # compact link records whose counted MAVLink packets did not all decode
 
     @property
     def damaged(self) -> bool:
@@ -78,21 +85,27 @@ class _Remap:
         self._channels: dict[tuple, int] = {}
         self.topic_schemas: dict[str, set[int]] = {}  # topic -> output schema ids
 
-    def channel(self, log: FlightLog, channel: Channel) -> int:
-        name, encoding, data = log.schema_of(channel)
-        schema_id = 0
-        if encoding or name:
-            key = (name, encoding, data)
-            if key not in self._schemas:
-                self._schemas[key] = self._writer.register_schema(name, encoding, data)
-            schema_id = self._schemas[key]
-        ckey = (channel.topic, channel.message_encoding, schema_id, tuple(sorted(channel.metadata.items())))
+    def _schema(self, name: str, encoding: str, data: bytes) -> int:
+        if not (encoding or name):
+            return 0
+        key = (name, encoding, data)
+        if key not in self._schemas:
+            self._schemas[key] = self._writer.register_schema(name, encoding, data)
+        return self._schemas[key]
+
+    def _channel(self, topic: str, encoding: str, schema_id: int, metadata: dict) -> int:
+        ckey = (topic, encoding, schema_id, tuple(sorted(metadata.items())))
         if ckey not in self._channels:
-            self._channels[ckey] = self._writer.register_channel(
-                channel.topic, channel.message_encoding, schema_id, dict(channel.metadata)
-            )
-            self.topic_schemas.setdefault(channel.topic, set()).add(schema_id)
+            self._channels[ckey] = self._writer.register_channel(topic, encoding, schema_id, dict(metadata))
+            self.topic_schemas.setdefault(topic, set()).add(schema_id)
         return self._channels[ckey]
+
+    def channel(self, log: FlightLog, channel: Channel) -> int:
+        return self._channel(channel.topic, channel.message_encoding, self._schema(*log.schema_of(channel)), channel.metadata)
+
+    def json_channel(self, topic: str, schema_name: str, schema_data: bytes) -> int:
+        """A JSON channel with a named JSON schema and no metadata (what the recorder declares)."""
+        return self._channel(topic, "json", self._schema(schema_name, "jsonschema", schema_data), {})
 
 
 def _tagged(i: int, log: FlightLog) -> Iterator[tuple[int, int, Channel, RawMessage]]:
@@ -112,10 +125,12 @@ def write_combined(
     *,
     progress: Progress | None,
     overwrite: bool,
-    note: tuple[str, dict],
+    note: tuple[str, dict] | None,
+    zstd_level: int = MERGE_ZSTD_LEVEL,
 ) -> MergeReport:
     """Write every readable message, metadata and attachment of ``logs`` into one new file,
-    with a metadata record ``note = (name, data)`` that also lists the inputs' damage."""
+    compact channels expanded, with a metadata record ``note = (name, data)`` (if given)
+    that also lists the inputs' damage. ``progress`` counts input messages."""
     out_path = Path(out_path)
     if any(Path(log.path).resolve() == out_path.resolve() for log in logs):
         raise UserError(f"output {out_path} is one of the inputs")
@@ -124,10 +139,11 @@ def write_combined(
     except OSError as exc:
         raise UserError(f"cannot create {out_path}: {exc.strerror or exc}") from exc
     total = sum(log.message_count for log in logs)
-    per_topic: Counter[str] = Counter()
+    counts: Counter[int] = Counter()  # output channel -> messages
+    expansions: list[Expansion] = []
     try:
         with f:
-            writer = SegmentWriter(f)
+            writer = SegmentWriter(f, zstd_level=zstd_level)
             writer.start(profile=PROFILE, library=f"cuv-hil/{package_versions()['cuv-hil']}")
             seen_attachments = set()
             for log in logs:
@@ -138,20 +154,33 @@ def write_combined(
                     if key not in seen_attachments:
                         seen_attachments.add(key)
                         writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
-            damage = {str(log.path): [f"byte {d.offset}: {d.reason}" for d in log.damage] for log in logs if log.damage}
-            note_name, note_data = note
-            writer.add_metadata(note_name, {k: orjson.dumps(v).decode() for k, v in {**note_data, "damage": damage}.items()})
+            if note is not None:
+                damage = {str(log.path): [f"byte {d.offset}: {d.reason}" for d in log.damage] for log in logs if log.damage}
+                note_name, note_data = note
+                writer.add_metadata(note_name, {k: orjson.dumps(v).decode() for k, v in {**note_data, "damage": damage}.items()})
             remap = _Remap(writer)
-            ids: dict[tuple[int, int], int] = {}
+            expansions = [Expansion(remap.json_channel) for _ in logs]
+            targets: dict[tuple[int, int], object] = {}  # (input, channel) -> output id, or an expander
+            add, batch = writer.add_message, []
             for done, (log_time, i, channel, raw) in enumerate(_ordered(logs), start=1):
                 key = (i, raw.channel_id)
-                new_id = ids.get(key)
-                if new_id is None:
-                    new_id = ids[key] = remap.channel(logs[i], channel)
-                writer.add_message(new_id, log_time, raw.data, raw.publish_time, raw.sequence)
+                target = targets.get(key)
+                if target is None:
+                    log = logs[i]
+                    target = targets[key] = (
+                        expansions[i].expander(channel, log.schema_of(channel)) if is_compact(channel) else remap.channel(log, channel)
+                    )
+                if target.__class__ is int:
+                    add(target, log_time, raw.data, raw.publish_time, raw.sequence)
+                    counts[target] += 1
+                else:
+                    for out_id, data in target(raw.data, raw.sequence):
+                        batch.append((out_id, log_time, data, raw.publish_time, 0))
+                        counts[out_id] += 1
+                    writer.add_batch(batch)
+                    batch.clear()
                 if writer.pending_bytes >= _CHUNK_BYTES:
                     writer.flush()
-                per_topic[channel.topic] += 1
                 if progress is not None and done % _REPORT_EVERY == 0:
                     progress(done, total)
             writer.finish()
@@ -162,10 +191,15 @@ def write_combined(
         raise
     if progress is not None:
         progress(total, total)
+    topic_of = {cid: ch.topic for cid, ch in writer.channels.items()}
+    per_topic: Counter[str] = Counter()
+    for cid, n in counts.items():
+        per_topic[topic_of[cid]] += n
     return MergeReport(
         out_path=str(out_path),
         messages=sum(per_topic.values()),
         per_topic=dict(per_topic),
         segments=tuple(SegmentReport(str(log.path), log.message_count, log.damage) for log in logs),
         conflicts=tuple(sorted(t for t, ids in remap.topic_schemas.items() if len(ids) > 1)),
+        undecoded=sum(e.undecoded for e in expansions),
     )

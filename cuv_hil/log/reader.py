@@ -9,12 +9,17 @@ truncated segment of a killed process reads like a clean one up to its damage. E
   :class:`DamagedLogError` (pass ``allow_damaged=True`` to stop quietly instead);
 - another profile or encoding: ``summary().foreign`` says so; asking for messages of a
   non-JSON channel raises :class:`ForeignLogError`.
+
+A segment's compact link channels (``cuv-hil.link``, :mod:`cuv_hil.log.expand`) are ours:
+:meth:`FlightLog.messages` gives each record as its ``cuv_hil.LinkBytes`` message; the
+decoded MAVLink topics exist only once the segment is expanded (close, merge, recover).
 """
 
 from __future__ import annotations
 
 import heapq
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,6 +28,7 @@ import orjson
 from mcap.records import Attachment, Channel
 
 from cuv_hil.log.errors import DamagedLogError, ForeignLogError
+from cuv_hil.log.expand import is_compact, link_message
 from cuv_hil.log.recorder import PROFILE
 from cuv_hil.log.scan import Damage, Index, Progress, RawMessage, read_block, scan
 
@@ -123,7 +129,7 @@ class FlightLog:
         if profile != PROFILE:
             reasons.append(f"profile {profile!r}, not {PROFILE!r}")
         for channel in index.channels.values():
-            if channel.message_encoding != "json":
+            if channel.message_encoding != "json" and not is_compact(channel):
                 reasons.append(f"topic {channel.topic!r} is {channel.message_encoding!r}, not json")
         return reasons
 
@@ -220,13 +226,23 @@ class FlightLog:
         """Decoded messages in log-time order; see :meth:`raw_messages`."""
         for cid in self._channel_ids(topics):
             channel = self._index.channels[cid]
-            if channel.message_encoding != "json":
+            if channel.message_encoding != "json" and not is_compact(channel):
                 raise ForeignLogError(
                     f"{self.path}: topic {channel.topic!r} is encoded as {channel.message_encoding!r}; "
                     "cuv-hil reads json channels only"
                 )
         names = {cid: self.schema_of(ch)[0] for cid, ch in self._index.channels.items()}
         for channel, raw in self.raw_messages(topics, start_ns, end_ns, allow_damaged=allow_damaged):
+            if channel.message_encoding != "json":  # compact: checked above
+                try:
+                    data = link_message(channel, raw.data)
+                except (ValueError, struct.error) as exc:
+                    raise DamagedLogError(
+                        f"{self.path}: a compact record on {channel.topic!r} at t={raw.log_time} ns does not decode: {exc}",
+                        offset=-1,
+                    ) from exc
+                yield LogMessage(channel.topic, raw.log_time, raw.publish_time, names[raw.channel_id], data)
+                continue
             try:
                 data = orjson.loads(raw.data)
             except orjson.JSONDecodeError as exc:

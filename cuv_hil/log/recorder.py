@@ -1,9 +1,17 @@
-"""The flight recorder: one process, one MCAP segment, JSON channels, zstd chunks.
+"""The flight recorder: one process, one MCAP segment, zstd chunks.
+
+The hot path is an append: every ``write``/``append`` queues ``(channel, time, bytes)``
+and the queue is packed into a chunk, compressed and written at the flush. JSON channels
+hold what the caller wrote (orjson); the link taps write *compact* channels instead (a
+datagram's bytes as they crossed the link, a CAN frame's identifier and bytes), and the
+expensive part -- base64 JSON of the raw bytes, decoding every MAVLink message into its
+fields -- happens after the flight, in :mod:`cuv_hil.log.expand`: at :meth:`Recorder.close`
+(in place), in ``merge`` and in ``recover`` (a killed process's segment).
 
 Durability: every ``flush_period_ns`` of the injected clock (checked on each write and on
-:meth:`Recorder.poll`) and whenever ``chunk_size`` bytes are pending, the chunk in progress
-is closed and written with its message indexes (:class:`SegmentWriter`, the same layout
-as ``mcap.writer.Writer`` with a cheaper per-message path). The file object has no
+:meth:`Recorder.poll`) and whenever ``chunk_size`` bytes are queued, the queue is written
+as a chunk with its message indexes (:class:`SegmentWriter`, the same layout as
+``mcap.writer.Writer`` with a cheaper per-message path). The file object has no
 user-space buffer, so those bytes are in the kernel at once and survive a SIGKILL of the
 process; there is no fsync, so a power cut may lose more. After a failed write the file
 is cut back to the end of the last whole chunk, so the written/dropped counters are exact.
@@ -18,14 +26,15 @@ every message it drops from then on, including those of the unflushed chunk.
 from __future__ import annotations
 
 import base64
+import operator
 import os
 import platform
-import struct
 import threading
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +43,7 @@ import orjson
 from cuv_hil.clock import Clock, wall_time_ns
 from cuv_hil.errors import UserError
 from cuv_hil.log.errors import LogSchemaError
-from cuv_hil.log.schemas import KNOWN_SCHEMAS, LINK_BYTES, JsonSchema, infer_schema
+from cuv_hil.log.schemas import KNOWN_SCHEMAS, LINK_BYTES, JsonSchema, infer_schema, schema_bytes
 from cuv_hil.log.segment_writer import SegmentWriter
 
 PROFILE = "cuv-hil"
@@ -43,6 +52,13 @@ _ORJSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY
 _VERSIONED = ("cuv-hil", "numpy", "pymavlink", "python-can", "mcap", "zstandard", "orjson")
 _PROTOCOLS = frozenset({"mavlink", "can"})
 _DIRECTIONS = frozenset({"rx", "tx"})
+_TIME_END = 1 << 64
+#: Message encoding of the compact link channels of a segment (expanded by merge/recover/close).
+COMPACT_LINK_ENCODING = "cuv-hil.link"
+COMPACT_PAYLOADS = frozenset({"mavlink", "mavlink-listed", "bytes", "can"})
+#: zstd level of a segment's chunks: compressed in the loop at each flush, so the fastest
+#: level that still shrinks the data well; the finished log is recompressed at MERGE_ZSTD_LEVEL.
+SEGMENT_ZSTD_LEVEL = 1
 
 
 def package_versions() -> dict[str, str]:
@@ -128,6 +144,14 @@ class Recorder:
     """Write one MCAP segment. ``log_time`` of every message is the caller's ``t_ns``
     (simulated time); ``publish_time`` is the same unless given.
 
+    The hot path only queues ``(channel, time, bytes)``: the queue is packed into a chunk
+    and compressed at the flush, at most once per ``flush_period_ns``. Channels declared
+    with :meth:`link_channel` hold compact raw records (a datagram's bytes, a CAN frame's
+    identifier and bytes) that :mod:`cuv_hil.log.expand` turns into the JSON channels of a
+    flight log (``cuv_hil.LinkBytes`` and the decoded MAVLink messages); :meth:`close`
+    does that in place (``finalize``), and ``merge``/``recover`` do it for a segment whose
+    process was killed. After :meth:`close`, ``stats().written`` counts the finished file.
+
     Usable as a context manager; :meth:`close` is idempotent. A lock makes every method
     safe to call from several threads (it costs ~0.1 us uncontended).
     """
@@ -142,6 +166,8 @@ class Recorder:
         flush_period_ns: int = 1_000_000_000,
         chunk_size: int = 1 << 20,
         overwrite: bool = False,
+        zstd_level: int = SEGMENT_ZSTD_LEVEL,
+        finalize: bool = True,
     ) -> None:
         if flush_period_ns <= 0:
             raise ValueError("flush_period_ns must be > 0")
@@ -149,20 +175,25 @@ class Recorder:
         self._clock = clock
         self._flush_period_ns = int(flush_period_ns)
         self._chunk_size = int(chunk_size)
+        self._finalize = finalize
         self._lock = threading.Lock()
         self._channels: dict[str, _Channel] = {}
+        self._link_channels: dict[tuple, int] = {}
+        self._topic_of: dict[int, str] = {}  # channel id -> topic
         self._schemas: dict[str, tuple[int, bytes]] = {}  # name -> (id, schema JSON)
+        self._queue: list[tuple[int, int, bytes, int, int]] = []  # (channel, log time, data, publish time, sequence)
+        self._queued_bytes = 0
         self._written: Counter[str] = Counter()  # flushed to the file
-        self._pending: Counter[str] = Counter()  # in the open chunk
         self._dropped: Counter[str] = Counter()
         self._chunks_flushed = 0
         self._error: str | None = None
+        self._warnings: list[str] = []
         self._closed = False
         try:
             self._file = _DirectFile(self.path, overwrite=overwrite)
         except OSError as exc:
             raise UserError(f"cannot create flight log {self.path}: {exc.strerror or exc}") from exc
-        self._writer = SegmentWriter(self._file)
+        self._writer = SegmentWriter(self._file, zstd_level=zstd_level)
         self._last_flush_ns = clock.now_ns()
         versions = package_versions()
         record = {key: _as_text(value) for key, value in metadata.items()}
@@ -191,26 +222,61 @@ class Recorder:
         with self._lock:
             self._declare(topic, schema_name, json_schema)
 
-    def _declare(self, topic: str, schema_name: str, json_schema: JsonSchema | None) -> _Channel:
-        existing = self._channels.get(topic)
-        if existing is not None:
-            if existing.schema_name != schema_name:
-                raise LogSchemaError(f"topic {topic!r} has schema {existing.schema_name!r}, not {schema_name!r}")
-            return existing
+    def _schema_id(self, schema_name: str, json_schema: JsonSchema | None) -> int:
         if json_schema is None:
             json_schema = KNOWN_SCHEMAS.get(schema_name)
             if json_schema is None:
                 raise LogSchemaError(f"schema {schema_name!r} is not known: give its JSON schema")
-        data = orjson.dumps(json_schema, option=orjson.OPT_SORT_KEYS)
+        data = schema_bytes(json_schema)
         known = self._schemas.get(schema_name)
         if known is None:
             known = (self._writer.register_schema(schema_name, "jsonschema", data), data)
             self._schemas[schema_name] = known
         elif known[1] != data:
             raise LogSchemaError(f"schema {schema_name!r} is already registered with another layout")
-        channel = _Channel(self._writer.register_channel(topic, "json", known[0]), schema_name)
+        return known[0]
+
+    def _declare(self, topic: str, schema_name: str, json_schema: JsonSchema | None) -> _Channel:
+        existing = self._channels.get(topic)
+        if existing is not None:
+            if existing.schema_name != schema_name:
+                raise LogSchemaError(f"topic {topic!r} has schema {existing.schema_name!r}, not {schema_name!r}")
+            return existing
+        schema_id = self._schema_id(schema_name, json_schema)
+        channel = _Channel(self._writer.register_channel(topic, "json", schema_id), schema_name)
         self._channels[topic] = channel
+        self._topic_of[channel.id] = topic
         return channel
+
+    def link_channel(self, topic: str, *, protocol: str, link: str, direction: str, payload: str) -> int:
+        """A compact channel for the bytes one direction of a link moved; its id for :meth:`append`.
+
+        ``payload`` says what each record holds and what the expansion makes of it
+        (:mod:`cuv_hil.log.expand`): ``"mavlink"`` a datagram made exactly of the messages
+        the link counted (all are decoded), ``"mavlink-listed"`` a datagram and, after it,
+        the counted messages' own bytes (``<I`` datagram length first), ``"bytes"`` a
+        datagram whose messages are logged apart (none decoded), ``"can"`` a CAN frame
+        (``<I`` identifier, SocketCAN's extended flag in bit 31, then the data). The topic
+        itself becomes one ``cuv_hil.LinkBytes`` JSON channel in the finished log.
+        """
+        if protocol not in _PROTOCOLS or direction not in _DIRECTIONS or payload not in COMPACT_PAYLOADS:
+            raise LogSchemaError(
+                f"link_channel: protocol {sorted(_PROTOCOLS)}, direction rx|tx, payload {sorted(COMPACT_PAYLOADS)}"
+            )
+        key = (topic, protocol, link, direction, payload)
+        with self._lock:
+            channel_id = self._link_channels.get(key)
+            if channel_id is None:
+                existing = self._channels.get(topic)
+                if existing is not None:
+                    raise LogSchemaError(f"topic {topic!r} is a JSON channel ({existing.schema_name!r}), not compact link bytes")
+                metadata = {"protocol": protocol, "link": link, "direction": direction, "payload": payload}
+                channel_id = self._writer.register_channel(
+                    topic, COMPACT_LINK_ENCODING, self._schema_id(LINK_BYTES, None), metadata
+                )
+                self._link_channels[key] = channel_id
+                self._topic_of[channel_id] = topic
+            return channel_id
 
     # -- writing ----------------------------------------------------------------------
 
@@ -232,6 +298,8 @@ class Recorder:
         with self._lock:
             channel = self._channels.get(topic)
             if channel is None:
+                if any(key[0] == topic for key in self._link_channels):
+                    raise LogSchemaError(f"topic {topic!r} holds compact link bytes, not {schema_name or 'JSON'}")
                 channel = self._declare_first(topic, message, schema_name)
             elif schema_name is not None and schema_name != channel.schema_name:
                 raise LogSchemaError(f"topic {topic!r} has schema {channel.schema_name!r}, not {schema_name!r}")
@@ -239,7 +307,7 @@ class Recorder:
                 data = orjson.dumps(message, option=_ORJSON_OPTIONS)
             except TypeError as exc:
                 raise LogSchemaError(f"message on {topic!r} is not JSON-able: {exc}") from exc
-            return self._add(topic, channel.id, t_ns, data, publish_ns)
+            return self._queue_one(channel.id, t_ns, data, t_ns if publish_ns is None else publish_ns)
 
     def _declare_first(self, topic: str, message: Mapping[str, Any], schema_name: str | None) -> _Channel:
         if schema_name is not None and schema_name in KNOWN_SCHEMAS:
@@ -267,36 +335,36 @@ class Recorder:
         (its identifier in ``ids``, e.g. ``{"can_id": 0x1401, "extended": 1}``).
 
         Stored as a ``cuv_hil.LinkBytes`` JSON message with the bytes in base64 (Foxglove
-        shows it decoded; replay and ``--tlog`` export read it back exactly).
+        shows it decoded; replay and ``--tlog`` export read it back exactly). The link taps
+        use the cheaper :meth:`link_channel` / :meth:`append` instead.
         """
         if protocol not in _PROTOCOLS or direction not in _DIRECTIONS:
             raise LogSchemaError(f"write_raw: protocol must be one of {sorted(_PROTOCOLS)}, direction rx|tx")
-        message = {
-            "protocol": protocol,
-            "link": link,
-            "direction": direction,
-            "size": len(data),
-            "data": base64.b64encode(data).decode("ascii"),
-            "ids": dict(ids) if ids else {},
-        }
+        message = link_bytes(protocol, link, direction, data, ids)
         with self._lock:
             channel = self._channels.get(topic) or self._declare(topic, LINK_BYTES, None)
             if channel.schema_name != LINK_BYTES:
                 raise LogSchemaError(f"topic {topic!r} has schema {channel.schema_name!r}, not {LINK_BYTES!r}")
-            return self._add(topic, channel.id, t_ns, orjson.dumps(message), publish_ns)
+            return self._queue_one(channel.id, t_ns, orjson.dumps(message), t_ns if publish_ns is None else publish_ns)
 
-    def _add(self, topic: str, channel_id: int, t_ns: int, data: bytes, publish_ns: int | None) -> bool:
+    def append(self, channel_id: int, t_ns: int, data: bytes, count: int = 0) -> bool:
+        """Queue one compact record on a channel from :meth:`link_channel` (the taps' hot path);
+        ``count``: the messages the link counted for it (kept in the record's MCAP sequence
+        field, so the expansion can check it decoded exactly that many)."""
+        with self._lock:
+            return self._queue_one(channel_id, t_ns, data, t_ns, count)
+
+    def _queue_one(self, channel_id: int, t_ns: int, data: bytes, publish_ns: int, sequence: int = 0) -> bool:
         if self._error is not None or self._closed:
-            self._dropped[topic] += 1
+            self._dropped[self._topic_of[channel_id]] += 1
             return False
-        # add_message only appends to the chunk in memory: I/O happens in _flush
-        try:
-            self._writer.add_message(channel_id, t_ns, data, t_ns if publish_ns is None else publish_ns)
-        except struct.error as exc:
-            raise LogSchemaError(f"message on {topic!r}: times must be integer ns in [0, 2**64): {exc}") from exc
-        self._pending[topic] += 1
+        # packed at the flush: refuse a time struct cannot pack now, while the caller can see it
+        if t_ns.__class__ is not int or publish_ns.__class__ is not int or not (0 <= t_ns < _TIME_END and 0 <= publish_ns < _TIME_END):
+            t_ns, publish_ns = _checked_time(self._topic_of[channel_id], t_ns), _checked_time(self._topic_of[channel_id], publish_ns)
+        self._queue.append((channel_id, t_ns, data, publish_ns, sequence))
+        self._queued_bytes += len(data)
         now_ns = self._clock.now_ns()
-        if now_ns - self._last_flush_ns >= self._flush_period_ns or self._writer.pending_bytes >= self._chunk_size:
+        if now_ns - self._last_flush_ns >= self._flush_period_ns or self._queued_bytes >= self._chunk_size:
             self._flush(now_ns)
         return self._error is None
 
@@ -341,26 +409,33 @@ class Recorder:
             if self._error is None and not self._closed:
                 self._flush(self._clock.now_ns())
 
+    def _queued_per_topic(self) -> Counter[str]:
+        per_channel = Counter(map(itemgetter(0), self._queue))
+        return Counter({self._topic_of[cid]: n for cid, n in per_channel.items()})
+
     def _flush(self, now_ns: int) -> None:
         self._last_flush_ns = now_ns
-        if not self._pending:
+        if not self._queue:
             return
         durable = self._file.tell()
         try:
+            self._writer.add_batch(self._queue, indexed=False)
             self._writer.flush()
         except OSError as exc:
             self._file.cut(durable)
             self._degrade(exc)
             return
-        self._written.update(self._pending)
-        self._pending.clear()
+        self._written.update(self._queued_per_topic())
+        self._queue = []
+        self._queued_bytes = 0
         self._chunks_flushed += 1
 
     def _degrade(self, exc: OSError) -> None:
         # the open chunk never reached the file whole: its messages are lost
         self._error = f"{self.path}: {exc.strerror or exc}"
-        self._dropped.update(self._pending)
-        self._pending.clear()
+        self._dropped.update(self._queued_per_topic())
+        self._queue = []
+        self._queued_bytes = 0
 
     # -- state ------------------------------------------------------------------------
 
@@ -379,34 +454,81 @@ class Recorder:
 
     def stats(self) -> RecorderStats:
         with self._lock:
+            warnings = tuple(self._warnings) if self.warning is None else (self.warning, *self._warnings)
             return RecorderStats(
                 written=dict(self._written),
                 dropped=dict(self._dropped),
                 degraded=self._error is not None,
                 error=self._error,
                 chunks_flushed=self._chunks_flushed,
-                warnings=() if self.warning is None else (self.warning,),
+                warnings=warnings,
             )
 
     def close(self) -> RecorderStats:
-        """Finish the file (summary and indexes); idempotent. Never raises on I/O errors."""
+        """Finish the file (summary and indexes) and, if it holds compact channels and
+        ``finalize`` is set, expand it in place into the flight log's JSON channels;
+        idempotent. Never raises on I/O errors."""
         with self._lock:
             if not self._closed:
                 if self._error is None:
                     durable = self._file.tell()
                     try:
+                        self._writer.add_batch(self._queue, indexed=False)
                         self._writer.finish()
-                        self._written.update(self._pending)
-                        self._pending.clear()
+                        self._written.update(self._queued_per_topic())
+                        self._queue = []
                     except OSError as exc:
                         self._file.cut(durable)
                         self._degrade(exc)
                 self._closed = True
                 self._file.close()
+                if self._error is None and self._finalize and self._link_channels:
+                    self._expand_in_place()
         return self.stats()
+
+    def _expand_in_place(self) -> None:
+        """The finished segment, rewritten with its compact channels expanded (atomically: a
+        process killed meanwhile leaves the complete segment, which merge/recover expand)."""
+        from cuv_hil.log.merge import write_combined  # merge imports this module
+        from cuv_hil.log.reader import open_log
+
+        tmp = self.path.with_name(self.path.name + ".expanding")
+        try:
+            report = write_combined([open_log(self.path)], tmp, progress=None, overwrite=True, note=None)
+            os.replace(tmp, self.path)
+        except (OSError, UserError) as exc:
+            tmp.unlink(missing_ok=True)
+            self._warnings.append(
+                f"flight log {self.path} kept as a compact segment (expanding it failed: {exc}); "
+                f"'cuv-hil log recover {self.path} OUT' expands it"
+            )
+            return
+        self._written = Counter(report.per_topic)
 
     def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
+
+
+def _checked_time(topic: str, t_ns: Any) -> int:
+    try:
+        value = operator.index(t_ns)
+    except TypeError:
+        value = -1
+    if not 0 <= value < _TIME_END:
+        raise LogSchemaError(f"message on {topic!r}: times must be integer ns in [0, 2**64), not {t_ns!r}")
+    return value
+
+
+def link_bytes(protocol: str, link: str, direction: str, data: bytes, ids: Mapping[str, int] | None) -> dict:
+    """A ``cuv_hil.LinkBytes`` message (the bytes in base64)."""
+    return {
+        "protocol": protocol,
+        "link": link,
+        "direction": direction,
+        "size": len(data),
+        "data": base64.b64encode(data).decode("ascii"),
+        "ids": dict(ids) if ids else {},
+    }

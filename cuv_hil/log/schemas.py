@@ -17,6 +17,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import orjson
+
 JsonSchema = dict[str, Any]
 
 _NUMBER: JsonSchema = {"type": "number"}
@@ -106,6 +108,12 @@ KNOWN_SCHEMAS: dict[str, JsonSchema] = {
         "description": "Raw bytes that crossed a link (one MAVLink datagram or one CAN frame's payload)",
     },
 }
+
+
+def schema_bytes(json_schema: JsonSchema) -> bytes:
+    """A JSON schema as stored in the file: the same bytes for the same layout, whoever writes
+    it (the recorder, or the merge expanding a compact segment), so merges store it once."""
+    return orjson.dumps(json_schema, option=orjson.OPT_SORT_KEYS)
 
 
 def time_fields(t_ns: int) -> dict[str, int]:

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections import defaultdict
+from collections import Counter, defaultdict
 from itertools import chain
+from operator import itemgetter
 from typing import Protocol
 
 import zstandard
@@ -129,6 +130,41 @@ class SegmentWriter:
             self._chunk_end_ns = log_time
         self._chunk_messages += 1
         self._counts[channel_id] += 1
+
+    def add_batch(self, records: list[tuple[int, int, bytes, int, int]], *, indexed: bool = True) -> None:
+        """Append many messages ``(channel id, log time, data, publish time, sequence)`` at once.
+
+        ``indexed=False`` (the recorder's flush: a second's records in one loop) writes no
+        message index entries for them -- MCAP makes message indexes optional, readers fall
+        back to reading the chunk, and the merge that finishes a log writes them -- which
+        halves the per-message cost of packing a chunk in the loop."""
+        if indexed:
+            for channel_id, log_time, data, publish_time, sequence in records:
+                self.add_message(channel_id, log_time, data, publish_time, sequence)
+            return
+        if not records:
+            return
+        pack = _MESSAGE.pack
+        opcode = Opcode.MESSAGE
+        chunk = self._chunk
+        for channel_id, log_time, data, publish_time, sequence in records:
+            chunk += pack(opcode, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
+            chunk += data
+        counts = self._counts
+        for channel_id, n in Counter(map(itemgetter(0), records)).items():
+            counts[channel_id] += n
+        start = min(map(itemgetter(1), records))
+        end = max(map(itemgetter(1), records))
+        if self._chunk_messages == 0:
+            self._chunk_start_ns, self._chunk_end_ns = start, end
+        else:
+            self._chunk_start_ns = min(self._chunk_start_ns, start)
+            self._chunk_end_ns = max(self._chunk_end_ns, end)
+        self._chunk_messages += len(records)
+
+    @property
+    def channels(self) -> dict[int, Channel]:
+        return dict(self._channels)
 
     @property
     def pending_bytes(self) -> int:
