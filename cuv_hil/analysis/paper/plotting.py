@@ -101,7 +101,8 @@ def thrusters(path: Path, curves: dict[str, tuple[np.ndarray, np.ndarray]]) -> N
 
 
 @_locked
-def nees(path: Path, t_s: np.ndarray, curves: dict[str, np.ndarray], bounds: tuple[float, float]) -> None:
+def nees(path: Path, t_s: np.ndarray, curves: dict[str, np.ndarray], bounds: tuple[float, float],
+         note: str = "") -> None:
     fig, ax = plt.subplots(figsize=(6, 3.2))
     for name, y in curves.items():
         ax.semilogy(t_s, y, lw=0.8, label=name)
@@ -109,7 +110,7 @@ def nees(path: Path, t_s: np.ndarray, curves: dict[str, np.ndarray], bounds: tup
         ax.axhline(b, color="k", ls=":", lw=0.8)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("average NEES (6 states)")
-    ax.set_title("filter consistency, 95 % χ² bounds dotted", fontsize=9)
+    ax.set_title("filter consistency, 95 % χ² bounds dotted" + (f" ({note})" if note else ""), fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     _save(fig, path)
