@@ -25,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="where the PNGs and metrics.json go (created)")
     p.add_argument("--quick", action="store_true", help="shorter runs, fewer seeds (what the tests run)")
     p.add_argument("--jobs", type=int, default=2, metavar="N", help="worker processes for the runs (default 2)")
-    p.add_argument("--update-doc", metavar="FILE", help="rewrite the verdict table of this page (docs/paper.md)")
+    p.add_argument("--update-doc", metavar="FILE",
+                   help="rewrite the verdict table of this page (docs/paper.md): the full runs' one, or with --quick the quick runs'")
     p.set_defaults(handler=_handle)
 
 
@@ -69,7 +70,7 @@ def _handle(args: argparse.Namespace) -> int:
         results = run_experiments(names, out, quick=args.quick, jobs=args.jobs, progress=progress, done=done)
     metrics = merge_metrics(out / "metrics.json", {})
     if args.update_doc is not None:
-        update_doc(Path(args.update_doc), metrics)
+        update_doc(Path(args.update_doc), metrics, "verdicts-quick" if args.quick else "verdicts")
     print_table(f"paper experiments ({out / 'metrics.json'})", ("experiment", "numbers", "verdict"),
                 summary_rows({k: v for k, v in metrics.items() if k in results}))
     return 0

@@ -1,8 +1,11 @@
 """The experiments by name, the metrics file, and the generated tables of ``docs/paper.md``.
 
-The verdict table of ``docs/paper.md`` sits between ``<!-- verdicts:begin -->`` and
-``<!-- verdicts:end -->`` and is ``verdict_table(metrics)`` of the committed metrics.json:
-``update_doc`` rewrites it, tests/test_paper_verdicts.py checks it has not drifted.
+``docs/paper.md`` has two generated verdict tables: the full experiments' between
+``<!-- verdicts:begin -->`` and ``<!-- verdicts:end -->`` (``verdict_table`` of
+docs/paper_figures/metrics.json, ``cuv-hil paper all``), and the quick ones' (``--quick``, what the
+tests run) between ``<!-- verdicts-quick:begin -->`` and ``<!-- verdicts-quick:end -->``
+(docs/paper_figures/quick/metrics.json). ``update_doc`` rewrites one; tests/test_paper.py checks
+both against their metrics files, tests/test_paper_verdicts.py the quick one against fresh runs.
 """
 
 from __future__ import annotations
@@ -17,7 +20,13 @@ from typing import Any
 from cuv_hil.analysis.paper.metrics import CLAIMS
 
 EXPERIMENTS = ("fig4", "fig5", "fig7", "consistency", "surfacing", "current")
-BEGIN, END = "<!-- verdicts:begin -->", "<!-- verdicts:end -->"
+BLOCKS = ("verdicts", "verdicts-quick")  # the full runs' table, the quick runs' table
+
+
+def _markers(block: str) -> tuple[str, str]:
+    if block not in BLOCKS:
+        raise ValueError(f"no verdict block {block!r}")
+    return f"<!-- {block}:begin -->", f"<!-- {block}:end -->"
 
 
 def experiment(name: str):
@@ -89,17 +98,25 @@ def verdict_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-def doc_verdict_block(doc_text: str) -> str:
-    m = re.search(re.escape(BEGIN) + r"\n(.*?)" + re.escape(END), doc_text, re.S)
+def doc_verdict_block(doc_text: str, block: str = "verdicts") -> str:
+    begin, end = _markers(block)
+    m = re.search(re.escape(begin) + r"\n(.*?)" + re.escape(end), doc_text, re.S)
     if m is None:
-        raise ValueError(f"no {BEGIN} … {END} block")
+        raise ValueError(f"no {begin} … {end} block")
     return m.group(1).rstrip("\n")
 
 
-def update_doc(doc_path: Path, metrics: dict) -> None:
+def doc_verdicts(doc_text: str, block: str = "verdicts") -> dict[str, str]:
+    """{claim: verdict cell} of one of the page's verdict tables, as written there."""
+    rows = [line.split(" | ") for line in doc_verdict_block(doc_text, block).splitlines()[2:]]
+    return {cells[0].lstrip("| "): cells[-1].rstrip(" |") for cells in rows}
+
+
+def update_doc(doc_path: Path, metrics: dict, block: str = "verdicts") -> None:
+    begin, end = _markers(block)
     text = doc_path.read_text()
-    doc_verdict_block(text)  # it must be there
-    new = re.sub(re.escape(BEGIN) + r"\n.*?" + re.escape(END), lambda _: f"{BEGIN}\n{verdict_table(metrics)}\n{END}",
+    doc_verdict_block(text, block)  # it must be there
+    new = re.sub(re.escape(begin) + r"\n.*?" + re.escape(end), lambda _: f"{begin}\n{verdict_table(metrics)}\n{end}",
                  text, flags=re.S)
     doc_path.write_text(new)
 
@@ -112,11 +129,11 @@ def summary_rows(metrics: dict) -> list[tuple[str, str, str]]:
     if "consistency" in metrics:
         c = metrics["consistency"]
         lo, hi = c["bounds_95"]
-        for name in ("eq. (28) Q", "tuned Q"):
-            q = c[name]
-            rows.append((f"NEES, {name}", f"mean ANEES {q['mean_anees']:.2f} (95 % bounds {lo:.2f}–{hi:.2f}, "
-                         f"{c['seeds']} seeds); inside {100 * q['fraction_inside_bounds']:.0f} % of the time",
-                         "consistent" if q["consistent"] else "inconsistent"))
+        for name, starts in c["filters"].items():
+            for start, q in starts.items():
+                rows.append((f"NEES, {name}, {start}", f"mean ANEES {q['mean_anees']:.2f} (95 % bounds {lo:.2f}–{hi:.2f}, "
+                             f"{c['seeds']} seeds); inside {100 * q['fraction_inside_bounds']:.0f} % of the time",
+                             "consistent" if q["consistent"] else "inconsistent"))
     if "surfacing" in metrics:
         s = metrics["surfacing"]
         rows.append(("surfacing", f"RMS position error {s['rms_position_error_surfacing_m']:.2f} m surfacing every "
