@@ -144,18 +144,21 @@ def test_wait_with_spin_sees_data_and_times_out_without(pair):
     assert [m.time_usec for m in server.receive()] == [4000]
 
 
-def test_a_spin_that_runs_out_pauses_spinning(pair):
+def test_spins_that_keep_running_out_pause_spinning_longer(pair):
     server, client = pair
-    # GIVEN a peer slower than the spin: the spin runs out, and the next waits sleep at once
-    assert not server.wait(0.01, spin_s=0.005)
-    assert server.spin_misses == 1
-    for _ in range(5):
-        assert not server.wait(0.0, spin_s=0.005)
-    assert server.spin_misses == 1
-    # WHEN the peer speaks, a paused wait still sees it
+    # GIVEN a peer slower than the spin: 20 waits spin only at waits 1, 3, 6, 11 and 20
+    # (pauses of 1, 2, 4, 8 waits), each of those spins running out
+    for _ in range(20):
+        assert not server.wait(0.0, spin_s=0.002)
+    assert server.spin_misses == 5
+    # WHEN the peer speaks while spinning is paused, the wait sees it, and bytes that came
+    # within the spin's time end the pause (the peer is quick again)
     client.send(hil.hil_sensor(4000))
-    assert server.wait(1.0, spin_s=0.005)
+    assert server.wait(1.0, spin_s=0.5)
     assert [m.time_usec for m in server.receive()] == [4000]
+    # THEN the next wait spins again: one that runs out is counted and pauses for one wait
+    assert not server.wait(0.0, spin_s=0.002) and server.spin_misses == 6
+    assert not server.wait(0.0, spin_s=0.002) and server.spin_misses == 6
 
 
 def test_a_closed_link_neither_blocks_nor_raises(pair):

@@ -36,7 +36,7 @@ from cuv_hil.mavlink.codec import FrameCodec
 MAVLinkMessage = mavlink2.MAVLink_message
 _STREAM_READ = 65536
 _UDP_RCVBUF_BYTES = 4 << 20
-_SPIN_PAUSE_WAITS = 50  # after a spin that found nothing, this many waits sleep at once
+_SPIN_PAUSE_MAX_WAITS = 64  # spins that keep running out pause 1, 2, 4, ... up to this many waits
 _READABLE = select.POLLIN | select.POLLPRI | select.POLLERR | select.POLLHUP  # what select() calls readable
 
 
@@ -108,6 +108,7 @@ class Link:
         self._codec = FrameCodec(self._mav)
         self._pollers: dict[tuple[int, ...], select.poll] = {}
         self._spin_pause = 0  # waits left that do not spin (after a spin that ran out)
+        self._spin_backoff = 1  # the pause after the next spin that runs out (doubles while they do)
         self.spin_misses = 0  # spins that ran out (wall-time dependent: not in the run's counters)
 
     @property
@@ -196,9 +197,12 @@ class Link:
         lockstep round trip; spinning trades a busy core for it. Between polls the
         spinner yields the core (``sched_yield``), so a peer or another job runnable
         on the same core runs at once instead of waiting for the spin to end. A spin
-        that runs out (the peer was slower than ``spin_s``: a loaded host, a start-up)
-        turns spinning off for the next ``_SPIN_PAUSE_WAITS`` waits: a host too busy
-        for spinning to pay does not lose a core to it.
+        that runs out (the peer was slower than ``spin_s``: a loaded host, a start-up,
+        real time's 4 ms between ticks) makes the next waits sleep at once, 1, 2, 4, ...
+        up to 64 of them while spins keep running out (a spin that pays, or a paused
+        wait whose bytes came within ``spin_s``, resets it): a host too busy for
+        spinning to pay does not lose a core to it, and one slow tick on an idle host
+        costs a wake-up or two, not the spin's benefit.
         """
         fd = self._conn.fd
         if fd is None:
@@ -206,16 +210,31 @@ class Link:
         if spin_s > 0:
             if self._spin_pause:
                 self._spin_pause -= 1
-            elif self._spin(min(spin_s, timeout_s)):
+                return self._sleep_paused(fd, timeout_s, spin_s, also)
+            if self._spin(min(spin_s, timeout_s)):
+                self._spin_backoff = 1
                 return True
             else:
                 self.spin_misses += 1
-                self._spin_pause = _SPIN_PAUSE_WAITS
+                self._spin_pause = self._spin_backoff
+                self._spin_backoff = min(2 * self._spin_backoff, _SPIN_PAUSE_MAX_WAITS)
+        return self._sleep(fd, timeout_s, also)
+
+    def _sleep(self, fd: int, timeout_s: float, also: Sequence["Link"]) -> bool:
         try:
             events = self._poller(also).poll(max(0.0, timeout_s) * 1e3)
         except (OSError, ValueError):
             return False
         return any(ready_fd == fd and mask & _READABLE for ready_fd, mask in events)
+
+    def _sleep_paused(self, fd: int, timeout_s: float, spin_s: float, also: Sequence["Link"]) -> bool:
+        """A wait while spinning is paused; bytes within ``spin_s`` (a spin would have paid) end the pause."""
+        start = time.monotonic()
+        readable = self._sleep(fd, timeout_s, also)
+        if readable and time.monotonic() - start < spin_s:
+            self._spin_pause = 0
+            self._spin_backoff = 1
+        return readable
 
     def _spin(self, spin_s: float) -> bool:
         """Poll this link's socket without sleeping for up to ``spin_s``; True once readable."""
