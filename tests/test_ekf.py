@@ -312,3 +312,112 @@ def test_surfacing_for_gps_fixes_bounds_the_position_error(params):
     assert est.health().rejected["position"] == 0
     assert surfaced[-1] < 1.5 and max(surfaced[-250:]) < 1.5
     assert dived > 4.0  # measured: 4.7 m after the dive, 0.64 m after 10 s of fixes
+
+
+# --------------------------------------------------------------------------- the hot path is filterpy's
+
+
+def _random_filter(params, seed: int):
+    """Our filter in a random correlated state (any heading, P symmetric positive definite)."""
+    rng = np.random.default_rng(seed)
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    a = rng.normal(size=(6, 6))
+    est.filter.x = np.array([[rng.uniform(-3, 3)], [rng.normal(0, 0.3)], [rng.normal(0, 20)], [rng.normal(0, 20)],
+                             [rng.uniform(-1, 1)], [rng.normal(0, 0.5)]])
+    est.filter.P = a @ a.T + np.eye(6)
+    return est.filter, rng
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_propagate_is_eq25_and_filterpys_covariance_step_bit_for_bit(params, seed):
+    # GIVEN a filter in a random state
+    f, rng = _random_filter(params, seed)
+    x, P = f.x.copy(), f.P.copy()
+    dt = float(rng.choice([0.004, 0.1]))
+    # WHEN it predicts dt ahead
+    f.propagate(dt)
+    # THEN x = f(x) of eq. (25), F its Jacobian, P = F P Fᵀ + Q as filterpy's predict computes it: the same bits
+    F = process_jacobian(x, dt)
+    Q = np.diag(np.array(params.ekf.process_noise_diag)) / params.ekf.process_noise_period_s * dt
+    np.testing.assert_array_equal(f.x, process_model(x, dt))
+    np.testing.assert_array_equal(f.F, F)
+    np.testing.assert_array_equal(f.Q, Q)
+    np.testing.assert_array_equal(f.P, np.dot(F, P).dot(F.T) + Q)
+    # AND the prior is kept, as filterpy keeps it: equal, and not changed by a change of x or P
+    np.testing.assert_array_equal(f.x_prior, f.x)
+    np.testing.assert_array_equal(f.P_prior, f.P)
+    prior = f.P_prior.copy()
+    f.P[0, 0] += 1.0
+    np.testing.assert_array_equal(f.P_prior, prior)
+
+
+@pytest.mark.parametrize("index", [PSI, 1, X, 4, 5])
+def test_scalar_update_is_filterpys_update_with_a_unit_row(params, index):
+    # GIVEN our filter and a bare filterpy one in the same random state
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    f, rng = _random_filter(params, 10 + index)
+    bare = ExtendedKalmanFilter(dim_x=6, dim_z=1)
+    bare.x, bare.P = f.x.copy(), f.P.copy()
+    H = np.zeros((1, 6))
+    H[0, index] = 1.0
+    z, r = float(f.x[index, 0] + rng.normal(0, 0.3)), 0.04
+    # WHEN one scalar measurement of that state is folded in: by filterpy's update, and by ours
+    bare.update(np.array([[z]]), lambda _x: H, lambda x: H @ x, R=r)
+    y, s = f.innovation(index, z, r, angular=False)
+    f.update_scalar(index, y, s)
+    # THEN state, covariance and filterpy's attributes of the step agree (filterpy: Joseph form)
+    d = f.x - bare.x
+    d[PSI, 0] = math.remainder(d[PSI, 0], math.tau)  # ours wraps the heading, filterpy does not
+    np.testing.assert_allclose(d, 0.0, atol=1e-12)
+    np.testing.assert_allclose(f.P, bare.P, atol=1e-12)
+    np.testing.assert_allclose(f.K, bare.K, rtol=1e-12)
+    np.testing.assert_allclose(f.y, bare.y, rtol=1e-12)
+    np.testing.assert_allclose(f.S, bare.S, rtol=1e-12)
+    np.testing.assert_allclose(f.SI, bare.SI, rtol=1e-12)
+    assert f.log_likelihood == pytest.approx(bare.log_likelihood, rel=1e-9)
+    np.testing.assert_array_equal(f.x_post, f.x)
+    np.testing.assert_array_equal(f.P_post, f.P)
+    assert f.x.shape == (6, 1) and f.P.shape == (6, 6) and f.K.shape == (6, 1) and f.S.shape == (1, 1)
+
+
+def _numpy_scalar_update(x: np.ndarray, P: np.ndarray, index: int, y: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The unit-row update as NumPy code writes it (K = P[:, i]·(1/s); x += K y; P −= P[:, i] Kᵀ)."""
+    col = P[:, index].copy()
+    gain = col * (1.0 / s)
+    x = x.copy()
+    x[:, 0] += gain * y
+    if index == PSI:
+        x[PSI, 0] = math.remainder(x[PSI, 0], math.tau)
+    return x, P - np.multiply.outer(col, gain)
+
+
+def test_a_long_run_of_updates_gives_the_bits_numpy_gives(params):
+    # GIVEN a filter and a NumPy copy of it WHEN 500 predictions and 2000 scalar updates run on both
+    f, rng = _random_filter(params, 99)
+    x, P = f.x.copy(), f.P.copy()
+    for k in range(500):
+        F = process_jacobian(x, 0.004)
+        x, P = process_model(x, 0.004), np.dot(F, P).dot(F.T) + f._q_per_s * 0.004
+        f.propagate(0.004)
+        for index in (1, 5, PSI, 4):
+            y, s = f.innovation(index, float(rng.normal(0, 0.2)), 0.01, angular=(index == PSI))
+            x, P = _numpy_scalar_update(x, P, index, y, s)
+            f.update_scalar(index, y, s)
+    # THEN every bit agrees: the float path does the same IEEE operations in the same order
+    np.testing.assert_array_equal(f.x, x)
+    np.testing.assert_array_equal(f.P, P)
+
+
+def test_an_array_read_from_the_filter_is_its_state_until_the_next_step(params):
+    # GIVEN the filter's x and P read as arrays (filterpy's attributes)
+    f, _ = _random_filter(params, 5)
+    x, P = f.x, f.P
+    # WHEN changed in place THEN the filter's next step starts from the changed values
+    x[4, 0] = 0.75
+    P[4, 4] = 2.0
+    assert f.state()[4] == 0.75 and f.covariance()[4 * 7] == 2.0
+    f.propagate(0.004)
+    assert f.x[4, 0] == pytest.approx(0.75 + 0.004 * f.x[5, 0])
+    # AND the arrays handed out before the step are no longer the filter's (filterpy rebinds them too)
+    assert f.x is not x and f.P is not P

@@ -34,12 +34,13 @@ sigma and trace limits) and the state checked for NaN; ``health()`` says why not
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from cuv_hil.autopilot.estimate import Health, NavEstimate
+from cuv_hil.autopilot.estimate import Health, NavEstimate, new_estimate, new_health
 from cuv_hil.autopilot.measurements import (
     DepthMeasurement,
     HeadingMeasurement,
@@ -94,14 +95,63 @@ def process_jacobian(x: np.ndarray, dt_s: float) -> np.ndarray:
 # --------------------------------------------------------------------------- the filter
 
 
+class _Floats:
+    """A filterpy attribute kept as a flat list of Python floats by the hot path, a NumPy array when read.
+
+    NumPy spends about a microsecond on each call into it for a 6×6 problem, which is most of the
+    cost of a scalar update; plain floats do a unit-row update in a third of the time, with the very
+    same IEEE operations (so the same bits). Reading the attribute builds the array once and hands
+    it out as the value itself (in place changes, ``kf.x[0, 0] = …``, are seen by the next step);
+    writing it stores the array. The filter's own steps then take it back as floats.
+    """
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        self.shape = shape
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.array, self.floats = f"_{name}_a", f"_{name}_l"
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        d = obj.__dict__
+        a = d.get(self.array)
+        if a is None:
+            a = np.array(d[self.floats], dtype=float).reshape(self.shape)
+            d[self.array], d[self.floats] = a, None
+        return a
+
+    def __set__(self, obj, value) -> None:
+        obj.__dict__[self.array], obj.__dict__[self.floats] = value, None
+
+
 class SurgeYawEkf(ExtendedKalmanFilter):
     """filterpy's EKF with eq. (25) as a nonlinear predict and scalar (and 2-D) gated updates.
 
-    ``propagate(dt_s)`` sets ``F`` to the Jacobian at the current state and ``Q`` for ``dt_s``,
-    then runs filterpy's own ``predict()``, whose ``predict_x`` is overridden with f(x) (filterpy's
-    is linear, F·x). ``x_prior``/``P_prior`` are kept by filterpy's predict; the scalar updates
-    do not maintain ``x_post``/``P_post``/``K``/``S`` (read ``x`` and ``P``).
+    ``propagate(dt_s)`` is filterpy's ``predict()`` with f(x) of eq. (25) for filterpy's linear
+    F·x: F is set to the Jacobian at the current state and Q for ``dt_s``, then P = F P Fᵀ + Q
+    (NumPy's ``dot``, as filterpy computes it). ``update_scalar`` is filterpy's update for H a
+    unit row: PHᵀ is a column of P, so S = P[i, i] + r, K = PHᵀ/S needs one division and
+    P −= PHᵀ·Kᵀ is a rank-1 downdate (no inverse, no I − KH product).
+
+    filterpy's attributes stay what filterpy users read: after ``propagate``, ``x``, ``P``, ``F``,
+    ``Q``, ``x_prior``, ``P_prior``; after ``update_scalar``, ``x``, ``P``, ``x_post``,
+    ``P_post``, ``K`` (6×1), ``y``, ``S``, ``SI`` (1×1: the last scalar folded in) and
+    ``log_likelihood``/``mahalanobis`` of it; ``R`` is eq. (27)'s diagonal for the four channels.
+    They are held as floats and become arrays only when read (``_Floats``); a step never
+    changes an array it has handed out, it makes new values (as filterpy rebinds its arrays).
     """
+
+    x = _Floats((6, 1))
+    P = _Floats((6, 6))
+    x_prior = _Floats((6, 1))
+    P_prior = _Floats((6, 6))
+    x_post = _Floats((6, 1))
+    P_post = _Floats((6, 6))
+    K = _Floats((6, 1))
+    y = _Floats((1, 1))
+    S = _Floats((1, 1))
+    SI = _Floats((1, 1))
 
     def __init__(self, params: EkfParams) -> None:
         super().__init__(dim_x=6, dim_z=4)
@@ -109,7 +159,8 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         self.P = np.diag(np.array(params.initial_covariance_diag, dtype=float))
         self.set_noise(params)
         self._dt_s = 0.0
-        self._col, self._gain, self._outer = np.empty(6), np.empty(6), np.empty((6, 6))
+        self._P_in = np.empty((6, 6))  # P as an array for the prediction's dot products (never handed out)
+        self._P_in_flat = self._P_in.reshape(36)
 
     def set_noise(self, params: EkfParams) -> None:
         """R of eq. (27) and Q of eq. (28) (per second); Q is rebuilt at the next prediction."""
@@ -118,54 +169,117 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         self._q_per_s = np.diag(np.array(params.process_noise_diag, dtype=float)) / params.process_noise_period_s
         self._q_dt_s = -1.0  # the dt the current self.Q was built for
 
+    # ---- the state as floats (the hot path's view; an array handed out is read, not kept)
+
+    def state(self) -> list[float]:
+        """x as six floats (a new list or the filter's own: do not change it)."""
+        xl = self._x_l
+        return xl if xl is not None else self._x_a.ravel().tolist()
+
+    def covariance(self) -> list[float]:
+        """P as 36 floats, row major (a new list or the filter's own: do not change it)."""
+        pl = self._P_l
+        return pl if pl is not None else self._P_a.ravel().tolist()
+
+    @property
+    def held_as_floats(self) -> bool:
+        """True while no array of x or P is out: nothing but the filter's own steps can change them."""
+        return self._x_l is not None and self._P_l is not None
+
+    # ---- predict
+
     def predict_x(self, u: object = 0) -> None:
         self.x = process_model(self.x, self._dt_s)
 
     def propagate(self, dt_s: float) -> None:
-        """Predict ``dt_s`` seconds ahead: x = f(x), P = F P Fᵀ + Q·dt/period."""
-        fill_process_jacobian(self.F, self.x, dt_s)
+        """Predict ``dt_s`` seconds ahead: x = f(x), P = F P Fᵀ + Q·dt/period.
+
+        f(x) and the Jacobian of ``process_model``/``fill_process_jacobian``, the same operations
+        in the same order (tests hold them equal), sharing cos ψ, sin ψ and the distance run.
+        """
+        psi, psi_dot, north, east, u, u_dot = self.state()
+        c, s = math.cos(psi), math.sin(psi)
+        half_dt2 = 0.5 * dt_s * dt_s
+        ds = dt_s * u + half_dt2 * u_dot
+        F = self.F
+        F[PSI, PSI_DOT] = dt_s
+        F[X, PSI] = -s * ds
+        F[X, U] = dt_s * c
+        F[X, U_DOT] = half_dt2 * c
+        F[Y, PSI] = c * ds
+        F[Y, U] = dt_s * s
+        F[Y, U_DOT] = half_dt2 * s
+        F[U, U_DOT] = dt_s
         if dt_s != self._q_dt_s:
             self.Q = self._q_per_s * dt_s
             self._q_dt_s = dt_s
         self._dt_s = dt_s
-        self.predict()
+        P_in = self._P_a
+        if P_in is None:
+            self._P_in_flat[:] = self._P_l
+            P_in = self._P_in
+        P = np.dot(F, P_in).dot(F.T) + self.Q
+        x = [wrap_pi(psi + dt_s * psi_dot), psi_dot, north + c * ds, east + s * ds, u + dt_s * u_dot, u_dot]
+        self._x_l = self._x_prior_l = x
+        self._x_a = self._x_prior_a = None
+        self._P_l = P.ravel().tolist()
+        self._P_a = None
+        self._P_prior_a, self._P_prior_l = P, None
+
+    # ---- update
 
     def innovation(self, index: int, z: float, variance: float, angular: bool) -> tuple[float, float]:
         """(residual, innovation variance) of a scalar measurement of state ``index``."""
-        y = z - self.x[index, 0]
-        return (wrap_pi(y) if angular else y), self.P[index, index] + variance
+        y = z - self.state()[index]
+        return (wrap_pi(y) if angular else y), self.covariance()[index * 7] + variance
 
     def update_scalar(self, index: int, y: float, s: float) -> None:
         """Fold in a scalar measurement of state ``index`` with residual ``y`` and innovation variance ``s``.
 
-        H is a unit row, so PHᵀ is a column of P and the gain K = PHᵀ/s needs one division;
-        P −= PHᵀ·Kᵀ keeps P symmetric (its outer product is of one column with itself, scaled).
-        The filter's own work buffers are reused: no allocation but the tiny K·y.
+        K = P[:, i]/s (as col·(1/s)), x += K·y, P −= P[:, i]·Kᵀ: written out over the 36 entries
+        because a loop or NumPy costs 2–4× more here; the same operations filterpy-style NumPy
+        code does elementwise, so the same bits.
         """
-        col, gain, outer = self._col, self._gain, self._outer
-        np.copyto(col, self.P[:, index])
-        np.multiply(col, 1.0 / s, out=gain)
-        self.x[:, 0] += gain * y
-        np.multiply.outer(col, gain, out=outer)
-        np.subtract(self.P, outer, out=self.P)
+        x0, x1, x2, x3, x4, x5 = self.state()
+        P = self.covariance()
+        (p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17,
+         p18, p19, p20, p21, p22, p23, p24, p25, p26, p27, p28, p29, p30, p31, p32, p33, p34, p35) = P
+        inv = 1.0 / s
+        c0, c1, c2, c3, c4, c5 = P[index::6]
+        g0, g1, g2, g3, g4, g5 = gain = [c0 * inv, c1 * inv, c2 * inv, c3 * inv, c4 * inv, c5 * inv]
+        x = [x0 + g0 * y, x1 + g1 * y, x2 + g2 * y, x3 + g3 * y, x4 + g4 * y, x5 + g5 * y]
         if index == PSI:
-            self.x[PSI, 0] = wrap_pi(self.x[PSI, 0])
+            x[PSI] = wrap_pi(x[PSI])
+        P = [p0 - c0 * g0, p1 - c0 * g1, p2 - c0 * g2, p3 - c0 * g3, p4 - c0 * g4, p5 - c0 * g5,
+             p6 - c1 * g0, p7 - c1 * g1, p8 - c1 * g2, p9 - c1 * g3, p10 - c1 * g4, p11 - c1 * g5,
+             p12 - c2 * g0, p13 - c2 * g1, p14 - c2 * g2, p15 - c2 * g3, p16 - c2 * g4, p17 - c2 * g5,
+             p18 - c3 * g0, p19 - c3 * g1, p20 - c3 * g2, p21 - c3 * g3, p22 - c3 * g4, p23 - c3 * g5,
+             p24 - c4 * g0, p25 - c4 * g1, p26 - c4 * g2, p27 - c4 * g3, p28 - c4 * g4, p29 - c4 * g5,
+             p30 - c5 * g0, p31 - c5 * g1, p32 - c5 * g2, p33 - c5 * g3, p34 - c5 * g4, p35 - c5 * g5]
+        d = self.__dict__
+        d["_x_l"] = d["_x_post_l"] = x
+        d["_P_l"] = d["_P_post_l"] = P
+        d["_K_l"], d["_y_l"], d["_S_l"], d["_SI_l"] = gain, [y], [s], [inv]
+        d["_x_a"] = d["_x_post_a"] = d["_P_a"] = d["_P_post_a"] = d["_K_a"] = d["_y_a"] = d["_S_a"] = d["_SI_a"] = None
+        d["_log_likelihood"] = d["_likelihood"] = d["_mahalanobis"] = None
 
     def position_innovation(self, north_m: float, east_m: float, variance: float) -> tuple[float, float, float]:
         """(north residual, east residual, squared Mahalanobis distance) of a 2-D fix (2×2 S inverted in closed form)."""
-        P = self.P
-        yn, ye = north_m - self.x[X, 0], east_m - self.x[Y, 0]
-        a, b, d = P[X, X] + variance, P[X, Y], P[Y, Y] + variance
+        x, P = self.state(), self.covariance()
+        yn, ye = north_m - x[X], east_m - x[Y]
+        a, b, d = P[X * 7] + variance, P[X * 6 + Y], P[Y * 7] + variance
         det = a * d - b * b
         return yn, ye, (d * yn * yn - 2.0 * b * yn * ye + a * ye * ye) / det
 
     def reset_states(self, indices: tuple[int, ...], values: tuple[float, ...], variance: float) -> None:
         """Re-initialise ``indices`` to ``values``, uncorrelated, with ``variance`` each."""
+        x, P = list(self.state()), list(self.covariance())
         for i, v in zip(indices, values):
-            self.x[i, 0] = v
-            self.P[i, :] = 0.0
-            self.P[:, i] = 0.0
-            self.P[i, i] = variance
+            x[i] = v
+            P[i * 6:i * 6 + 6] = [0.0] * 6
+            P[i::6] = [0.0] * 6
+            P[i * 7] = variance
+        self._x_l, self._P_l, self._x_a, self._P_a = x, P, None, None
 
 
 # --------------------------------------------------------------------------- heave
@@ -260,7 +374,7 @@ class EkfEstimator:
         self.depth = DepthFilter(depth)
         self._depth_timeout_ns = int(depth.timeout_s * 1e9)
         self._imu_timeout_ns = int(ekf.health.imu_timeout_s * 1e9)
-        self._max_var = np.array(ekf.health.max_sigma) ** 2
+        self._max_var = [s * s for s in ekf.health.max_sigma]
         ch = ekf.channels
         self._channels = {
             name: _Channel(c, c.sigma**2)
@@ -271,6 +385,20 @@ class EkfEstimator:
         self._t_ns: int | None = None
         self._last_imu_ns: int | None = None
         self.late = 0  # measurements older than the filter's time: folded in without predicting back
+        # The navigator asks for the estimate and health several times per control step: both are
+        # kept until the next measurement (or a retune) while the filter holds its state as floats
+        # (no array of it handed out that could be changed in place); the counters' dicts until a
+        # counter moves (then the Health answered last is answered again while its content holds).
+        self._version = 0  # bumped by every measurement and retune
+        self._counts_version = 0  # bumped by every change of a rejection, reset or invalid counter
+        self._estimate_at = -1
+        self._estimate: NavEstimate | None = None
+        self._state_problem_at = -1
+        self._state_problem_text: str | None = None
+        self._counts_at = -1
+        self._counts: tuple[dict, dict, dict] = ({}, {}, {})
+        self._health_key: tuple | None = None
+        self._health: Health | None = None
         self._handlers = {
             ImuMeasurement: self._on_imu,
             HeadingMeasurement: self._on_heading,
@@ -292,11 +420,13 @@ class EkfEstimator:
         self.depth.retune(depth)
         self._depth_timeout_ns = int(depth.timeout_s * 1e9)
         self._imu_timeout_ns = int(ekf.health.imu_timeout_s * 1e9)
-        self._max_var = np.array(ekf.health.max_sigma) ** 2
+        self._max_var = [s * s for s in ekf.health.max_sigma]
+        self._version += 1
 
     # ---- input
 
     def on_measurement(self, m: Measurement) -> None:
+        self._version += 1
         self._handlers[type(m)](m)
 
     def _advance(self, t_ns: int) -> None:
@@ -313,6 +443,7 @@ class EkfEstimator:
         ch = self._channels[name]
         y, s = self.filter.innovation(index, z, ch.variance, angular)
         if y * y > ch.params.gate_chi2 * s:
+            self._counts_version += 1
             ch.rejected += 1
             ch.in_a_row += 1
             if ch.in_a_row >= ch.params.reset_after_rejections:
@@ -327,12 +458,14 @@ class EkfEstimator:
     def _on_imu(self, m: ImuMeasurement) -> None:
         rate, accel = m.gyro_rads[2], m.accel_mps2[0]
         rate_ok, accel_ok = math.isfinite(rate), math.isfinite(accel)
-        if not rate_ok:
-            self._channels["yaw_rate"].invalid += 1
-        if not accel_ok:
-            self._channels["surge_accel"].invalid += 1
-        if not (rate_ok or accel_ok):
-            return
+        if not (rate_ok and accel_ok):
+            self._counts_version += 1
+            if not rate_ok:
+                self._channels["yaw_rate"].invalid += 1
+            if not accel_ok:
+                self._channels["surge_accel"].invalid += 1
+            if not (rate_ok or accel_ok):
+                return
         self._advance(m.t_ns)
         self._last_imu_ns = m.t_ns if self._last_imu_ns is None else max(self._last_imu_ns, m.t_ns)
         if rate_ok:
@@ -342,6 +475,7 @@ class EkfEstimator:
 
     def _on_heading(self, m: HeadingMeasurement) -> None:
         if not math.isfinite(m.heading_rad):
+            self._counts_version += 1
             self._channels["heading"].invalid += 1
             return
         self._advance(m.t_ns)
@@ -350,6 +484,7 @@ class EkfEstimator:
     def _on_velocity(self, m: VelocityMeasurement) -> None:
         u = m.velocity_body_mps[0]
         if not math.isfinite(u):
+            self._counts_version += 1
             self._channels["surge_velocity"].invalid += 1
             return
         self._advance(m.t_ns)
@@ -358,12 +493,14 @@ class EkfEstimator:
     def _on_position(self, m: PositionFix) -> None:
         ch = self._channels["position"]
         if not (math.isfinite(m.north_m) and math.isfinite(m.east_m) and math.isfinite(m.sigma_m)):
+            self._counts_version += 1
             ch.invalid += 1
             return
         self._advance(m.t_ns)
         variance = max(ch.params.sigma, m.sigma_m) ** 2
         yn, ye, d2 = self.filter.position_innovation(m.north_m, m.east_m, variance)
         if d2 > ch.params.gate_chi2:
+            self._counts_version += 1
             ch.rejected += 1
             ch.in_a_row += 1
             if ch.in_a_row >= ch.params.reset_after_rejections:
@@ -374,66 +511,90 @@ class EkfEstimator:
         ch.in_a_row = 0
         ch.seen = True
         # sequential: the east residual is taken again after the north update moved x, y
-        self.filter.update_scalar(X, yn, self.filter.P[X, X] + variance)
+        self.filter.update_scalar(X, yn, self.filter.covariance()[X * 7] + variance)
         y, s = self.filter.innovation(Y, m.east_m, variance, angular=False)
         self.filter.update_scalar(Y, y, s)
 
     def _on_depth(self, m: DepthMeasurement) -> None:
         if not math.isfinite(m.depth_m):
+            self._counts_version += 1
             self._depth_invalid += 1
             return
-        self.depth.update(m.t_ns, m.depth_m)
+        if not self.depth.update(m.t_ns, m.depth_m):
+            self._counts_version += 1
 
     # ---- output
 
     def estimate(self) -> NavEstimate | None:
-        if not (self._channels["heading"].seen and self._channels["yaw_rate"].seen):
-            return None
-        x = self.filter.x[:, 0].tolist()
-        P = self.filter.P
-        have_depth = self.depth.t_ns is not None
-        return NavEstimate(
-            t_ns=self._t_ns if self._t_ns is not None else 0,
-            heading_rad=x[PSI],
-            yaw_rate_rads=x[PSI_DOT],
-            north_m=x[X],
-            east_m=x[Y],
-            surge_mps=x[U],
-            surge_accel_mps2=x[U_DOT],
-            position_sigma_m=math.sqrt(max(P[X, X], P[Y, Y], 0.0)),
-            depth_m=self.depth.depth_m if have_depth else None,
-            depth_rate_mps=self.depth.rate_mps if have_depth else None,
-        )
+        f = self.filter
+        if self._estimate_at == self._version and f.held_as_floats:
+            return self._estimate
+        if not self._has_estimate():
+            est = None
+        else:
+            x, P = f.state(), f.covariance()
+            depth = self.depth
+            have_depth = depth.t_ns is not None
+            est = new_estimate(  # NavEstimate's fields in order
+                self._t_ns if self._t_ns is not None else 0,
+                x[PSI], x[PSI_DOT], x[X], x[Y], x[U], x[U_DOT],
+                math.sqrt(max(P[X * 7], P[Y * 7], 0.0)),  # position_sigma_m
+                depth.depth_m if have_depth else None,
+                depth.rate_mps if have_depth else None,
+            )
+        self._estimate, self._estimate_at = est, self._version
+        return est
+
+    def _has_estimate(self) -> bool:
+        return self._channels["heading"].seen and self._channels["yaw_rate"].seen
 
     def health(self, now_ns: int | None = None) -> Health:
         reason = self._problem(now_ns)
         depth_reason = self._depth_problem(now_ns)
-        return Health(
-            healthy=reason is None,
-            reason=reason or "ok",
-            rejected={**{n: c.rejected for n, c in self._channels.items()}, "depth": self.depth.rejected},
-            resets={**{n: c.resets for n, c in self._channels.items()}, "depth": self.depth.resets},
-            invalid={**{n: c.invalid for n, c in self._channels.items()}, "depth": self._depth_invalid},
-            depth_ok=depth_reason is None,
-            depth_reason=depth_reason or "ok",
+        # the same verdict and counters as the last answer: the same (immutable) answer
+        key = (reason, depth_reason, self._counts_version)
+        if key == self._health_key:
+            return self._health
+        if self._counts_at != self._counts_version:
+            ch = self._channels
+            self._counts = (
+                {**{n: c.rejected for n, c in ch.items()}, "depth": self.depth.rejected},
+                {**{n: c.resets for n, c in ch.items()}, "depth": self.depth.resets},
+                {**{n: c.invalid for n, c in ch.items()}, "depth": self._depth_invalid},
+            )
+            self._counts_at = self._counts_version
+        rejected, resets, invalid = self._counts  # shared by the Health objects until a counter moves
+        self._health_key = key
+        self._health = new_health(  # Health's fields in order
+            reason is None, reason or "ok", depth_reason is None, depth_reason or "ok", rejected, resets, invalid
         )
+        return self._health
 
     def _problem(self, now_ns: int | None) -> str | None:
-        if self._t_ns is None or self.estimate() is None:
-            return "no estimate yet (needs heading and IMU)"
-        x, P = self.filter.x, self.filter.P
-        if not (np.isfinite(x).all() and np.isfinite(P).all()):
-            return "EKF state or covariance is not finite"
-        var = np.diagonal(P)
-        over = np.flatnonzero(var > self._max_var)
-        if over.size:
-            i = int(over[0])
-            return f"EKF {STATE_NAMES[i]} sigma {math.sqrt(var[i]):.3g} > {math.sqrt(self._max_var[i]):.3g}"
-        trace = float(var.sum())
-        if trace > self._params.health.max_trace:
-            return f"EKF covariance trace {trace:.4g} > {self._params.health.max_trace:.4g}"
+        if self._state_problem_at != self._version or not self.filter.held_as_floats:
+            self._state_problem_text = self._state_problem()
+            self._state_problem_at = self._version
+        if self._state_problem_text is not None:
+            return self._state_problem_text
         if now_ns is not None and self._last_imu_ns is not None and now_ns - self._last_imu_ns > self._imu_timeout_ns:
             return f"no IMU for {(now_ns - self._last_imu_ns) * 1e-9:.3g} s"
+        return None
+
+    def _state_problem(self) -> str | None:
+        """What is wrong with the filter whatever the time: no estimate, non-finite, covariance bounds."""
+        if self._t_ns is None or not self._has_estimate():
+            return "no estimate yet (needs heading and IMU)"
+        x, P = self.filter.state(), self.filter.covariance()
+        # a sum is finite only if every term is (or an overflow of huge finite terms: then look closer)
+        if not math.isfinite(sum(x) + sum(P)) and not all(map(math.isfinite, x + P)):
+            return "EKF state or covariance is not finite"
+        var = P[::7]
+        if any(map(operator.gt, var, self._max_var)):
+            i, v, limit = next((i, v, m) for i, (v, m) in enumerate(zip(var, self._max_var)) if v > m)
+            return f"EKF {STATE_NAMES[i]} sigma {math.sqrt(v):.3g} > {math.sqrt(limit):.3g}"
+        trace = sum(var)
+        if trace > self._params.health.max_trace:
+            return f"EKF covariance trace {trace:.4g} > {self._params.health.max_trace:.4g}"
         return None
 
     def _depth_problem(self, now_ns: int | None) -> str | None:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from cuv_hil.autopilot.estimate import Health, NavEstimate
+from cuv_hil.autopilot.estimate import Health, NavEstimate, new_estimate, new_health
 from cuv_hil.autopilot.measurements import (
     DepthMeasurement,
     HeadingMeasurement,
@@ -52,6 +52,9 @@ class RawEstimator:
         self._depth: float | None = None
         self._depth_rate: float | None = None
         self._invalid = dict.fromkeys(_CHANNELS, 0)
+        self._invalid_changes = 0  # bumped with every invalid count: the Health answered last holds until then
+        self._health_key: tuple | None = None
+        self._health: Health | None = None
         self._handlers = {
             ImuMeasurement: self._on_imu,
             HeadingMeasurement: self._on_heading,
@@ -63,6 +66,10 @@ class RawEstimator:
     def on_measurement(self, m: Measurement) -> None:
         self._handlers[type(m)](m)
 
+    def _count_invalid(self, channel: str) -> None:
+        self._invalid[channel] += 1
+        self._invalid_changes += 1
+
     def _seen(self, t_ns: int) -> None:
         self._t_ns = t_ns if self._t_ns is None else max(self._t_ns, t_ns)
 
@@ -73,15 +80,15 @@ class RawEstimator:
             self._imu_t_ns = m.t_ns
             self._seen(m.t_ns)
         else:
-            self._invalid["yaw_rate"] += 1
+            self._count_invalid("yaw_rate")
         if math.isfinite(accel):
             self._accel = accel
         else:
-            self._invalid["surge_accel"] += 1
+            self._count_invalid("surge_accel")
 
     def _on_heading(self, m: HeadingMeasurement) -> None:
         if not math.isfinite(m.heading_rad):
-            self._invalid["heading"] += 1
+            self._count_invalid("heading")
             return
         if self._heading_t_ns is not None and m.t_ns > self._heading_t_ns:
             dt = (m.t_ns - self._heading_t_ns) * 1e-9
@@ -94,21 +101,21 @@ class RawEstimator:
     def _on_velocity(self, m: VelocityMeasurement) -> None:
         u = m.velocity_body_mps[0]
         if not math.isfinite(u):
-            self._invalid["surge_velocity"] += 1
+            self._count_invalid("surge_velocity")
             return
         self._surge = u
         self._seen(m.t_ns)
 
     def _on_position(self, m: PositionFix) -> None:
         if not (math.isfinite(m.north_m) and math.isfinite(m.east_m)):
-            self._invalid["position"] += 1
+            self._count_invalid("position")
             return
         self._north, self._east = m.north_m, m.east_m
         self._seen(m.t_ns)
 
     def _on_depth(self, m: DepthMeasurement) -> None:
         if not math.isfinite(m.depth_m):
-            self._invalid["depth"] += 1
+            self._count_invalid("depth")
             return
         if self._depth is not None and self._depth_t_ns is not None and m.t_ns > self._depth_t_ns:
             self._depth_rate = (m.depth_m - self._depth) / ((m.t_ns - self._depth_t_ns) * 1e-9)
@@ -119,21 +126,14 @@ class RawEstimator:
     def estimate(self) -> NavEstimate | None:
         if self._heading_t_ns is None or self._imu_t_ns is None:
             return None
-        return NavEstimate(
-            t_ns=self._t_ns if self._t_ns is not None else 0,
-            heading_rad=self._heading,
-            yaw_rate_rads=self._rate,
-            north_m=self._north,
-            east_m=self._east,
-            surge_mps=self._surge,
-            surge_accel_mps2=self._accel,
-            position_sigma_m=0.0,
-            depth_m=self._depth,
-            depth_rate_mps=self._depth_rate,
+        return new_estimate(  # NavEstimate's fields in order (position_sigma_m 0.0: not known)
+            self._t_ns if self._t_ns is not None else 0,
+            self._heading, self._rate, self._north, self._east, self._surge, self._accel, 0.0,
+            self._depth, self._depth_rate,
         )
 
     def health(self, now_ns: int | None = None) -> Health:
-        if self.estimate() is None:
+        if self._heading_t_ns is None or self._imu_t_ns is None:
             reason: str | None = "no estimate yet (needs heading and IMU)"
         elif now_ns is not None and self._imu_t_ns is not None and now_ns - self._imu_t_ns > self._imu_timeout_ns:
             reason = f"no IMU for {(now_ns - self._imu_t_ns) * 1e-9:.3g} s"
@@ -145,13 +145,12 @@ class RawEstimator:
             depth_reason = f"no depth reading for {(now_ns - self._depth_t_ns) * 1e-9:.3g} s"
         else:
             depth_reason = None
-        zeros = dict.fromkeys(_CHANNELS, 0)
-        return Health(
-            healthy=reason is None,
-            reason=reason or "ok",
-            depth_ok=depth_reason is None,
-            depth_reason=depth_reason or "ok",
-            rejected=zeros,
-            resets=dict(zeros),
-            invalid=dict(self._invalid),
-        )
+        key = (reason, depth_reason, self._invalid_changes)
+        if key != self._health_key:  # else the same verdict and counts: the same (immutable) answer
+            zeros = dict.fromkeys(_CHANNELS, 0)
+            self._health_key = key
+            self._health = new_health(  # Health's fields in order
+                reason is None, reason or "ok", depth_reason is None, depth_reason or "ok",
+                zeros, dict(zeros), dict(self._invalid),
+            )
+        return self._health
