@@ -4,15 +4,21 @@ from __future__ import annotations
 
 import json
 import shutil
+import socket
 
 import pytest
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from cuv_hil.cli import main
 from cuv_hil.config import with_overrides
-from cuv_hil.errors import UserError
-from cuv_hil.launch import run_single_process
+from cuv_hil.errors import ConfigError, UserError
+from cuv_hil.launch import free_udp_port, run_single_process
 from cuv_hil.log import open_log
-from cuv_hil.mission.replay import replay
+from cuv_hil.mavlink import hil
+from cuv_hil.mavlink.connection import Link
+from cuv_hil.mission.replay import Flight, replay, replay_config
+from cuv_hil.mission.replay_link import ReplayLink
 from cuv_hil.system import load_run_config
 
 pytestmark = pytest.mark.timeout(120)
@@ -99,3 +105,84 @@ def test_missing_file(tmp_path):
     with pytest.raises(UserError):
         replay(str(tmp_path / "missing.mcap"))
     shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------- the replay's link
+
+
+def _datagrams() -> list[bytes]:
+    """What a plant (1, 51) and others may put on the HIL link: a tick, garbage, a cut frame, a stranger, a HEARTBEAT."""
+    plant = mavlink2.MAVLink(None, 1, 51)
+    stranger = mavlink2.MAVLink(None, 7, 9)
+
+    def frames(mav, *msgs) -> bytes:
+        out = b""
+        for m in msgs:
+            out += bytes(m.pack(mav))
+            mav.seq = (mav.seq + 1) & 0xFF
+        return out
+
+    tick = frames(plant, hil.vision_speed_estimate(4000, (0.5, 0.0, 0.0), 0.01),
+                  hil.hil_sensor(4000, accel_mps2=(0.1, 0.0, -9.81), gyro_rads=(0.0, 0.0, 0.02), mag_gauss=(0.2, 0.0, 0.4)))
+    sensor = frames(plant, hil.hil_sensor(8000, accel_mps2=(0.1, 0.0, -9.81)))
+    return [
+        tick,
+        b"\x00garbage" * 3,
+        sensor[:-5],  # cut short
+        frames(stranger, hil.hil_sensor(8000, accel_mps2=(0.0, 0.0, -9.81))),
+        frames(plant, mavlink2.MAVLink_heartbeat_message(12, 0, 0, 0, 4, 3)),  # not a hot message: pymavlink's path
+        sensor[:7] + bytes([sensor[7] ^ 0xFF]) + sensor[8:],  # a bad CRC
+        sensor,
+    ]
+
+
+def _fields(msg) -> tuple:
+    return msg.get_type(), msg.get_srcSystem(), tuple(getattr(msg, n) for n in msg.get_fieldnames())
+
+
+def test_replay_link_parses_and_packs_exactly_as_the_udp_link():
+    # GIVEN the autopilot's real UDP link and a replay link with the same identities
+    port = free_udp_port()
+    udp = Link(f"udpin:127.0.0.1:{port}", name="ap", source_system=1, source_component=1, peer=(1, 51))
+    replay_link = ReplayLink(name="ap", source_system=1, source_component=1, peer=(1, 51))
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sender.connect(("127.0.0.1", port))
+        # WHEN the same datagrams arrive at both, one by one
+        for data in _datagrams():
+            sender.send(data)
+            assert udp.wait(2.0)
+            got = udp.receive()
+            # THEN both hand over the same messages and count the same garbage, strangers and cut frames
+            assert [_fields(m) for m in replay_link.feed(data)] == [_fields(m) for m in got]
+            assert replay_link.counters == udp.counters
+        assert udp.counters.bad >= 3 and udp.counters.unexpected_source == 1
+        # AND what the autopilot sends is packed to the same bytes (same sequence numbers)
+        answers = [hil.servo_output_raw(4000, [1500 + k] * 6) for k in range(3)]
+        for msg in answers:
+            udp.send(msg)
+            replay_link.send(msg)
+        wire = []
+        for _ in answers:
+            sender.settimeout(2.0)
+            wire.append(sender.recv(65536))
+        assert replay_link.sent == wire and replay_link.counters.sent == udp.counters.sent == 3
+    finally:
+        sender.close()
+        udp.close()
+
+
+def test_a_log_older_than_a_parameter_replays_with_todays_default_and_says_so():
+    # GIVEN a logged config that predates a parameter (here: the control section's newest)
+    config = load_run_config().model_dump(mode="json")
+    old = json.loads(json.dumps(config))
+    newest = list(old["autopilot"]["navigation"]["control"])[-1]
+    del old["autopilot"]["navigation"]["control"][newest]
+    flight = Flight(config=old)
+    # WHEN its replay config is built THEN that parameter is today's default, and named
+    assert replay_config(flight).model_dump(mode="json") == config
+    assert flight.defaults_filled == [f"autopilot.navigation.control.{newest}"]
+    # AND a logged config that is wrong (not merely older) is still an error
+    old["autopilot"]["navigation"]["control"]["surge"] = "fast"
+    with pytest.raises(ConfigError):
+        replay_config(Flight(config=old))

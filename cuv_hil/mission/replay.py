@@ -19,19 +19,18 @@ from __future__ import annotations
 import base64
 import json
 import math
-import socket
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from cuv_hil.clock import MonotonicClock
 from cuv_hil.config import from_mapping, with_overrides
-from cuv_hil.errors import UserError
+from cuv_hil.errors import ConfigError, UserError
 from cuv_hil.log import FlightLog, open_log
 from cuv_hil.log.recorder import Recorder, run_metadata
+from cuv_hil.mission.replay_link import ReplayLink
 
 HIL_TOPIC = "/autopilot/link/hil"
 _SEGMENTS = ("autopilot", "single-process")
-_TICK_TIMEOUT_S = 5.0  # wall time the fresh autopilot gets per datagram
 
 
 @dataclass
@@ -45,6 +44,7 @@ class Flight:
     truth: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # t -> north, east, heading
     config: dict | None = None
     damage: str | None = None
+    defaults_filled: list[str] = field(default_factory=list)  # parameters the log predates: today's defaults
 
 
 def read_flight(log: FlightLog) -> Flight:
@@ -91,20 +91,62 @@ class Replayed:
 
 
 def replay_config(flight: Flight, *, config=None, overrides: dict[str, Any] | None = None):
-    """The logged run config (or ``config``), with ``overrides`` (dotted names) applied."""
-    from cuv_hil.system import RunConfig
+    """The logged run config (or ``config``), with ``overrides`` (dotted names) applied.
+
+    A log written before a parameter existed lacks it: such parameters take today's default
+    (``configs/default.yaml``) and are named in ``flight.defaults_filled``; a logged config
+    that is wrong otherwise is an error, as before.
+    """
+    from cuv_hil.system import RunConfig, load_run_config
 
     if config is None:
         if flight.config is None:
             raise UserError("the log carries no autopilot config (metadata 'config'): give one with --config")
-        config = from_mapping(flight.config, RunConfig, source="the log's metadata")
+        try:
+            config = from_mapping(flight.config, RunConfig, source="the log's metadata")
+        except ConfigError as exc:
+            merged, filled = _with_missing(flight.config, load_run_config().model_dump(mode="json"))
+            if not filled:
+                raise
+            try:
+                config = from_mapping(merged, RunConfig, source="the log's metadata")
+            except ConfigError:
+                raise exc from None
+            flight.defaults_filled = filled
     return with_overrides(config, overrides) if overrides else config
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _with_missing(logged: Any, default: Any, prefix: str = "") -> tuple[Any, list[str]]:
+    """``logged`` with every key it lacks taken from ``default``, recursively; the dotted names taken."""
+    if not (isinstance(logged, dict) and isinstance(default, dict)):
+        return logged, []
+    out, filled = dict(logged), []
+    for key, value in default.items():
+        if key not in logged:
+            out[key] = value
+            filled.append(prefix + key)
+        else:
+            out[key], more = _with_missing(logged[key], value, f"{prefix}{key}.")
+            filled += more
+    return out, filled
+
+
+def build_replay_autopilot(config, *, recorder=None) -> tuple:
+    """A fresh autopilot as ``system.build_autopilot`` builds it, on a :class:`ReplayLink`, and no GCS link.
+
+    The GCS link's input is not replayed (and a live ground station would see the replay).
+    """
+    from cuv_hil.autopilot.process import AutopilotProcess
+    from cuv_hil.system import build_navigator, build_reference
+
+    a = config.autopilot
+    link = ReplayLink(name="autopilot→plant (replay)", source_system=a.system_id, source_component=a.component_id,
+                      peer=(a.plant_system_id, a.plant_component_id))
+    navigator = build_navigator(a.navigation, a.estimator)
+    if a.reference is not None:
+        navigator.set_reference(build_reference(a.reference, a.navigation.guidance))
+    process = AutopilotProcess(a, link=link, navigator=navigator, recorder=recorder)
+    return process, link
 
 
 def run_replay(
@@ -118,52 +160,43 @@ def run_replay(
 ) -> tuple[list[bytes], Replayed, float]:
     """Feed the flight's input to a fresh autopilot; its answers, what it did, wall seconds.
 
-    Without ``out`` the autopilot logs nothing (replay at full speed); with it, everything.
+    Each logged datagram is parsed as the autopilot's link parses one and its messages are
+    handled by the process, in log order; the answers are what the process sent. Without
+    ``out`` the autopilot logs nothing (replay at full speed); with it, everything.
     """
     from cuv_hil.launch import FollowClock
-    from cuv_hil.system import build_autopilot, close_all
 
-    port = _free_port()
-    # the GCS link's input is not replayed: no ground-station port (a live QGC would see the replay)
-    config = with_overrides(config, {"autopilot.link": f"udpin:127.0.0.1:{port}", "autopilot.gcs": None})
+    config = with_overrides(config, {"autopilot.gcs": None})
     recorder = None
     log_clock = FollowClock()
     if out is not None:
         meta = run_metadata(config=config, seed=config.seed, argv=argv, segment="replay")
         recorder = Recorder(out, metadata=meta, clock=log_clock)
     replayed = Replayed()
-    process, closers = build_autopilot(config, recorder=recorder)
-    log_clock.source = lambda: process.t_ns
-    answers: list[bytes] = []
-    clock = MonotonicClock(speed) if speed else None
-    wall = MonotonicClock()
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        sock.connect(("127.0.0.1", port))
-        sock.setblocking(False)
+        process, link = build_replay_autopilot(config, recorder=recorder)
+        log_clock.source = lambda: process.t_ns
+        clock = MonotonicClock(speed) if speed else None
+        wall = MonotonicClock()
         t0_ns = flight.rx[0][0] if flight.rx else 0
         total = len(flight.rx)
+        every = max(1, total // 200)  # progress: 200 updates, whatever the length
+        counters, handle, feed, take = process.counters, process.handle, link.feed, replayed.take
         for i, (t_ns, data) in enumerate(flight.rx):
             if clock is not None:
                 clock.sleep_until_ns(t_ns - t0_ns)
-            steps = process.counters.steps
-            sock.send(data)
-            process.serve_once(_TICK_TIMEOUT_S)
-            if process.counters.steps != steps:
-                replayed.take(process)
-            while True:
-                try:
-                    answers.append(sock.recv(65536))
-                except BlockingIOError:
-                    break
-            if progress is not None and (i % 2500 == 0 or i + 1 == total):
+            steps = counters.steps
+            for msg in feed(data):
+                handle(msg)
+            if counters.steps != steps:
+                take(process)
+            if progress is not None and (i % every == 0 or i + 1 == total):
                 progress(i + 1, total)
+        wall_s = wall.now_ns() / 1e9
     finally:
-        sock.close()
-        close_all(closers)
         if recorder is not None:
             recorder.close()
-    return answers, replayed, wall.now_ns() / 1e9
+    return link.sent, replayed, wall_s
 
 
 def _position_errors(estimates: dict, truth: dict) -> dict:
@@ -250,5 +283,6 @@ def replay(
         "overrides": dict(overrides or {}),
         "out": out,
         "damaged": flight.damage,
+        "defaults_filled": flight.defaults_filled,
     })
     return result

@@ -1,0 +1,120 @@
+"""The HIL link of a replayed autopilot: the flight log is its transport, nothing goes on a socket.
+
+``AutopilotProcess`` talks to a ``cuv_hil.mavlink.connection.Link``; in replay it gets a
+:class:`ReplayLink` instead, which parses and packs exactly as ``Link`` does over UDP (the
+same fast codec with pymavlink behind it, the same sequence numbers, the same counters and
+tap calls), so the answers are the bytes the autopilot would have put on the wire, without a
+socket, a poll and a kernel round trip per datagram.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink's dialects are used)
+from pymavlink.dialects.v20 import common as mavlink2
+
+from cuv_hil.mavlink.codec import FrameCodec
+from cuv_hil.mavlink.connection import LinkCounters, LinkTap
+
+
+class ReplayLink:
+    """A ``Link`` for ``AutopilotProcess`` whose input is fed (``feed``) and whose output is kept (``sent``).
+
+    ``feed(datagram)`` parses one logged datagram as ``Link.receive`` parses one it read
+    (datagram framing: a frame cut short is counted bad and dropped; messages from anyone
+    but ``peer`` are counted and dropped) and returns the messages to hand to the process.
+    ``send``/``send_many`` pack as ``Link`` does; each write is appended to ``sent``.
+    """
+
+    def __init__(self, *, name: str, source_system: int, source_component: int, peer: tuple[int, int]) -> None:
+        self.name = name
+        self.url = "replay:"
+        self.peer = peer
+        self.counters = LinkCounters()
+        self.tap: LinkTap | None = None
+        self.sent: list[bytes] = []
+        self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self._mav.robust_parsing = True
+        self._codec = FrameCodec(self._mav)
+
+    @property
+    def mav(self) -> mavlink2.MAVLink:
+        return self._mav
+
+    @property
+    def local_port(self) -> None:
+        return None
+
+    # ------------------------------------------------------------------ sending
+
+    def send(self, msg) -> None:
+        self.send_many((msg,))
+
+    def send_many(self, msgs: Sequence) -> None:
+        mav = self._mav
+        pack = self._codec.pack
+        frames = []
+        for msg in msgs:
+            frames.append(pack(msg))
+            mav.seq = (mav.seq + 1) & 0xFF
+        if not frames:
+            return
+        data = b"".join(frames)
+        self.sent.append(data)
+        self.counters.sent += len(frames)
+        if self.tap is not None:
+            self.tap.sent(data, msgs)
+
+    def write_bytes(self, data: bytes) -> bool:
+        self.sent.append(bytes(data))
+        return True
+
+    # ---------------------------------------------------------------- receiving
+
+    def feed(self, data: bytes) -> list:
+        """The messages of one received datagram that the process handles, counted as ``Link`` counts them."""
+        out: list = []
+        counters = self.counters
+        mav = self._mav
+        # whole good frames of the HIL messages, nothing pending (as Link); None: pymavlink parses
+        msgs = self._codec.parse(data) if len(mav.buf) == mav.buf_index else None
+        if msgs is None:
+            try:
+                msgs = mav.parse_buffer(data) or ()
+            except Exception:  # pymavlink raises on some malformed headers even when robust (as Link)
+                msgs = ()
+                counters.bad += 1
+                self._reset_parser()
+            if mav.buf_len() > 0:  # a datagram is complete or lost: a frame cut short is dropped
+                counters.bad += 1
+                self._reset_parser()
+        peer = self.peer
+        for msg in msgs:
+            if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
+                counters.bad += 1
+            elif (msg.get_srcSystem(), msg.get_srcComponent()) != peer:
+                counters.unexpected_source += 1
+            else:
+                counters.received += 1
+                out.append(msg)
+        if self.tap is not None:
+            self.tap.received(data, out)
+        return out
+
+    def _reset_parser(self) -> None:
+        p = self._mav
+        p.buf = bytearray()
+        p.buf_index = 0
+        p.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
+    # ------------------------------------------------------------ no transport
+
+    def receive(self) -> list:
+        return []
+
+    def wait(self, timeout_s: float, spin_s: float = 0.0, *, also: Sequence = ()) -> bool:
+        return False
+
+    def close(self) -> None:
+        pass
