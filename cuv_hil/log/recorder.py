@@ -351,7 +351,13 @@ class Recorder:
         """Queue one compact record on a channel from :meth:`link_channel` (the taps' hot path);
         ``count``: the messages the link counted for it (kept in the record's MCAP sequence
         field, so the expansion can check it decoded exactly that many)."""
-        with self._lock:
+        with self._lock:  # _queue_one inlined for the common case: this runs ~7 times a tick
+            if self._error is None and not self._closed and t_ns.__class__ is int and 0 <= t_ns < _TIME_END:
+                self._queue.append((channel_id, t_ns, data, t_ns, count))
+                self._queued_bytes += len(data)
+                if self._clock.now_ns() - self._last_flush_ns >= self._flush_period_ns or self._queued_bytes >= self._chunk_size:
+                    self._flush(self._clock.now_ns())
+                return self._error is None
             return self._queue_one(channel_id, t_ns, data, t_ns, count)
 
     def _queue_one(self, channel_id: int, t_ns: int, data: bytes, publish_ns: int, sequence: int = 0) -> bool:
