@@ -196,8 +196,12 @@ class GroundStation:
         self._t0: float | None = None
         self._next_hb = self._next_manual = self._next_params = self._next_mission = 0.0
 
-    def step(self, now: float) -> None:
+    def step(self, now: float, clock=None) -> None:
+        """``clock()`` (the same time base as ``now``) stamps each message: an upload's
+        requests and items can all be exchanged within one step."""
         while (msg := self.conn.recv_match(blocking=False)) is not None:
+            if clock is not None:
+                now = clock()
             kind = msg.get_type()
             if kind == "BAD_DATA":
                 self.report.bad_data += 1
@@ -358,7 +362,7 @@ def run(args: argparse.Namespace) -> dict:
                 proc.terminate()
                 proc.wait(timeout=30)
                 break
-            gcs.step(now)
+            gcs.step(now, lambda: time.monotonic() - t0)
             if now >= next_sample:
                 if len(pids) < 2:
                     pids.update(children(proc.pid))
