@@ -6,12 +6,15 @@ sensor suite (configs/sensors/default.yaml) at its rates, as the bridge does eve
 step. The batched figure is one RK4 step of K decoupled vehicles divided by K. For
 scale: Fossen's Python Vehicle Simulator takes about 85 µs per step of its REMUS 100
 model. The floor rows (one Python float multiply-add, one numpy multiply over K) say how
-fast this machine is running now: the machine is shared, so compare against them.
+fast this machine is running now: the machine is shared, so compare against them. The
+batched rows also give the CPU time of this thread per vehicle-step (``thread_time``): on
+a loaded host the wall figure counts the time other jobs held the core, the CPU one does not.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 import timeit
 
 import numpy as np
@@ -50,6 +53,24 @@ def _measure_seconds(text: str) -> float:
     if not 0 < value <= 60:  # also refuses nan
         raise UserError(f"--min-time {text}: must be > 0 and <= 60 s")
     return value
+
+
+def _cpu_per_call_ns(fn, min_time_s: float, repeats: int = 5) -> float:
+    """Best-of-``repeats`` CPU time of this thread per call of ``fn`` [ns]."""
+    n, spent = 1, 0
+    while spent < min_time_s * 1e9 / repeats and n < 1 << 24:
+        n *= 2
+        t0 = time.thread_time_ns()
+        for _ in range(n):
+            fn()
+        spent = time.thread_time_ns() - t0
+    best = spent / n
+    for _ in range(repeats - 1):
+        t0 = time.thread_time_ns()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.thread_time_ns() - t0) / n)
+    return best
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -108,13 +129,16 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     demand = np.tile(np.array(DEMAND).reshape(6, 1), (1, k))
     fleet = BatchedDecoupled(params, eta0, np.zeros((6, k)), current=False)
     ns = per_call_ns(lambda: fleet.step(demand, _MS)) / k
+    cpu = _cpu_per_call_ns(lambda: fleet.step(demand, _MS), min_time_s) / k
     rows.append(Row(f"batched decoupled, still water: per vehicle-step (K = {k})", ns, "ns", "<= 60 ns", ns <= 60.0,
-                    f"= {ns / element_ns:.0f} passes of a numpy multiply"))
+                    f"= {ns / element_ns:.0f} passes of a numpy multiply; CPU {cpu:.1f} ns"))
     drifting = BatchedDecoupled(params, eta0, np.zeros((6, k)), current=True)
     current = np.tile(np.array([[0.15], [0.05], [0.0]]), (1, k))
     ns_c = per_call_ns(lambda: drifting.step(demand, _MS, current)) / k
+    cpu_c = _cpu_per_call_ns(lambda: drifting.step(demand, _MS, current), min_time_s) / k
     rows.append(Row(f"batched decoupled, per-vehicle current: per vehicle-step (K = {k})", ns_c, "ns",
-                    note=f"= {ns_c / element_ns:.0f} passes; adds the sway DOF and the water-relative velocity"))
+                    note=f"= {ns_c / element_ns:.0f} passes; CPU {cpu_c:.1f} ns; adds the sway DOF and the "
+                         "water-relative velocity"))
 
     rows.append(Row(f"floor: one numpy multiply over K = {k}, per element", element_ns, "ns"))
     rows.append(Row("floor: one Python float multiply-add", float_ns, "ns"))
