@@ -4,9 +4,9 @@
 backend: python              # python | firmware (the C node of firmware_proto/, same frames bit for bit)
 
 bus:
-  interface: inproc          # any python-can interface: inproc or virtual (one process; inproc is ours, ~8x cheaper a frame), socketcan, udp_multicast (netns only)
-  channel: cuv-hil           # inproc/virtual: any name shared by the bus users
-  bitrate_bps: null          # inproc/virtual/udp_multicast have none; socketcan takes it from `ip link`
+  interface: virtual         # any python-can interface: virtual or inproc (one process; inproc is ours, a copy per frame instead of per receiver), socketcan, udp_multicast (netns only)
+  channel: cuv-hil           # virtual/inproc: any name shared by the bus users
+  bitrate_bps: null          # virtual/inproc/udp_multicast have none; socketcan takes it from `ip link`
 
 bank:
   node_ids: [21, 22, 23, 24, 25, 26]   # ESC index 0 HL, 1 HR, 2 VFL, 3 VFR, 4 VBL, 5 VBR (DESIGN.md); *assumed*: free IDs above the gateway's

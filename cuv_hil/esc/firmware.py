@@ -18,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+import struct
 from pathlib import Path
 
 from cuv_hil.errors import UserError
@@ -152,6 +153,13 @@ def _aligned_buffer(size: int) -> ctypes.Array:
     return (ctypes.c_uint64 * ((size + 7) // 8))()
 
 
+# dc_frame as bytes: id (native uint32), len, data[8], padding to its size
+_CFRAME_SIZE = ctypes.sizeof(CFrame)
+_CFRAME = struct.Struct(f"=IB{FRAME_DATA_MAX}s{_CFRAME_SIZE - 5 - FRAME_DATA_MAX}x")
+_TELEMETRY = struct.Struct("=fffi")  # esc_telemetry
+_TELEMETRY_ZERO = bytes(_TELEMETRY.size)
+
+
 def _frame_tuple(frame: CFrame) -> Frame:
     return frame.id, ctypes.string_at(ctypes.addressof(frame.data), frame.len)
 
@@ -208,20 +216,22 @@ class FirmwareEscNode:
         start_us = _check_config_time("start_us", start_us)
         if lib.esc_node_init(self._node, ctypes.byref(cfg), ctypes.byref(self._hardware), None, start_us):
             raise ValueError(f"firmware refused the node configuration: node_id {node_id}, esc_index {esc_index}, {config}")
+        self._on_frame = lib.escfw_node_on_frame  # called for every frame and poll: looked up once
+        self._poll = lib.esc_node_poll
 
     def _on_read_telemetry(self, _user: int | None, duty_raw: int, out: ctypes.POINTER(CTelemetry)) -> None:
         # An exception cannot cross into C: keep it and raise it once esc_node_poll returns.
         try:
             voltage_v, current_a, temperature_k, rpm = self._read_telemetry(duty_raw)
-            t = out[0]
-            t.voltage_v = _as_float32(voltage_v)
-            t.current_a = _as_float32(current_a)
-            t.temperature_k = _as_float32(temperature_k)
-            t.rpm = min(max(int(rpm), INT32_MIN), INT32_MAX)  # int18 saturation is the firmware's
+            rpm = int(rpm)
+            # the struct written in one copy (a field at a time costs a ctypes attribute each); packing
+            # "f" rounds to float32 exactly as assigning a c_float does
+            packed = _TELEMETRY.pack(_as_float32(voltage_v), _as_float32(current_a), _as_float32(temperature_k),
+                                     INT32_MIN if rpm < INT32_MIN else INT32_MAX if rpm > INT32_MAX else rpm)
+            ctypes.memmove(out, packed, _TELEMETRY.size)  # int18 saturation is the firmware's
         except BaseException as exc:  # noqa: BLE001 - re-raised after the C call
             self._callback_error = exc
-            out[0].voltage_v = out[0].current_a = out[0].temperature_k = 0.0
-            out[0].rpm = 0
+            ctypes.memmove(out, _TELEMETRY_ZERO, _TELEMETRY.size)
 
     @property
     def duty_raw(self) -> int:
@@ -238,14 +248,26 @@ class FirmwareEscNode:
 
     def on_frame(self, now_us: int, can_id: int, data: bytes) -> None:
         # The bytes go to C as they are; a CAN FD frame (> 8 bytes) is counted bad_length there.
-        self._lib.escfw_node_on_frame(self._node, _check_time(now_us), can_id & 0xFFFF_FFFF, bytes(data), len(data))
+        if not 0 <= now_us <= UINT64_MAX:
+            _check_time(now_us)
+        self._on_frame(self._node, now_us, can_id & 0xFFFF_FFFF, bytes(data), len(data))
 
     def poll(self, now_us: int) -> list[Frame]:
-        n = self._lib.esc_node_poll(self._node, _check_time(now_us), self._frames_out, MAX_FRAMES_PER_POLL)
+        if not 0 <= now_us <= UINT64_MAX:
+            _check_time(now_us)
+        n = self._poll(self._node, now_us, self._frames_out, MAX_FRAMES_PER_POLL)
         if self._callback_error is not None:
             error, self._callback_error = self._callback_error, None
             raise error
-        return [_frame_tuple(self._frames_out[i]) for i in range(n)]
+        if not n:
+            return []
+        # the frames read from one copy of the output array (struct, not a ctypes object per field)
+        raw = bytes(self._frames_out)
+        out = []
+        for i in range(n):
+            can_id, length, data = _CFRAME.unpack_from(raw, i * _CFRAME_SIZE)
+            out.append((can_id, data[:length]))
+        return out
 
 
 class FirmwareCodec:

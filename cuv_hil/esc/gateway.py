@@ -13,7 +13,7 @@ from typing import NamedTuple, Sequence
 
 import can
 
-from cuv_hil.esc.bus import can_id_of, message_of, pending
+from cuv_hil.esc.bus import message_of, receive
 from cuv_hil.esc.dronecan import Receiver, Transmitter
 from cuv_hil.esc.messages import (
     DATA_TYPES,
@@ -29,6 +29,7 @@ from cuv_hil.esc.messages import (
 from cuv_hil.esc.node import DUTY_RAW_MAX, FRAME_PRIORITY
 from cuv_hil.esc.params import N_ESC, GatewayParams
 
+ESC_STATUS_ID = ESC_STATUS.data_type_id
 GATEWAY_COUNTERS = ("commands_sent", "clamped", "pwm_off", "rejected_non_finite", "send_errors", "bus_errors",
                     "statuses", "node_statuses", "status_bad_index")
 
@@ -63,9 +64,11 @@ class EscGateway:
     def __init__(self, params: GatewayParams, bus: can.BusABC) -> None:
         self.params = params
         self._bus = bus
-        self._tx = Transmitter(params.node_id, FRAME_PRIORITY)
+        self._raw_command_tx = Transmitter(params.node_id, FRAME_PRIORITY).publisher(RAW_COMMAND)
         self._rx = Receiver([ESC_STATUS, NODE_STATUS], own_node_id=params.node_id, known_type_ids=DATA_TYPES)
         self._counts = dict.fromkeys(GATEWAY_COUNTERS, 0)
+        # per channel, in channel order: (the ESC index it drives, whether it is reversed)
+        self._channels = tuple(zip(params.channel_to_esc, params.reversed))
         self.statuses: list[StatusReading | None] = [None] * N_ESC
         self.node_statuses: dict[int, NodeStatus] = {}
         self.tap = None  # sees every frame sent and taken: sent(can_id, data), received(can_id, data)
@@ -77,65 +80,82 @@ class EscGateway:
     def send_pwm(self, pwm_us: Sequence[float], now_ns: int) -> tuple[int, ...] | None:
         """One RawCommand from six PWM widths (0 = channel off = neutral); the command sent, or None."""
         self._check_length(pwm_us)
-        if not all(math.isfinite(p) for p in pwm_us):
+        if not all(map(math.isfinite, pwm_us)):
             self._counts["rejected_non_finite"] += 1
             return None
-        fractions = []
-        for pwm in pwm_us:
+        # pwm_to_fraction and fractions_to_command in one pass (the same arithmetic): this runs every step
+        params = self.params
+        low, neutral, high = params.pwm_min_us, params.pwm_neutral_us, params.pwm_max_us
+        cmd = [0] * N_ESC
+        off = clamped = 0
+        for pwm, (esc, flip) in zip(pwm_us, self._channels):
             if pwm == 0:
-                self._counts["pwm_off"] += 1
-                fractions.append(0.0)
-                continue
-            fraction, clamped = pwm_to_fraction(pwm, self.params)
-            self._counts["clamped"] += clamped
-            fractions.append(fraction)
-        return self._send(fractions)
+                off += 1
+                continue  # neutral: round(0.0 * DUTY_RAW_MAX) == 0
+            if pwm < low:
+                limited = low
+            elif pwm > high:
+                limited = high
+            else:
+                limited = pwm
+            clamped += limited != pwm
+            fraction = (limited - neutral) / (high - neutral) if limited >= neutral else (limited - neutral) / (neutral - low)
+            value = round(fraction * DUTY_RAW_MAX)
+            cmd[esc] = -value if flip else value
+        self._counts["pwm_off"] += off
+        self._counts["clamped"] += clamped
+        return self._send(tuple(cmd))
 
     def send_normalized(self, values: Sequence[float], now_ns: int) -> tuple[int, ...] | None:
         """One RawCommand from six −1…1 values; the command sent, or None."""
         self._check_length(values)
-        if not all(math.isfinite(v) for v in values):
+        if not all(map(math.isfinite, values)):
             self._counts["rejected_non_finite"] += 1
             return None
-        fractions = [min(max(v, -1.0), 1.0) for v in values]
+        fractions = [-1.0 if v < -1.0 else 1.0 if v > 1.0 else v for v in values]
         self._counts["clamped"] += sum(f != v for f, v in zip(fractions, values))
-        return self._send(fractions)
+        return self._send(fractions_to_command(fractions, self.params))
 
     def poll(self, now_ns: int) -> None:
         """Take every pending frame; keep the latest Status per ESC index and NodeStatus per node."""
         now_us = now_ns // 1000
-        for message in pending(self._bus, self._counts):
-            can_id, data = can_id_of(message), bytes(message.data)
-            if self.tap is not None:
-                self.tap.received(can_id, data)
-            transfer = self._rx.accept(now_us, can_id, data)
-            if transfer is None:
-                continue
-            if transfer.data_type_id == ESC_STATUS.data_type_id:
-                status = decode_esc_status(transfer.payload)
-                if status.esc_index >= N_ESC:
-                    self._counts["status_bad_index"] += 1
+        frames = receive(self._bus, self._counts)
+        if frames:
+            accept = self._rx.accept
+            tap = self.tap
+            counts = self._counts
+            for can_id, data in frames:
+                if tap is not None:
+                    tap.received(can_id, data)
+                transfer = accept(now_us, can_id, data)
+                if transfer is None:
                     continue
-                self.statuses[status.esc_index] = StatusReading(now_ns, transfer.source_node_id, status)
-                self._counts["statuses"] += 1
-            else:
-                self.node_statuses[transfer.source_node_id] = decode_node_status(transfer.payload)
-                self._counts["node_statuses"] += 1
+                if transfer.data_type_id == ESC_STATUS_ID:
+                    status = decode_esc_status(transfer.payload)
+                    if status.esc_index >= N_ESC:
+                        counts["status_bad_index"] += 1
+                        continue
+                    self.statuses[status.esc_index] = StatusReading(now_ns, transfer.source_node_id, status)
+                    counts["statuses"] += 1
+                else:
+                    self.node_statuses[transfer.source_node_id] = decode_node_status(transfer.payload)
+                    counts["node_statuses"] += 1
         self._rx.expire(now_us)
 
     def _check_length(self, values: Sequence[float]) -> None:
         if len(values) != N_ESC:
             raise ValueError(f"{N_ESC} actuator channels expected, got {len(values)}")
 
-    def _send(self, fractions: list[float]) -> tuple[int, ...]:
-        cmd = fractions_to_command(fractions, self.params)
-        for can_id, data in self._tx.frames(RAW_COMMAND, encode_raw_command(cmd)):
+    def _send(self, cmd: tuple[int, ...]) -> tuple[int, ...]:
+        bus = self._bus
+        tap = self.tap
+        for can_id, data in self._raw_command_tx.frames(encode_raw_command(cmd)):
             try:
-                self._bus.send(message_of(can_id, data))
+                bus.send(message_of(can_id, data))
             except can.CanError:
                 self._counts["send_errors"] += 1
                 continue
-            if self.tap is not None:
-                self.tap.sent(can_id, data)
+            if tap is not None:
+                tap.sent(can_id, data)
         self._counts["commands_sent"] += 1
         return cmd

@@ -137,25 +137,23 @@ class EscNode:
             self._warning = True
             self._target_raw = self._duty_raw = self._acc = 0
             self._counts["timeouts"] += 1
-        self._ramp(now_us)
-        if now_us < self._next_status_us and now_us < self._next_node_status_us:
-            return []
-        return self._publish(now_us)
-
-    def _ramp(self, now_us: int) -> None:
+        # the ramp (docs/esc_node.md), here rather than in a method: every node runs it every step
         dt_us = 0 if self._last_poll_us is None else max(0, now_us - self._last_poll_us)
         self._last_poll_us = now_us
         duty, target = self._duty_raw, self._target_raw
         if duty == target:  # the accumulator is 0 then, and stays 0
             self._acc = 0
-            return
-        step, self._acc = divmod(self._acc + self._ramp_rate_raw_per_s * dt_us, 1_000_000)
-        delta = target - duty
-        if abs(delta) <= step:
-            self._duty_raw = target
-            self._acc = 0
         else:
-            self._duty_raw = duty + step if delta > 0 else duty - step
+            step, self._acc = divmod(self._acc + self._ramp_rate_raw_per_s * dt_us, 1_000_000)
+            delta = target - duty
+            if abs(delta) <= step:
+                self._duty_raw = target
+                self._acc = 0
+            else:
+                self._duty_raw = duty + step if delta > 0 else duty - step
+        if now_us < self._next_status_us and now_us < self._next_node_status_us:
+            return []
+        return self._publish(now_us)
 
     def _publish(self, now_us: int) -> list[Frame]:
         frames: list[Frame] = []

@@ -16,12 +16,13 @@ N_ESC = 6  # ESC index 0 HL, 1 HR, 2 VFL, 3 VFR, 4 VBL, 5 VBR (DESIGN.md)
 
 
 class BusParams(Model):
-    """A python-can bus: any interface python-can knows (inproc, virtual, socketcan, udp_multicast, …).
+    """A python-can bus: any interface python-can knows (virtual, socketcan, udp_multicast, inproc, …).
 
-    ``inproc`` is this package's in-process bus (``cuv_hil/esc/inproc_bus.py``), the cheap one for the lockstep loop.
+    ``virtual`` is python-can's own in-process bus (the default); ``inproc`` is this package's
+    (``cuv_hil/esc/inproc_bus.py``), the same semantics with one copy per frame instead of one per receiver.
     """
 
-    interface: str = "inproc"
+    interface: str = "virtual"
     channel: str = "cuv-hil"
     bitrate_bps: int | None = Field(default=None, gt=0)  # only for interfaces with a real bit rate
 
