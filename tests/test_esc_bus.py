@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import can
@@ -9,7 +10,7 @@ import pytest
 
 from cuv_hil.cli import main
 from cuv_hil.errors import UserError
-from cuv_hil.esc.bus import can_id_of, message_of, network_interfaces, open_bus, require_private_namespace
+from cuv_hil.esc.bus import can_id_of, message_of, network_interfaces, open_bus, receive, require_private_namespace
 from cuv_hil.esc.dronecan import CAN_EFF_FLAG, CAN_RTR_FLAG
 from cuv_hil.esc.params import BusParams
 
@@ -57,6 +58,39 @@ def test_frame_conversions_keep_the_flags() -> None:
     assert can_id_of(message) == CAN_EFF_FLAG | 0x10040615
     assert can_id_of(can.Message(arbitration_id=0x123, is_extended_id=False)) == 0x123
     assert can_id_of(can.Message(arbitration_id=5, is_extended_id=True, is_remote_frame=True)) == CAN_EFF_FLAG | CAN_RTR_FLAG | 5
+
+
+def test_a_frame_is_a_message_whose_copies_share_its_immutable_data() -> None:
+    # GIVEN a frame built by the codec's edge (from a bytearray, as a caller might hand it)
+    frame = message_of(CAN_EFF_FLAG | 0x10040615, bytearray(b"\x01\xc0"))
+    assert isinstance(frame, can.Message) and type(frame.data) is bytes and frame.dlc == 2
+    assert frame.equals(can.Message(arbitration_id=0x10040615, is_extended_id=True, data=b"\x01\xc0"))
+    # WHEN it is deep-copied and copied THEN the copies are new messages with equal fields and the same data object
+    for clone in (copy.deepcopy(frame), copy.copy(frame)):
+        assert clone is not frame and type(clone) is type(frame) and clone.equals(frame)
+        assert clone.data is frame.data
+        # AND their own fields can change without touching the original (python-can's virtual bus sets these)
+        clone.timestamp, clone.channel, clone.is_rx = 12.5, "somewhere", False
+        assert (frame.timestamp, frame.channel, frame.is_rx) == (0.0, None, True)
+    # AND a channel object that could change is deep-copied, as can.Message does
+    frame.channel = ["a", "list"]
+    assert copy.deepcopy(frame).channel == frame.channel and copy.deepcopy(frame).channel is not frame.channel
+
+
+def test_the_virtual_bus_hands_each_receiver_its_own_copy_of_a_frame() -> None:
+    sender, *receivers = [can.Bus(interface="virtual", channel="test-frame-copies") for _ in range(3)]
+    try:
+        frame = message_of(CAN_EFF_FLAG | 0x10040615, b"\x01\xc0")
+        sender.send(frame)
+        got = [bus.recv(timeout=1.0) for bus in receivers]
+        assert got[0] is not got[1] and all(m.equals(frame, timestamp_delta=None, check_channel=False) and m.is_rx for m in got)
+        assert all(m.channel == "test-frame-copies" for m in got) and frame.channel is None
+        assert [receive(bus, {"bus_errors": 0}) for bus in receivers] == [[], []]
+        sender.send(frame)
+        assert [receive(bus, {"bus_errors": 0}) for bus in receivers] == [[(CAN_EFF_FLAG | 0x10040615, b"\x01\xc0")]] * 2
+    finally:
+        for bus in (sender, *receivers):
+            bus.shutdown()
 
 
 @pytest.mark.parametrize("argv, text", [
