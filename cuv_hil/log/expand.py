@@ -64,6 +64,28 @@ def link_message(channel: Channel, data: bytes) -> dict:
     return link_bytes(meta.get("protocol", ""), meta.get("link", ""), meta.get("direction", ""), raw, ids)
 
 
+_FAST_IDS: tuple[int, ...] | None = None
+
+
+def _fast_ids(mavlink2) -> tuple[int, ...]:
+    """The HIL link's messages and the GCS telemetry stream's: parsed by the links' codec."""
+    global _FAST_IDS
+    if _FAST_IDS is None:
+        from cuv_hil.mavlink.codec import HOT_MESSAGE_IDS, spec_for
+
+        ids = list(HOT_MESSAGE_IDS)
+        for name in ("HEARTBEAT", "SYS_STATUS", "ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "VFR_HUD",
+                     "BATTERY_STATUS", "EXTENDED_SYS_STATE", "MISSION_CURRENT", "HOME_POSITION"):
+            msg_id = getattr(mavlink2, f"MAVLINK_MSG_ID_{name}", None)
+            try:
+                spec_for(msg_id)
+            except Exception:  # a message the generator cannot take stays with pymavlink
+                continue
+            ids.append(msg_id)
+        _FAST_IDS = tuple(ids)
+    return _FAST_IDS
+
+
 def _plain(value: Any) -> Any:
     return list(value) if isinstance(value, (bytes, bytearray)) else value
 
@@ -81,6 +103,7 @@ class Expansion:
     def expander(self, channel: Channel, schema: tuple[str, str, bytes]) -> Callable[[bytes, int], list[tuple[int, bytes]]]:
         """A function from one compact record (its bytes, and its MCAP sequence: the number of
         messages the link counted, 0 if not given) to its ``(output channel, JSON)`` messages."""
+        from cuv_hil.mavlink.codec import FrameCodec  # the links' own fast parser (pymavlink's objects)
         from cuv_hil.mavlink.esc_status import mavlink2  # the links' dialect, with ESC_STATUS
 
         name, _, data = schema
@@ -91,6 +114,7 @@ class Expansion:
         decode = payload in ("mavlink", "mavlink-listed")
         parser = mavlink2.MAVLink(None)
         parser.robust_parsing = True
+        fast = FrameCodec(parser, _fast_ids(mavlink2)).parse
         bad_types = (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)
 
         def expand(record: bytes, counted: int = 0) -> list[tuple[int, bytes]]:
@@ -98,10 +122,12 @@ class Expansion:
             out = [(link_id, orjson.dumps(link_bytes(protocol, link, direction, raw, ids)))]
             if decode and packets:
                 whole = True
-                try:
-                    msgs = parser.parse_buffer(packets) or ()
-                except Exception:  # pymavlink raises on some malformed headers even when robust
-                    msgs, whole = (), False
+                msgs = fast(packets)  # None unless every byte is a whole, CRC-good frame it knows
+                if msgs is None:
+                    try:
+                        msgs = parser.parse_buffer(packets) or ()
+                    except Exception:  # pymavlink raises on some malformed headers even when robust
+                        msgs, whole = (), False
                 if parser.buf_len() > 0:  # a torn packet: drop it, as a datagram link does
                     whole = False
                     parser.buf, parser.buf_index = bytearray(), 0

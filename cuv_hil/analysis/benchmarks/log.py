@@ -43,12 +43,20 @@ def _positive(text: str) -> float:
 
 def _lockstep_wall_s(config, log_path: Path | None) -> float:
     """Wall seconds of a single-process lockstep run's loop (start-up excluded)."""
+    return _lockstep_run_s(config, log_path)[0]
+
+
+def _lockstep_run_s(config, log_path: Path | None) -> tuple[float, float]:
+    """Wall seconds of a single-process lockstep run's loop, and of the whole run (start-up,
+    loop and, with a log, the recorder's close that expands the segment into the flight log)."""
     from cuv_hil.launch import run_single_process
 
+    t0 = time.perf_counter()
     result = run_single_process(config, should_stop=lambda: False, log_path=None if log_path is None else str(log_path))
+    total_s = time.perf_counter() - t0
     if not result["ok"]:
         raise RuntimeError(f"benchmark run failed: {result['failed']}")
-    return result["plant"]["wall_time_s"]
+    return result["plant"]["wall_time_s"], total_s
 
 
 def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progress) -> list[Row]:
@@ -60,15 +68,26 @@ def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progr
     base = load_run_config()
     config = with_overrides(base, {"duration_s": loop_s})
     progress(f"lockstep loop, {loop_s:g} s, with and without the flight log (alternating, best of 3 each)")
-    plain, logged = [], []
+    plain, logged, after = [], [], []
     for i in range(3):  # interleaved so a busy spell of the shared host hits both alike
-        plain.append(_lockstep_wall_s(config, None))
-        logged.append(_lockstep_wall_s(config, tmp_path / f"loop{i}.mcap"))
+        loop_plain, total_plain = _lockstep_run_s(config, None)
+        loop_logged, total_logged = _lockstep_run_s(config, tmp_path / f"loop{i}.mcap")
+        plain.append(loop_plain)
+        logged.append(loop_logged)
+        # what the log adds after the loop: the recorder's close, which expands the segment
+        after.append(max((total_logged - loop_logged) - (total_plain - loop_plain), 1e-9))
     overhead = min(logged) / min(plain) - 1
+    ticks = round(loop_s * 250)
+    finish_s = sorted(after)[1]
+    finished = open_log(tmp_path / "loop0.mcap").message_count
     rows = [
         Row("lockstep loop, no log", loop_s / min(plain), "x real time", note="single process, best of 3"),
         Row("lockstep loop, with --log", loop_s / min(logged), "x real time", note="every topic of docs/logging.md"),
         Row("logging overhead on the loop", overhead * 100, "%", "<= 10 %", overhead <= 0.10, "same config, same run"),
+        Row("logging cost per tick", (min(logged) - min(plain)) / ticks * 1e6, "us",
+            note="both sides, best of 3 each (wall time: read with the load)"),
+        Row("finishing the log after the loop", finish_s / (loop_s / 60), "s per flight-minute",
+            note=f"close expands the segment: {finished / finish_s:.0f} msg/s out (median of 3)"),
     ]
     progress(f"a real {replay_min:g}-minute flight, logged")
     flight_path = tmp_path / "flight10.mcap"
@@ -153,6 +172,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         write_ns = time_per_call_ns(one_write)
         raw = bytes(range(40))
         raw_ns = time_per_call_ns(lambda: rec.write_raw("/bench/raw", t[0], raw, protocol="mavlink", link="hil", direction="rx"))
+        compact = rec.link_channel("/bench/compact", protocol="mavlink", link="hil", direction="rx", payload="mavlink")
+        append_ns = time_per_call_ns(lambda: rec.append(compact, t[0], raw, 1))
         rec.close()
         orjson_ns = time_per_call_ns(lambda: orjson.dumps(msg))
         json_ns = time_per_call_ns(lambda: json.dumps(msg))
@@ -167,7 +188,10 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         rows += [
             Row("write() 20-field message", write_ns / 1000, "us", "<= 10 us", write_ns <= 10_000, "incl. amortised 1 s flush"),
             Row("write() rate", 1e9 / write_ns, "msg/s"),
-            Row("write_raw() 40-byte datagram", raw_ns / 1000, "us", "<= 10 us", raw_ns <= 10_000),
+            Row("write_raw() 40-byte datagram", raw_ns / 1000, "us", "<= 10 us", raw_ns <= 10_000,
+                note="JSON + base64 at once (the generic API)"),
+            Row("append() 40-byte datagram", append_ns / 1000, "us",
+                note=f"the link taps' compact path, {raw_ns / append_ns:.1f}x cheaper; expanded after the flight"),
             Row("of which orjson.dumps", orjson_ns / 1000, "us", note="the JSON encoding inside write()"),
             Row("json.dumps instead", json_ns / 1000, "us", note=f"{json_ns / orjson_ns:.1f}x orjson: why orjson"),
             Row("of which SegmentWriter.add_message", ours_ns / 1000, "us", note="in memory; chunk written at flush"),
