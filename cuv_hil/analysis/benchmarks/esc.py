@@ -3,7 +3,8 @@ it is built), frames per second through one emulated ESC, and one control step's
 
 The control step is the plant's: the gateway sends one RawCommand (6 commands, 2 frames),
 the six ESC nodes take it and each publish an esc.Status (3 frames each), the gateway reads
-the six statuses, on python-can's virtual bus and on the in-process bus (``inproc``). Its budget is 200 µs.
+the six statuses, on python-can's virtual bus (the default) and on ours (``inproc``), with the Python
+and the C firmware nodes. Its budget is 200 µs.
 """
 
 from __future__ import annotations
@@ -18,19 +19,21 @@ import can
 from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
 from cuv_hil.errors import UserError
 from cuv_hil.esc import messages as msg
-from cuv_hil.esc.dronecan import Receiver, Transmitter, message_can_id, transfer_frames
+from cuv_hil.esc.bus import message_of
+from cuv_hil.esc.dronecan import CAN_EFF_FLAG, Receiver, Transmitter, message_can_id, transfer_frames
 from cuv_hil.esc.emulator import EscBank
 from cuv_hil.esc.gateway import EscGateway
 from cuv_hil.esc.node import EscNode
-from cuv_hil.esc.params import EscBankParams, EscNodeParams, GatewayParams
+from cuv_hil.esc.params import BusParams, EscBankParams, EscNodeParams, GatewayParams
 
 HELP = "DroneCAN: RawCommand encode/decode (Python, C), frames/s through one ESC, one control step's CAN path"
 
 STEP_BUDGET_US = 200.0
 CMD = (4096, -4096, 0, 8191, -8191, 123)
 _STEP_US = 10_000  # 100 Hz actuator rate; statuses due every step in the step benchmark
-# python-can's virtual bus (a deep copy per receiver per frame) and ours (cuv_hil/esc/inproc_bus.py, one shared copy)
-INTERFACES = ("virtual", "inproc")
+# python-can's virtual bus (the default; a deep copy per receiver per frame) and ours (cuv_hil/esc/inproc_bus.py, one copy)
+DEFAULT_INTERFACE = BusParams().interface
+INTERFACES = (DEFAULT_INTERFACE, *(name for name in ("virtual", "inproc") if name != DEFAULT_INTERFACE))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -126,30 +129,45 @@ def _node_rows(progress: Progress) -> list[Row]:
 
 def _step_rows(progress: Progress, firmware: bool) -> list[Row]:
     progress("one control step on the virtual and the inproc bus: RawCommand out, six statuses in")
-    floors_ns = {interface: _frame_floor_ns(interface) for interface in INTERFACES}
+    floors = {interface: _frame_floor_ns(interface) for interface in INTERFACES}
     every_step = EscNodeParams(status_period_us=_STEP_US, node_status_period_us=1_000_000_000)
+    backends = ("python", "firmware") if firmware else ("python",)
     rows = []
     for interface in INTERFACES:
-        worst_ns, statuses = _step_ns(every_step, "python", interface)
-        floor_ns = floors_ns[interface]
-        rows += [
-            Row(f"CAN path of one control step (1 RawCommand out, 6 Status in), {interface} bus", worst_ns / 1e3, "us",
-                target=f"<= {STEP_BUDGET_US:.0f} us", ok=worst_ns / 1e3 <= STEP_BUDGET_US,
-                note=f"Python nodes; {statuses:.2f} statuses per step, 20 frames; {worst_ns / floor_ns:.0f}x the bus floor"),
-            Row(f"{interface} bus floor: send + recv of one frame", floor_ns / 1e3, "us",
-                note=f"20 frames = {20 * floor_ns / 1e3:.0f} us of the step"),
-        ]
-    if firmware:
-        fw_ns, _ = _step_ns(every_step, "firmware", "inproc")
-        rows.append(Row("the same step with the C firmware nodes, inproc bus", fw_ns / 1e3, "us",
-                        target=f"<= {STEP_BUDGET_US:.0f} us", ok=fw_ns / 1e3 <= STEP_BUDGET_US))
-    typical_ns, statuses = _step_ns(EscNodeParams(), "python", "inproc")
-    rows.append(Row("average control step at default rates (Status 10 Hz, steps 100 Hz), inproc bus", typical_ns / 1e3,
-                    "us", note=f"Python nodes; {statuses:.2f} statuses per step"))
+        (floor_ns, floor_cpu_ns), (message_floor_ns, _) = floors[interface]
+        for backend in backends:
+            (wall_ns, cpu_ns), statuses = _step_ns(every_step, backend, interface)
+            nodes = "Python nodes" if backend == "python" else "C firmware nodes"
+            default = " (the default)" if interface == DEFAULT_INTERFACE else ""
+            rows.append(Row(
+                f"CAN path of one control step (1 RawCommand out, 6 Status in), {nodes}, {interface} bus{default}",
+                wall_ns / 1e3, "us", target=f"<= {STEP_BUDGET_US:.0f} us", ok=wall_ns / 1e3 <= STEP_BUDGET_US,
+                note=f"{statuses:.2f} statuses per step, 20 frames; CPU time {cpu_ns / 1e3:.0f} us, "
+                     f"of which the bus floor 20 x {floor_cpu_ns / 1e3:.1f} us"))
+        rows.append(Row(f"{interface} bus floor: send + recv of one frame", floor_ns / 1e3, "us",
+                        note=f"our Frame (CPU {floor_cpu_ns / 1e3:.1f} us); a plain can.Message {message_floor_ns / 1e3:.1f} us"))
+    (typical_ns, _), statuses = _step_ns(EscNodeParams(), "python", DEFAULT_INTERFACE)
+    rows.append(Row(f"average control step at default rates (Status 10 Hz, steps 100 Hz), {DEFAULT_INTERFACE} bus",
+                    typical_ns / 1e3, "us", note=f"Python nodes; {statuses:.2f} statuses per step"))
     return rows
 
 
-def _step_ns(node: EscNodeParams, backend: str, interface: str) -> tuple[float, float]:
+def _wall_and_cpu_ns(fn: Callable[[], object]) -> tuple[float, float]:
+    """Best-of-5 wall ns per call, and the best CPU (thread) time per call: what a loaded, shared host
+    inflates by preempting us does not count in the second."""
+    wall_ns = time_per_call_ns(fn)
+    n = max(100, int(0.05e9 / wall_ns))
+    cpu_ns = float("inf")
+    for _ in range(5):
+        t0 = time.thread_time_ns()
+        for _ in range(n):
+            fn()
+        cpu_ns = min(cpu_ns, (time.thread_time_ns() - t0) / n)
+    return wall_ns, cpu_ns
+
+
+def _step_ns(node: EscNodeParams, backend: str, interface: str) -> tuple[tuple[float, float], float]:
+    """(wall, CPU) ns per control step, statuses per step."""
     esc_bus = can.Bus(interface=interface, channel=f"bench-esc-step-{backend}")
     gw_bus = can.Bus(interface=interface, channel=f"bench-esc-step-{backend}")
     try:
@@ -165,19 +183,22 @@ def _step_ns(node: EscNodeParams, backend: str, interface: str) -> tuple[float, 
             gateway.poll(t)
             state["t_ns"] = t + _STEP_US * 1000
 
-        step_ns = time_per_call_ns(step)
-        return step_ns, gateway.counters["statuses"] / max(1, gateway.counters["commands_sent"])
+        times = _wall_and_cpu_ns(step)
+        return times, gateway.counters["statuses"] / max(1, gateway.counters["commands_sent"])
     finally:
         esc_bus.shutdown()
         gw_bus.shutdown()
 
 
-def _frame_floor_ns(interface: str) -> float:
+def _frame_floor_ns(interface: str) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(wall, CPU) ns of send + recv of one frame between two buses: our Frame (what the loop sends), a can.Message."""
     a = can.Bus(interface=interface, channel="bench-esc-floor")
     b = can.Bus(interface=interface, channel="bench-esc-floor")
-    frame = can.Message(arbitration_id=0x1004060A, is_extended_id=True, data=bytes(8), check=False)
+    frame = message_of(0x1004060A | CAN_EFF_FLAG, bytes(8))
+    message = can.Message(arbitration_id=0x1004060A, is_extended_id=True, data=bytes(8), check=False)
     try:
-        return time_per_call_ns(lambda: (a.send(frame), b.recv(timeout=0)))
+        return (_wall_and_cpu_ns(lambda: (a.send(frame), b.recv(timeout=0))),
+                _wall_and_cpu_ns(lambda: (a.send(message), b.recv(timeout=0))))
     finally:
         a.shutdown()
         b.shutdown()
