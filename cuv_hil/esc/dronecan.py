@@ -84,6 +84,11 @@ class DataType:
     def crc_seed(self) -> int:
         return signature_crc(self.signature)
 
+    @cached_property
+    def payload_lengths(self) -> frozenset[int]:
+        """Every payload length up to the maximum that ``length_ok`` accepts (a set lookup per transfer)."""
+        return frozenset(n for n in range(self.max_payload_bytes + 1) if self.length_ok(n))
+
 
 # --------------------------------------------------------------------------- identifiers
 
@@ -265,16 +270,20 @@ def _frame_effect(route: _Route, state: _RxState | None, t_us: int, data: bytes)
             return bumps + ("oversize",), None, None
         if not end:
             return bumps, (tid, toggle ^ TAIL_TOGGLE, start_us, crc, payload), None
-        if crc16_ccitt(payload, data_type.crc_seed) != crc:
+        if binascii.crc_hqx(payload, data_type.crc_seed) != crc:  # crc16_ccitt
             return bumps + ("bad_crc",), None, None
         payload = bytes(payload)
 
     # a completed payload
     if len(payload) > data_type.max_payload_bytes:
         return bumps + ("oversize",), None, None
-    if not data_type.length_ok(len(payload)):
+    if len(payload) not in data_type.payload_lengths:
         return bumps + ("bad_length",), None, None
-    return bumps + ("transfers",), None, Transfer(start_us, priority, source, data_type.data_type_id, tid, payload)
+    # Transfer(...) without its Python-level __new__: one per transfer delivered
+    return bumps + ("transfers",), None, _new_tuple(Transfer, (start_us, priority, source, data_type.data_type_id, tid, payload))
+
+
+_new_tuple = tuple.__new__
 
 
 class Receiver:
