@@ -83,8 +83,12 @@ def test_a_segment_left_compact_reads_as_link_bytes_and_merges_into_decoded_topi
         tap.sent(frame, [msg])
         can.sent(0x80000000 | 0x1401, bytes([i % 256, 2, 3]))
         sent.append(frame)
+        if i % 2:
+            can.received(0x1401, bytes([i % 256]))
     shutil.copy(tmp_path / "seg.mcap", tmp_path / "killed.mcap")  # what a SIGKILL now leaves
-    rec.close()
+    stats = rec.close()
+    # THEN the counters count every record, both directions of a topic
+    assert stats.written == {"/p/link/hil": 300, "/p/can": 450}
     # THEN our reader sees the compact records as cuv_hil.LinkBytes messages
     seg = open_log(tmp_path / "seg.mcap")
     assert not seg.summary().foreign
@@ -94,7 +98,7 @@ def test_a_segment_left_compact_reads_as_link_bytes_and_merges_into_decoded_topi
     assert frame0["ids"] == {"can_id": 0x1401, "extended": 1} and base64.b64decode(frame0["data"]) == bytes([0, 2, 3])
     # AND the merge expands it: raw, decoded and CAN topics, JSON only, read by the official reader
     report = merge([tmp_path / "seg.mcap"], tmp_path / "flight.mcap")
-    assert report.per_topic == {"/p/link/hil": 300, "/p/link/hil/tx/SERVO_OUTPUT_RAW": 300, "/p/can": 300}
+    assert report.per_topic == {"/p/link/hil": 300, "/p/link/hil/tx/SERVO_OUTPUT_RAW": 300, "/p/can": 450}
     assert report.undecoded == 0
     assert official_counts(tmp_path / "flight.mcap") == report.per_topic
     servo = [m.data["servo1_raw"] for m in open_log(tmp_path / "flight.mcap").messages("/p/link/hil/tx/SERVO_OUTPUT_RAW")]

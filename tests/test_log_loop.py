@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import re
 import subprocess
 import sys
 from collections import Counter
@@ -44,8 +45,11 @@ def test_link_counters_match_the_logged_messages_exactly(flight):
         logged = sum(n for topic, n in counts.items() if topic.startswith(f"/autopilot/link/gcs/{direction}/"))
         assert logged == gcs[counter], direction
     assert gcs["sent"] > 0
-    # AND every message the processes wrote is in the merged file, none dropped
-    assert sum(counts.values()) == result["plant"]["log"]["written"] + result["autopilot"]["log"]["written"]
+    # AND every record the processes wrote is in the merged file, none dropped (the children
+    # leave their segments compact: the merge adds the decoded link messages)
+    decoded = sum(n for topic, n in counts.items() if re.search(r"/link/[^/]+/(tx|rx)/", topic))
+    assert sum(counts.values()) - decoded == result["plant"]["log"]["written"] + result["autopilot"]["log"]["written"]
+    assert sum(counts.values()) == result["log"]["messages"]
     assert result["plant"]["log"]["dropped"] == result["autopilot"]["log"]["dropped"] == 0
 
 

@@ -175,7 +175,7 @@ class Recorder:
         self._clock = clock
         self._flush_period_ns = int(flush_period_ns)
         self._chunk_size = int(chunk_size)
-        self._finalize = finalize
+        self.finalize = finalize  # expand in place at close(); a launcher that merges its children's segments sets False
         self._lock = threading.Lock()
         self._channels: dict[str, _Channel] = {}
         self._link_channels: dict[tuple, int] = {}
@@ -416,8 +416,10 @@ class Recorder:
                 self._flush(self._clock.now_ns())
 
     def _queued_per_topic(self) -> Counter[str]:
-        per_channel = Counter(map(itemgetter(0), self._queue))
-        return Counter({self._topic_of[cid]: n for cid, n in per_channel.items()})
+        per_topic: Counter[str] = Counter()
+        for cid, n in Counter(map(itemgetter(0), self._queue)).items():
+            per_topic[self._topic_of[cid]] += n  # a link topic has a channel per direction
+        return per_topic
 
     def _flush(self, now_ns: int) -> None:
         self._last_flush_ns = now_ns
@@ -488,7 +490,7 @@ class Recorder:
                         self._degrade(exc)
                 self._closed = True
                 self._file.close()
-                if self._error is None and self._finalize and self._link_channels:
+                if self._error is None and self.finalize and self._link_channels:
                     self._expand_in_place()
         return self.stats()
 
