@@ -85,10 +85,14 @@ def run_plant_side(
     should_stop: StopFlag,
     log_path: str | None = None,
     progress: Callable[[int], None] | None = None,
+    finalize_log: bool = True,
 ) -> dict:
-    """Build the plant from ``config`` and run it (lockstep or real time); the summary."""
+    """Build the plant from ``config`` and run it (lockstep or real time); the summary.
+    ``finalize_log=False``: the segment stays compact at the close (the launcher's merge expands it)."""
     clock = FollowClock()
     recorder = open_recorder(log_path, config, "plant", clock)
+    if recorder is not None:
+        recorder.finalize = finalize_log
     bridge, closers = build_plant(config, recorder=recorder)
     clock.source = lambda: bridge.t_ns
     try:
@@ -107,9 +111,13 @@ def run_plant_side(
     return _close_recorder(recorder, "/plant/summary", bridge.t_ns, summary)
 
 
-def run_autopilot_side(config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None) -> dict:
+def run_autopilot_side(
+    config: RunConfig, *, should_stop: StopFlag, log_path: str | None = None, finalize_log: bool = True
+) -> dict:
     clock = FollowClock()
     recorder = open_recorder(log_path, config, "autopilot", clock)
+    if recorder is not None:
+        recorder.finalize = finalize_log
     process, closers = build_autopilot(config, recorder=recorder)
     clock.source = lambda: process.t_ns
     try:

@@ -153,7 +153,9 @@ def _plant(args: argparse.Namespace) -> int:
             wall = time.monotonic() - wall0
             print(f"  plant: t = {t_ns / 1e9:.0f} s simulated, {wall:.1f} s wall", file=sys.stderr, flush=True)
 
-    summary = run_plant_side(config, should_stop=stop, log_path=args.log, progress=progress)
+    # a launcher's child (--summary-json) leaves its segment compact: the launcher's merge expands it
+    summary = run_plant_side(config, should_stop=stop, log_path=args.log, progress=progress,
+                             finalize_log=not args.summary_json)
     _write_summary(args, summary)
     return 1 if "error" in summary else 0
 
@@ -163,7 +165,7 @@ def _autopilot(args: argparse.Namespace) -> int:
 
     config = _config(args)
     stop = _StopOnSignal()
-    summary = run_autopilot_side(config, should_stop=stop, log_path=args.log)
+    summary = run_autopilot_side(config, should_stop=stop, log_path=args.log, finalize_log=not args.summary_json)
     _write_summary(args, summary)
     return 1 if "error" in summary else 0
 
