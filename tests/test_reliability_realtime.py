@@ -100,13 +100,14 @@ def test_a_short_soak_checks_every_figure(tmp_path):
     # GIVEN the soak tool run for 15 s (real time; the host's load decides the jitter, not asserted)
     done = subprocess.run(
         [sys.executable, "tools/soak.py", "--minutes", "0.25", "--json", "--sample-s", "1",
-         "--param-period-s", "3", "--mission-period-s", "6", "--mission-items", "100"],
+         "--param-period-s", "3", "--mission-period-s", "6", "--mission-items", "100",
+         "--set", "bridge.startup_timeout_s=120", "--set", "autopilot.startup_timeout_s=120"],  # a busy host starts slowly
         cwd=ROOT, capture_output=True, text=True, timeout=200,
     )  # fmt: skip
     assert done.returncode in (0, 1), done.stderr
     report = json.loads(done.stdout)
     # THEN the run finished and every link counter equals the log's count of that link's messages
-    assert report["run_ok"], report
+    assert report["run_ok"], report["run_errors"]
     assert report["messages"]["exact"], report["messages"]
     assert {r["link"] for r in report["messages"]["links"]} >= {"plant hil sent", "autopilot gcs received"}
     # AND the ground station's operations were done against the real autopilot

@@ -343,6 +343,8 @@ def run(args: argparse.Namespace) -> dict:
     duration_s = args.minutes * 60.0
     argv = [sys.executable, "-m", "cuv_hil", "run", *([args.config] if args.config else []), "--realtime",
             "--duration", f"{duration_s:g}", "--log", log_path, "--json", "--gcs", f"udpout:127.0.0.1:{gcs.port}"]  # fmt: skip
+    for item in args.set:
+        argv += ["--set", item]
     if args.chrt:
         argv = ["chrt", "-f", str(args.chrt), *argv]
     stdout_path, stderr_path = workdir / "run.json", workdir / "run.err"
@@ -394,6 +396,8 @@ def run(args: argparse.Namespace) -> dict:
         "wall_s": wall_s,
         "run_ok": bool(result.get("ok")),
         "run_failed": result.get("failed", []),
+        "run_errors": {k: result[k]["error"] for k in ("plant", "autopilot") if isinstance(result.get(k), dict) and "error" in result[k]}
+        | ({"run": result["error"]} if "error" in result else {}),
         "exit_code": proc.returncode,
         "timing": result.get("plant", {}).get("timing", {}),
         "memory": {name: memory_figures(samples, warmup_s) for name, samples in rss.items()},
@@ -478,6 +482,8 @@ def print_table(r: dict) -> None:
     for name in ("params", "missions"):
         for why in g[name]["failures"]:
             print(f"  failed: {why}")
+    for part, error in r["run_errors"].items():
+        print(f"  {part}: {error}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -493,6 +499,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mission-period-s", type=float, default=60.0)
     parser.add_argument("--mission-items", type=int, default=500)
     parser.add_argument("--manual-hz", type=float, default=50.0)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="passed to cuv-hil run")
     parser.add_argument("--grace-s", type=float, default=180.0, help="the run is stopped this long after its duration")
     args = parser.parse_args(argv)
     if not args.minutes > 0 or args.mission_items < 1 or not args.manual_hz > 0 or args.sample_s <= 0:
