@@ -218,6 +218,7 @@ class FirmwareEscNode:
             raise ValueError(f"firmware refused the node configuration: node_id {node_id}, esc_index {esc_index}, {config}")
         self._on_frame = lib.escfw_node_on_frame  # called for every frame and poll: looked up once
         self._poll = lib.esc_node_poll
+        self._node_address = ctypes.addressof(self._node)  # an int converts faster than the array (self._node keeps it)
 
     def _on_read_telemetry(self, _user: int | None, duty_raw: int, out: ctypes.POINTER(CTelemetry)) -> None:
         # An exception cannot cross into C: keep it and raise it once esc_node_poll returns.
@@ -250,12 +251,12 @@ class FirmwareEscNode:
         # The bytes go to C as they are; a CAN FD frame (> 8 bytes) is counted bad_length there.
         if not 0 <= now_us <= UINT64_MAX:
             _check_time(now_us)
-        self._on_frame(self._node, now_us, can_id & 0xFFFF_FFFF, bytes(data), len(data))
+        self._on_frame(self._node_address, now_us, can_id & 0xFFFF_FFFF, bytes(data), len(data))
 
     def poll(self, now_us: int) -> list[Frame]:
         if not 0 <= now_us <= UINT64_MAX:
             _check_time(now_us)
-        n = self._poll(self._node, now_us, self._frames_out, MAX_FRAMES_PER_POLL)
+        n = self._poll(self._node_address, now_us, self._frames_out, MAX_FRAMES_PER_POLL)
         if self._callback_error is not None:
             error, self._callback_error = self._callback_error, None
             raise error
