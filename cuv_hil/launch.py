@@ -64,7 +64,8 @@ class FollowClock:
         return self.source() if self.source is not None else 0
 
 
-def open_recorder(path: str | None, config: RunConfig, segment: str, clock: FollowClock):
+def open_recorder(path: str | None, config: RunConfig, segment: str, clock: FollowClock, *, finalize: bool = True):
+    """``finalize=False``: the segment is left compact at the close (not expanded; see ``Recorder``)."""
     if path is None:
         return None
     from cuv_hil.log.recorder import Recorder, run_metadata
@@ -75,6 +76,7 @@ def open_recorder(path: str | None, config: RunConfig, segment: str, clock: Foll
         metadata=run_metadata(config=config, seed=config.seed, argv=sys.argv, segment=segment),
         clock=clock,
         overwrite=True,
+        finalize=finalize,
         **flush,
     )
 

@@ -139,8 +139,11 @@ def run_mission(
     log_path: str | None = None,
     should_stop: StopFlag = lambda: False,
     source: str = "mission",
+    finalize_log: bool = True,
 ) -> MissionResult:
-    """Fly ``mission`` once; its verdicts. A crashed part is an ``error`` and a failed run, not an exception."""
+    """Fly ``mission`` once; its verdicts. A crashed part is an ``error`` and a failed run, not an exception.
+
+    ``finalize_log=False`` leaves the flight log a compact segment (campaigns expand only the logs they keep)."""
     from cuv_hil.launch import FollowClock, open_recorder, with_free_port
 
     probe = mission_config(mission, base, seed=seed, realtime=realtime, source=source)
@@ -153,7 +156,7 @@ def run_mission(
     radius = config.autopilot.navigation.guidance.acceptance_radius_m
     monitor = TrackMonitor(waypoints, tuple(wp.accept_radius_m or radius for wp in mission.waypoints))
     clock = FollowClock()
-    recorder = open_recorder(log_path, config, "mission", clock)
+    recorder = open_recorder(log_path, config, "mission", clock, finalize=finalize_log)
     closers: list = [station]
     error = None
     try:
