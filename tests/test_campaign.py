@@ -104,6 +104,13 @@ def test_a_crashed_run_is_recorded_and_a_failed_run_keeps_its_log(tmp_path):
     flown, crashed = rows
     assert not flown.passed and flown.error is None and Path(flown.log).exists()
     assert Path(flown.log).parent == tmp_path / "out" / "failed"
+    # AND the kept log is a finished flight log (recorded compact, expanded because it was kept)
+    from cuv_hil.log.reader import open_log
+
+    kept = open_log(flown.log)
+    encodings = {c.message_encoding for c in kept.channels.values()}
+    assert encodings == {"json"}, encodings
+    assert any(c.topic == "mission/verdict" for c in kept.channels.values())
     assert not crashed.passed and "rate_hz" in crashed.error
 
 

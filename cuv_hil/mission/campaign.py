@@ -194,7 +194,12 @@ class RunRow:
 
 
 def execute_run(mission: Mission, base: RunConfig, spec: RunSpec, out_dir: str) -> RunRow:
-    """One closed-loop run; its flight log kept under ``out_dir/failed`` only if it failed."""
+    """One closed-loop run; its flight log kept under ``out_dir/failed`` only if it failed.
+
+    The log is recorded compact and expanded only if it is kept: expanding it (decoding
+    every MAVLink message into the log's JSON channels, as a finished flight log has them)
+    cost ~20 % of a run, and a passed run's log is thrown away.
+    """
     import tempfile
 
     from cuv_hil.mission.runner import run_mission
@@ -204,20 +209,37 @@ def execute_run(mission: Mission, base: RunConfig, spec: RunSpec, out_dir: str) 
     log = tmp / f"run-{spec.index:05d}.mcap"
     try:
         config = with_overrides(base, spec.overrides, source=f"run {spec.index}") if spec.overrides else base
-        result = run_mission(mission, config, seed=spec.seed, log_path=str(log))
-        kept = None
+        result = run_mission(mission, config, seed=spec.seed, log_path=str(log), finalize_log=False)
+        kept, error = None, result.error
         if not result.passed and log.exists():
             failed = Path(out_dir) / "failed"
             failed.mkdir(parents=True, exist_ok=True)
-            kept = str(shutil.move(str(log), failed / log.name))
-        metrics = {k: v for k, v in result.metrics.items()}
-        return RunRow(spec.index, spec.seed, spec.labels, result.passed, metrics, result.error,
+            kept = str(failed / log.name)
+            note = _expand(log, Path(kept))
+            if note:
+                error = f"{error}; {note}" if error else note
+        return RunRow(spec.index, spec.seed, spec.labels, result.passed, dict(result.metrics), error,
                       time.monotonic() - start, kept, result.track)
     except Exception as exc:  # a crashed run is a row, not the campaign's end
         return RunRow(spec.index, spec.seed, spec.labels, False, {}, f"{type(exc).__name__}: {exc}",
                       time.monotonic() - start)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _expand(segment: Path, out: Path) -> str | None:
+    """The compact segment as a finished flight log at ``out``; if that fails, the segment itself
+    is kept there (``cuv-hil log recover`` expands it later) and the reason returned."""
+    from cuv_hil.errors import UserError
+    from cuv_hil.log.merge import write_combined
+    from cuv_hil.log.reader import open_log
+
+    try:
+        write_combined([open_log(segment)], out, progress=None, overwrite=True, note=None)
+        return None
+    except (OSError, UserError) as exc:
+        shutil.copyfile(segment, out)
+        return f"flight log kept as a compact segment (expanding it failed: {exc})"
 
 
 def execute_open_loop(campaign: Campaign, base: RunConfig, specs: list[RunSpec]) -> list[RunRow]:

@@ -1,18 +1,23 @@
 """`cuv-hil bench campaign`: campaign throughput, 1 vs 2 local workers, and the batched open-loop path.
 
 - closed loop: the ellipse mission (``configs/missions/ellipse.yaml``, optionally cut to
-  ``--duration`` s) in lockstep, ``--runs`` seeds, on a local pool of 1 and then 2 worker
+  ``--duration`` s and then judged by "no failsafe" only, so that a cut run passes as a full
+  lap does and costs what a passed run costs) in lockstep, ``--runs`` seeds, on a local pool of 1 and then 2 worker
   processes; missions per minute and the scaling (target >= 1.8x on 2 cores; the pools'
   start-up is part of the figure, as it is of a campaign);
 - open loop: the surge step response over +-20 % Table 2 draws on the batched plant,
   runs per minute with 1 worker.
 The 1-minute load average is reported with each row: on a shared host it moves the figures.
+So is the CPU the workers used per second of wall time per worker ("busy"): near 100 % the
+runs had their cores to themselves and the scaling is the code's; well below, the host was
+shared (a worker waiting for a core) and the scaling says little about the code.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import time
 from pathlib import Path
 
@@ -46,20 +51,27 @@ def _load() -> str:
     return f"load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
 
 
-def _timed(campaign, base, workers: int, out: Path) -> tuple[float, int, int]:
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # the pool's workers, once reaped
+    return usage.ru_utime + usage.ru_stime
+
+
+def _timed(campaign, base, workers: int, out: Path) -> tuple[float, int, int, float]:
+    """(wall s, runs, runs with an error, busy: worker CPU / (wall x workers))."""
     from cuv_hil.mission.campaign import run_campaign
     from cuv_hil.mission.executors import LocalPool
 
-    start = time.monotonic()
+    cpu0, start = _children_cpu_s(), time.monotonic()
     rows = run_campaign(campaign, base, LocalPool(workers), out)
-    return time.monotonic() - start, len(rows), sum(bool(r.error) for r in rows)
+    wall = time.monotonic() - start
+    return wall, len(rows), sum(bool(r.error) for r in rows), (_children_cpu_s() - cpu0) / (wall * workers)
 
 
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     import tempfile
 
     from cuv_hil.mission.campaign import Campaign, OpenLoop, Scale, Seeds
-    from cuv_hil.mission.mission_file import load_mission
+    from cuv_hil.mission.mission_file import Criteria, load_mission
     from cuv_hil.system import load_run_config
 
     runs = getattr(args, "runs", 4)
@@ -67,18 +79,20 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     draws = getattr(args, "open_loop_draws", 4)
     base = load_run_config()
     mission = load_mission(_ROOT / "configs" / "missions" / "ellipse.yaml")
-    if duration is not None:
-        mission = mission.model_copy(update={"duration_s": duration})
+    if duration is not None:  # a cut lap cannot meet the lap's criteria: judged by no failsafe only, like a full lap
+        mission = mission.model_copy(update={"duration_s": duration, "criteria": Criteria()})
     closed = Campaign(name="bench", mission=mission, seeds=Seeds(start=1, count=runs))
     rows: list[Row] = []
     per_minute = {}
     with tempfile.TemporaryDirectory(prefix="cuv-hil-bench-campaign-") as tmp:
         for workers in (1, 2):
             progress(f"{runs} ellipse missions ({mission.duration_s:g} s simulated each), {workers} worker(s)")
-            wall, n, errors = _timed(closed, base, workers, Path(tmp) / f"w{workers}")
+            load0 = os.getloadavg()[0]
+            wall, n, errors, busy = _timed(closed, base, workers, Path(tmp) / f"w{workers}")
             per_minute[workers] = 60.0 * n / wall
             rows.append(Row(f"ellipse missions, lockstep, {workers} worker(s)", per_minute[workers], "missions/min",
-                            note=f"{n} runs in {wall:.0f} s, {errors} errors; {_load()}"))
+                            note=f"{n} runs in {wall:.0f} s, {errors} errors; busy {100 * busy:.0f} %; "
+                                 f"load {load0:.1f} -> {_load()}"))
         scaling = per_minute[2] / per_minute[1]
         rows.append(Row("scaling, 2 workers vs 1", scaling, "x", ">= 1.8x", scaling >= 1.8, _load()))
         open_loop = Campaign(
@@ -88,7 +102,7 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
                            Scale(kind="scale", field="vehicle.hydrodynamics.surge.drag_linear_kg_s", spread_pct=20)),
         )
         progress(f"open-loop step responses on the batched plant: {draws} draws x 20 seeds, 1 worker")
-        wall, n, errors = _timed(open_loop, base, 1, Path(tmp) / "ol")
+        wall, n, errors, _ = _timed(open_loop, base, 1, Path(tmp) / "ol")
         rows.append(Row("open-loop step responses (15 s), batched plant, 1 worker", 60.0 * n / wall, "runs/min",
                         note=f"{n} runs in {wall:.0f} s, {errors} errors; {_load()}"))
     return rows
