@@ -30,6 +30,7 @@ import argparse
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -319,12 +320,16 @@ def message_counts(result: dict, log_path: str) -> dict:
     written = sum(result[side].get("log", {}).get("written", 0) for side in ("plant", "autopilot"))
     dropped = sum(result[side].get("log", {}).get("dropped", 0) for side in ("plant", "autopilot"))
     total = sum(counts.values())
+    # the children leave their segments compact: the merge adds the decoded link messages
+    decoded = sum(n for topic, n in counts.items() if re.search(r"/link/[^/]+/(tx|rx)/", topic))
     return {
         "links": rows,
         "log_messages": total,
+        "decoded_by_merge": decoded,
         "written": written,
         "dropped": dropped,
-        "exact": all(r["counter"] == r["logged"] for r in rows) and total == written and dropped == 0,
+        "exact": all(r["counter"] == r["logged"] for r in rows) and total - decoded == written
+        and total == result.get("log", {}).get("messages") and dropped == 0,
     }
 
 
@@ -356,13 +361,18 @@ def run(args: argparse.Namespace) -> dict:
     rss: dict[str, list[tuple[float, int]]] = {"plant": [], "autopilot": []}
     loads: list[tuple[float, float]] = []
     next_sample = 0.0
-    deadline = duration_s + args.grace_s
+    # start-up, then the merge of the children's segments (it decodes every link message: minutes for 30)
+    deadline = duration_s + (args.grace_s if args.grace_s is not None else 180.0 + 0.5 * duration_s)
     try:
         while proc.poll() is None:
             now = time.monotonic() - t0
             if now > deadline:
                 proc.terminate()
-                proc.wait(timeout=30)
+                try:
+                    proc.wait(timeout=60)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
                 break
             gcs.step(now, lambda: time.monotonic() - t0)
             if now >= next_sample:
@@ -464,7 +474,8 @@ def print_table(r: dict) -> None:
     for link in m.get("links", []):
         row(f"{link['link']}: counter / in log", f"{link['counter']} / {link['logged']}", "equal")
     if "log_messages" in m:
-        row("log messages / written / dropped", f"{m['log_messages']} / {m['written']} / {m['dropped']}", "equal, 0 dropped",
+        row("log messages: written by the parts + decoded by the merge / dropped",
+            f"{m['log_messages']} = {m['written']} + {m['decoded_by_merge']} / {m['dropped']}", "equal, 0 dropped",
             "every message in the log")  # fmt: skip
     else:
         row("messages in the log", "not checked (no log)", "", "every message in the log")
@@ -500,7 +511,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mission-items", type=int, default=500)
     parser.add_argument("--manual-hz", type=float, default=50.0)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="passed to cuv-hil run")
-    parser.add_argument("--grace-s", type=float, default=180.0, help="the run is stopped this long after its duration")
+    parser.add_argument("--grace-s", type=float, help="the run is stopped this long after its duration (default 180 s + half the duration)")
     args = parser.parse_args(argv)
     if not args.minutes > 0 or args.mission_items < 1 or not args.manual_hz > 0 or args.sample_s <= 0:
         parser.error("--minutes, --manual-hz, --sample-s must be > 0 and --mission-items >= 1")
