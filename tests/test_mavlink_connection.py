@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import socket
+import subprocess
+import sys
 import time
 
 import pytest
@@ -167,3 +170,34 @@ def test_a_closed_link_neither_blocks_nor_raises(pair):
     assert server.receive() == []
     assert not server.wait(0.01)
     assert not server.wait(0.01, spin_s=0.005)
+
+
+def test_a_spin_on_a_contended_core_backs_off(pair):
+    server, _ = pair
+    port = server.local_port
+    # GIVEN a busy process on this test's only core, sending a datagram 0.2 s into its loop
+    busy_loop = (
+        "import socket, time\n"
+        f"s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); frame = {raw_frame(hil.hil_sensor(4000), *PLANT)!r}\n"
+        "start = time.monotonic(); sent = False\n"
+        "while time.monotonic() - start < 3.0:\n"
+        f"    if not sent and time.monotonic() - start > 0.2: s.sendto(frame, ('127.0.0.1', {port})); sent = True\n"
+    )
+    affinity = os.sched_getaffinity(0)
+    for _attempt in range(3):  # on a very busy host the datagram may be there before the spin starts
+        misses = server.spin_misses
+        os.sched_setaffinity(0, {min(affinity)})
+        busy = subprocess.Popen([sys.executable, "-c", busy_loop])
+        try:
+            pending_before = bool(server._poller(()).poll(0))
+            # WHEN the link spins for it: the datagram is seen, but the core was mostly the busy loop's
+            assert server.wait(10.0, spin_s=2.0)
+        finally:
+            os.sched_setaffinity(0, affinity)
+            busy.kill()
+            busy.wait()
+        assert [m.time_usec for m in server.receive()] == [4000]
+        if not pending_before:
+            break
+    # THEN the spin counts as one that did not pay (the next wait sleeps at once)
+    assert server.spin_misses == misses + 1

@@ -37,6 +37,7 @@ MAVLinkMessage = mavlink2.MAVLink_message
 _STREAM_READ = 65536
 _UDP_RCVBUF_BYTES = 4 << 20
 _SPIN_PAUSE_MAX_WAITS = 64  # spins that keep running out pause 1, 2, 4, ... up to this many waits
+_SPIN_CONTENDED_MIN_S = 50e-6  # a spin shorter than this never counts as contended (clock granularity)
 _READABLE = select.POLLIN | select.POLLPRI | select.POLLERR | select.POLLHUP  # what select() calls readable
 
 
@@ -109,7 +110,7 @@ class Link:
         self._pollers: dict[tuple[int, ...], select.poll] = {}
         self._spin_pause = 0  # waits left that do not spin (after a spin that ran out)
         self._spin_backoff = 1  # the pause after the next spin that runs out (doubles while they do)
-        self.spin_misses = 0  # spins that ran out (wall-time dependent: not in the run's counters)
+        self.spin_misses = 0  # spins that ran out or found the core contended (wall-time dependent: not in the run's counters)
 
     @property
     def mav(self) -> mavlink2.MAVLink:
@@ -198,7 +199,9 @@ class Link:
         spinner yields the core (``sched_yield``), so a peer or another job runnable
         on the same core runs at once instead of waiting for the spin to end. A spin
         that runs out (the peer was slower than ``spin_s``: a loaded host, a start-up,
-        real time's 4 ms between ticks) makes the next waits sleep at once, 1, 2, 4, ...
+        real time's 4 ms between ticks), or during which the spinner had less than half
+        of its core (other jobs runnable on it: a sleeper would have been woken sooner),
+        makes the next waits sleep at once, 1, 2, 4, ...
         up to 64 of them while spins keep running out (a spin that pays, or a paused
         wait whose bytes came within ``spin_s``, resets it): a host too busy for
         spinning to pay does not lose a core to it, and one slow tick on an idle host
@@ -211,13 +214,15 @@ class Link:
             if self._spin_pause:
                 self._spin_pause -= 1
                 return self._sleep_paused(fd, timeout_s, spin_s, also)
-            if self._spin(min(spin_s, timeout_s)):
+            paid = self._spin(min(spin_s, timeout_s))
+            if paid:
                 self._spin_backoff = 1
                 return True
-            else:
-                self.spin_misses += 1
-                self._spin_pause = self._spin_backoff
-                self._spin_backoff = min(2 * self._spin_backoff, _SPIN_PAUSE_MAX_WAITS)
+            self.spin_misses += 1  # ran out, or the core was contended: back off
+            self._spin_pause = self._spin_backoff
+            self._spin_backoff = min(2 * self._spin_backoff, _SPIN_PAUSE_MAX_WAITS)
+            if paid is None:
+                return True
         return self._sleep(fd, timeout_s, also)
 
     def _sleep(self, fd: int, timeout_s: float, also: Sequence["Link"]) -> bool:
@@ -236,13 +241,24 @@ class Link:
             self._spin_backoff = 1
         return readable
 
-    def _spin(self, spin_s: float) -> bool:
-        """Poll this link's socket without sleeping for up to ``spin_s``; True once readable."""
+    def _spin(self, spin_s: float) -> bool | None:
+        """Poll this link's socket without sleeping for up to ``spin_s``: True once readable,
+        False if it ran out, None if readable but the core was mostly someone else's meanwhile.
+
+        A spinner that yields to other runnable jobs loses the scheduler's wake-up boost a
+        sleeper gets: on a contended core, sleeping answers sooner. The spin's own CPU time
+        against its wall time tells which (``sched_yield`` returns at once on a free core).
+        """
         own = self._poller(()).poll
-        end = time.monotonic() + spin_s
+        start = time.monotonic()
+        end = start + spin_s
+        cpu_start = time.thread_time()
         while True:
             events = own(0)
             if events and events[0][1] & _READABLE:  # (not POLLNVAL: a closed socket)
+                wall = time.monotonic() - start
+                if wall > _SPIN_CONTENDED_MIN_S and time.thread_time() - cpu_start < 0.5 * wall:
+                    return None
                 return True
             if time.monotonic() >= end:
                 return False

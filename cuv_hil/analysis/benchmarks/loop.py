@@ -6,7 +6,8 @@ Both measured in the same run (the machine is shared: compare ratios):
 - tick: one full lockstep tick of ``cuv-hil run`` (plant dynamics, sensors,
   gateway, CAN frames, ESC nodes, autopilot in its own process), wall time per
   tick from the first answer to the end;
-- the same tick with both sides in one process (``--single-process``);
+- the same tick with each side sleeping on the link (no spin-wait), and with both sides
+  in one process (``--single-process``);
 - what each part of a tick costs, timed alone on the real objects the run builds
   (where the time goes, to know whose code to make faster).
 """
@@ -31,7 +32,6 @@ from cuv_hil.system import build_autopilot, build_plant, close_all, load_run_con
 
 HELP = "lockstep tick (plant + sensors + CAN + ESCs + autopilot) vs a bare pymavlink UDP round trip"
 _TICK_S = 0.004
-_SPIN_S = 0.002
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -79,11 +79,12 @@ def floor_round_trip_us(count: int) -> float:
             echo.wait()
 
 
-def loop_tick(duration_s: float, single_process: bool, spin_s: float = 0.0) -> dict:
+def loop_tick(duration_s: float, single_process: bool, spin_s: float | None = None) -> dict:
+    """One ``cuv-hil run --lockstep`` of the shipped config; ``spin_s`` overrides both sides' spin-wait."""
     args = [sys.executable, "-m", "cuv_hil", "run", "--lockstep", "--duration", str(duration_s), "--no-log", "--json"]
     if single_process:
         args.append("--single-process")
-    if spin_s:
+    if spin_s is not None:
         args += ["--set", f"bridge.spin_wait_s={spin_s}", "--set", f"autopilot.spin_wait_s={spin_s}"]
     done = subprocess.run(args, capture_output=True, text=True, timeout=600)
     if done.returncode != 0:
@@ -141,10 +142,11 @@ def tick_parts_us() -> list[tuple[str, float]]:
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     progress("floor: bare pymavlink HIL_SENSOR -> SERVO_OUTPUT_RAW round trip, two processes, UDP loopback")
     floor_us = floor_round_trip_us(args.round_trips)
-    progress(f"our lockstep tick, two processes, {args.duration:g} s simulated")
+    spin_s = load_run_config().bridge.spin_wait_s
+    progress(f"our lockstep tick, two processes (shipped config: spin-wait {spin_s * 1e3:g} ms), {args.duration:g} s simulated")
     two = loop_tick(args.duration, single_process=False)
-    progress(f"our lockstep tick, two processes busy-polling the link ({_SPIN_S * 1e3:g} ms), {args.duration:g} s simulated")
-    spin = loop_tick(args.duration, single_process=False, spin_s=_SPIN_S)
+    progress(f"our lockstep tick, two processes sleeping on the link (spin_wait_s 0), {args.duration:g} s simulated")
+    sleeping = loop_tick(args.duration, single_process=False, spin_s=0.0)
     progress(f"our lockstep tick, one process, {args.duration:g} s simulated")
     one = loop_tick(args.duration, single_process=True)
     progress("parts of a tick, each timed alone")
@@ -152,11 +154,12 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     ratio = two["tick_us"] / floor_us
     return [
         Row("floor: pymavlink round trip (2 processes, UDP)", floor_us, "us"),
-        Row("lockstep tick, 2 processes", two["tick_us"], "us", "<= 4x floor", ratio <= 4.0),
+        Row("lockstep tick, 2 processes", two["tick_us"], "us", "<= 4x floor", ratio <= 4.0,
+            note=f"spin-wait {spin_s * 1e3:g} ms (shipped config)"),
         Row("tick / floor", ratio, "x", "<= 4"),
         Row("real-time factor, 2 processes", two["rtf"], "x", ">= 15", two["rtf"] >= 15.0),
-        Row("lockstep tick, 2 processes, spin-wait", spin["tick_us"], "us", note="spin_wait_s: no wake-up latency, a busy core"),
-        Row("real-time factor, 2 processes, spin-wait", spin["rtf"], "x"),
+        Row("lockstep tick, 2 processes, no spin-wait", sleeping["tick_us"], "us", note="spin_wait_s 0: each side sleeps on the link"),
+        Row("real-time factor, 2 processes, no spin-wait", sleeping["rtf"], "x"),
         Row("lockstep tick, 1 process", one["tick_us"], "us", note="both sides stepped in turn"),
         Row("real-time factor, 1 process", one["rtf"], "x"),
         Row("tick budget at 250 Hz", _TICK_S * 1e6, "us", note="real time needs the tick below this"),
