@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cuv_hil.analysis.paper import metrics, report
+from cuv_hil.analysis.paper import consistency, metrics, report
 from cuv_hil.analysis.paper.fig4 import fig3_thrust_profile
 from cuv_hil.analysis.paper.hil_trace import scenario
 from cuv_hil.analysis.paper.surfacing import surfacing_schedule
@@ -16,7 +16,8 @@ from cuv_hil.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "paper.md"
-METRICS = ROOT / "docs" / "paper_figures" / "metrics.json"
+METRICS = ROOT / "docs" / "paper_figures" / "metrics.json"  # cuv-hil paper all
+QUICK_METRICS = ROOT / "docs" / "paper_figures" / "quick" / "metrics.json"  # fig4, fig5, fig7 --quick
 
 
 def test_cross_track_error_is_the_distance_to_the_ellipse():
@@ -95,6 +96,31 @@ def test_bad_jobs_and_missing_doc_are_refused(tmp_path, capsys):
     assert capsys.readouterr().err.count("\n") == 2
 
 
-def test_the_docs_verdict_table_is_the_one_the_metrics_code_makes():
-    committed = json.loads(METRICS.read_text())
-    assert report.doc_verdict_block(DOC.read_text()) == report.verdict_table(committed)
+@pytest.mark.parametrize(("block", "path"), [("verdicts", METRICS), ("verdicts-quick", QUICK_METRICS)])
+def test_the_docs_verdict_tables_are_the_ones_the_metrics_code_makes(block, path):
+    committed = json.loads(path.read_text())
+    assert report.doc_verdict_block(DOC.read_text(), block) == report.verdict_table(committed)
+    assert set(report.doc_verdicts(DOC.read_text(), block)) == {claim for claim, _, _ in report.verdict_rows(committed)}
+    if block == "verdicts-quick":  # the tests judge all three claims
+        assert set(report.doc_verdicts(DOC.read_text(), block)) == {metrics.CLAIMS[k] for k in ("fig4", "fig5", "fig7")}
+
+
+def test_the_nees_band_is_the_chi2_quantile():
+    from scipy.stats import chi2
+
+    for seeds, dof in ((50, 6), (50, 1), (10, 6), (5, 6)):
+        lo, hi = consistency.bounds_95(seeds, dof)
+        assert (lo, hi) == pytest.approx(tuple(chi2.ppf([0.025, 0.975], seeds * dof) / seeds), rel=2e-3)
+    assert consistency.bounds_95(50, 6) == pytest.approx((5.08, 7.00), abs=0.005)
+
+
+def test_a_drawn_start_is_as_far_off_as_p0_says_and_the_fixed_one_is_not():
+    nav = consistency.navigation("eq. (28) Q")
+    nees = consistency.nees_one_seed(3, 1.0, [nav, nav], [True, False])
+    # x and y are never measured and P₀ has no cross terms: after the first tick their errors are the start's,
+    # z·1 m for the drawn start, none for the fixed one (the truth starts at the origin)
+    z = np.random.default_rng([3, consistency._START_STREAM]).standard_normal(6)
+    assert nees[0, 3:5, 0] == pytest.approx(z[2:4] ** 2)
+    assert nees[1, 3:5, 0] == pytest.approx([0.0, 0.0], abs=1e-12)
+    # the heading is measured at 250 Hz: the drawn start's heading error is gone within the second
+    assert nees[0, 1, -1] < 10.0 and nees[1, 1, -1] < 10.0

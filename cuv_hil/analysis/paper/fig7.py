@@ -17,6 +17,7 @@ from cuv_hil.analysis.paper.hil_trace import TUNED_Q, run_traced, scenario, with
 
 VARIANTS = {"with EKF": ("ekf", False), "without EKF (raw)": ("raw", False), "with EKF, tuned Q": ("ekf", True)}
 START_NE = (0.0, 0.0)
+DURATION_S = 180.0  # s; *assumed*: the ~42 m run at ≤ 0.55 m/s (~80 s) and the settling after it
 
 
 def point_run(estimator: str, tuned_q: bool, duration_s: float, seed: int) -> dict:
@@ -33,7 +34,9 @@ def point_run(estimator: str, tuned_q: bool, duration_s: float, seed: int) -> di
 
 
 def run(out_dir: Path, *, quick: bool = False, progress=lambda s: None, mapper=map, seed: int = 1) -> dict:
-    duration_s = 90.0 if quick else 180.0
+    # quick drops the tuned-Q run only: the claim's "faster settling" needs the whole approach (at
+    # 90 s neither run had settled, at 180 s the EKF's has), so the tests judge what the full run does
+    duration_s = DURATION_S
     variants = {k: v for k, v in VARIANTS.items() if not (quick and v[1])}
     progress("fig7: " + ", ".join(variants))
     runs = dict(zip(variants, mapper(_one, [(*v, duration_s, seed) for v in variants.values()])))
