@@ -1,5 +1,7 @@
-# The EKF of §3 with the Q found consistent on the consistency study's run (docs/paper.md, "Filter
+# The EKF of §3 with the Q tuned for consistency on the consistency study's run (docs/paper.md, "Filter
 # consistency"); x̂₀, P₀, R and the gates as ekf_paper.yaml. cuv_hil.autopilot.params.EkfParams.
+# Measured (50 seeds × 30 s, start drawn from P₀): mean ANEES 5.11 against the 95 % band [5.08, 7.00] --
+# inside on average, on its lower edge, inside for 52 % of the samples (eq. (28)'s Q: 2.94, tuned_q: 4.33).
 #
 # How: cuv_hil.analysis.paper.q_search (the candidates as run, with their numbers in docs/paper.md).
 # eq. (28)'s Q scaled as a whole never gets into the 95 % band (too cautious at ×1, ×0.01 still low,
