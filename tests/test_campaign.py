@@ -52,6 +52,17 @@ def test_unknown_perturbation_field_is_a_user_error(tmp_path):
         plan_runs(campaign, base)
 
 
+def test_own_sessions_puts_each_worker_in_a_session_of_its_own():
+    """GIVEN a local pool with own_sessions WHEN its workers report their session THEN none shares ours."""
+    import os
+
+    ours = os.getsid(0)
+    shared = {sid for _, sid in LocalPool(2).run([(os.getsid, (0,))] * 4)}
+    own = {sid for _, sid in LocalPool(2, own_sessions=True).run([(os.getsid, (0,))] * 4)}
+    assert shared == {ours}
+    assert own and ours not in own
+
+
 def test_bad_scheduler_address_is_a_user_error():
     with pytest.raises(UserError, match="tcp://HOST:8786"):
         make_executor("localhost:8786", None)

@@ -19,16 +19,37 @@ from cuv_hil.errors import UserError
 Job = tuple[Callable[..., Any], tuple]
 
 
-class LocalPool:
-    """``workers`` processes (default: all cores), started fresh (spawn: no forked sockets or threads)."""
+def _own_session() -> None:  # a pool worker's initializer
+    """Its own session, hence its own scheduling group under Linux's autogroup, and gone with its parent."""
+    import ctypes
+    import signal
 
-    def __init__(self, workers: int | None = None) -> None:
+    os.setsid()
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+class LocalPool:
+    """``workers`` processes (default: all cores), started fresh (spawn: no forked sockets or threads).
+
+    With Linux's autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled``), every
+    process of a terminal session shares one fair share of the CPU: on a host loaded by other
+    sessions, a second worker then adds no CPU at all (measured: 2 workers at 11 % busy each,
+    1 worker at 21 %). ``own_sessions=True`` puts each worker in a session of its own, so
+    that each competes as the other sessions' jobs do; it makes no difference on an idle host.
+    """
+
+    def __init__(self, workers: int | None = None, *, own_sessions: bool = False) -> None:
         self.workers = workers or os.cpu_count() or 1
-        self.description = f"local process pool, {self.workers} workers"
+        self.own_sessions = own_sessions
+        self.description = f"local process pool, {self.workers} workers" + (", own sessions" if own_sessions else "")
 
     def run(self, jobs: Sequence[Job]) -> Iterator[tuple[int, Any]]:
         """(job index, result or the exception it raised), in completion order."""
-        with ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_own_session if self.own_sessions else None) as pool:
             futures = {pool.submit(fn, *args): i for i, (fn, args) in enumerate(jobs)}
             for future in as_completed(futures):
                 exc = future.exception()

@@ -45,6 +45,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=_positive_int, default=4, help="closed-loop missions per pool size (default 4)")
     p.add_argument("--duration", type=_positive, help="cut the ellipse mission to this many simulated s (default: all of it)")
     p.add_argument("--open-loop-draws", type=_positive_int, default=4, help="parameter draws of the open-loop campaign (x 20 seeds)")
+    p.add_argument("--own-sessions", action="store_true",
+                   help="each worker in its own session (its own autogroup share on a loaded Linux host)")
 
 
 def _load() -> str:
@@ -56,13 +58,13 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def _timed(campaign, base, workers: int, out: Path) -> tuple[float, int, int, float]:
+def _timed(campaign, base, workers: int, out: Path, own_sessions: bool = False) -> tuple[float, int, int, float]:
     """(wall s, runs, runs with an error, busy: worker CPU / (wall x workers))."""
     from cuv_hil.mission.campaign import run_campaign
     from cuv_hil.mission.executors import LocalPool
 
     cpu0, start = _children_cpu_s(), time.monotonic()
-    rows = run_campaign(campaign, base, LocalPool(workers), out)
+    rows = run_campaign(campaign, base, LocalPool(workers, own_sessions=own_sessions), out)
     wall = time.monotonic() - start
     return wall, len(rows), sum(bool(r.error) for r in rows), (_children_cpu_s() - cpu0) / (wall * workers)
 
@@ -77,6 +79,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     runs = getattr(args, "runs", 4)
     duration = getattr(args, "duration", None)
     draws = getattr(args, "open_loop_draws", 4)
+    own = getattr(args, "own_sessions", False)
+    pools = " (each worker its own session)" if own else ""
     base = load_run_config()
     mission = load_mission(_ROOT / "configs" / "missions" / "ellipse.yaml")
     if duration is not None:  # a cut lap cannot meet the lap's criteria: judged by no failsafe only, like a full lap
@@ -88,9 +92,9 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         for workers in (1, 2):
             progress(f"{runs} ellipse missions ({mission.duration_s:g} s simulated each), {workers} worker(s)")
             load0 = os.getloadavg()[0]
-            wall, n, errors, busy = _timed(closed, base, workers, Path(tmp) / f"w{workers}")
+            wall, n, errors, busy = _timed(closed, base, workers, Path(tmp) / f"w{workers}", own)
             per_minute[workers] = 60.0 * n / wall
-            rows.append(Row(f"ellipse missions, lockstep, {workers} worker(s)", per_minute[workers], "missions/min",
+            rows.append(Row(f"ellipse missions, lockstep, {workers} worker(s){pools}", per_minute[workers], "missions/min",
                             note=f"{n} runs in {wall:.0f} s, {errors} errors; busy {100 * busy:.0f} %; "
                                  f"load {load0:.1f} -> {_load()}"))
         scaling = per_minute[2] / per_minute[1]
