@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from cuv_hil.autopilot.params import AllocationParams, PwmMapParams, ThrusterFitParams
 
@@ -69,13 +70,43 @@ def allocation_matrix(params: AllocationParams) -> tuple[tuple[float, float], tu
     return (1.0, 1.0), (params.lever_left_m, -params.lever_right_m)
 
 
-def allocate_horizontal(surge_n: float, yaw_nm: float, params: AllocationParams) -> tuple[float, float]:
-    """[F_HL, F_HR] = C⁻¹·[X, N], each clipped to the thruster's range."""
+class HorizontalConstants(NamedTuple):
+    """C⁻¹'s numbers, computed once per tuning (the control step then does float arithmetic only)."""
+
+    lever_left_m: float
+    lever_right_m: float
+    span_m: float  # l_L + l_R
+    limit_n: float  # a thruster's full thrust
+    share: float  # the larger of l_L, l_R over the span: the thruster that binds first
+    max_yaw_nm: float
+
+
+def horizontal_constants(params: AllocationParams) -> HorizontalConstants:
     ll, lr = params.lever_left_m, params.lever_right_m
     limit = max_thrust_n(params.fit)
-    hl = (lr * surge_n + yaw_nm) / (ll + lr)
-    hr = (ll * surge_n - yaw_nm) / (ll + lr)
-    return clip(hl, -limit, limit), clip(hr, -limit, limit)
+    return HorizontalConstants(ll, lr, ll + lr, limit, max(ll, lr) / (ll + lr), limit * (ll + lr))
+
+
+def allocate_horizontal_c(c: HorizontalConstants, surge_n: float, yaw_nm: float) -> tuple[float, float]:
+    """[F_HL, F_HR] = C⁻¹·[X, N], each clipped to the thruster's range."""
+    ll, lr, span, limit = c[0], c[1], c[2], c[3]
+    hl = (lr * surge_n + yaw_nm) / span
+    hr = (ll * surge_n - yaw_nm) / span
+    return (-limit if hl < -limit else limit if hl > limit else hl,
+            -limit if hr < -limit else limit if hr > limit else hr)
+
+
+def surge_headroom_c(c: HorizontalConstants, yaw_nm: float) -> float:
+    """Largest |X| that C⁻¹ can add to ``yaw_nm`` (already within ``max_yaw_nm``) with no thruster saturated."""
+    yaw_share = abs(yaw_nm) / c[2]  # |F| each thruster spends on the moment
+    # F_HL gets l_R/(l_L+l_R) of X and F_HR l_L/(l_L+l_R): the one with the larger share binds first
+    room = (c[3] - yaw_share) / c[4]
+    return room if room > 0.0 else 0.0  # max(0.0, room); NaN -> 0
+
+
+def allocate_horizontal(surge_n: float, yaw_nm: float, params: AllocationParams) -> tuple[float, float]:
+    """[F_HL, F_HR] = C⁻¹·[X, N], each clipped to the thruster's range."""
+    return allocate_horizontal_c(horizontal_constants(params), surge_n, yaw_nm)
 
 
 def max_yaw_nm(params: AllocationParams) -> float:
@@ -85,12 +116,7 @@ def max_yaw_nm(params: AllocationParams) -> float:
 
 def surge_headroom_n(yaw_nm: float, params: AllocationParams) -> float:
     """Largest |X| that C⁻¹ can add to ``yaw_nm`` (already within ``max_yaw_nm``) with no thruster saturated."""
-    ll, lr = params.lever_left_m, params.lever_right_m
-    limit = max_thrust_n(params.fit)
-    yaw_share = abs(yaw_nm) / (ll + lr)  # |F| each thruster spends on the moment
-    # F_HL gets l_R/(l_L+l_R) of X and F_HR l_L/(l_L+l_R): the one with the larger share binds first
-    share = max(ll, lr) / (ll + lr)
-    return max(0.0, (limit - yaw_share) / share)
+    return surge_headroom_c(horizontal_constants(params), yaw_nm)
 
 
 def allocate_vertical(heave_n: float, params: AllocationParams) -> tuple[float, float, float, float]:

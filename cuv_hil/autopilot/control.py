@@ -28,6 +28,36 @@ class PidResult:
     state: PidState
 
 
+PidConstants = tuple[float, float, float, float, float]  # kp, ki, kd, output_limit, integral bound (∫ units)
+
+
+def pid_constants(gains: PidGains) -> PidConstants:
+    """The gains as plain floats for ``pid_update`` (computed once per tuning, not per step)."""
+    bound = gains.integral_limit / gains.ki if gains.ki > 0.0 else 0.0
+    return gains.kp, gains.ki, gains.kd, gains.output_limit, bound
+
+
+def pid_update(
+    c: PidConstants, integral: float, error: float, dt_s: float, rate: float, lo: float, hi: float
+) -> tuple[float, float, bool, float]:
+    """One control step on plain floats: (output, unclamped, saturated, new integral).
+
+    [lo, hi] narrows ±output_limit (pass ∓inf for none). The conditionals are written out as
+    ``max``/``min`` would decide them, so the floats are those of ``pid_step`` to the last bit.
+    """
+    kp, ki, kd, limit, bound = c
+    low = -limit if -limit > lo else lo  # max(lo, -limit)
+    high = limit if limit < hi else hi  # min(hi, limit)
+    raw = kp * error + ki * integral - kd * rate
+    out = low if raw < low else high if raw > high else raw  # NaN stays NaN: the caller refuses it
+    saturated = out != raw
+    if ki > 0.0 and dt_s > 0.0 and raw - raw == 0.0 and not (saturated and (raw > out) == (error > 0.0) and error != 0.0):
+        integral += error * dt_s  # (raw - raw == 0.0: raw is finite)
+        integral = integral if integral > -bound else -bound  # max(-bound, ∫)
+        integral = integral if integral < bound else bound  # min(bound, ...)
+    return out, raw, saturated, integral
+
+
 def pid_step(
     gains: PidGains,
     state: PidState,
@@ -39,18 +69,11 @@ def pid_step(
     hi: float | None = None,
 ) -> PidResult:
     """One control step. ``lo``/``hi`` narrow the ±output_limit (e.g. surge headroom left by yaw)."""
-    low = -gains.output_limit if lo is None else max(lo, -gains.output_limit)
-    high = gains.output_limit if hi is None else min(hi, gains.output_limit)
-    raw = gains.kp * error + gains.ki * state.integral - gains.kd * rate
-    out = low if raw < low else high if raw > high else raw  # NaN stays NaN: the caller refuses it
-    saturated = out != raw
-    integral = state.integral
-    if gains.ki > 0.0 and dt_s > 0.0 and math.isfinite(raw) and not (saturated and (raw > out) == (error > 0.0) and error != 0.0):
-        integral += error * dt_s
-        bound = gains.integral_limit / gains.ki
-        integral = min(bound, max(-bound, integral))
+    out, raw, saturated, integral = pid_update(
+        pid_constants(gains), state.integral, error, dt_s, rate,
+        -math.inf if lo is None else lo, math.inf if hi is None else hi,
+    )  # fmt: skip
     return PidResult(out, raw, saturated, PidState(integral))
-
 
 
 def speed_cap_bounds_n(params: SpeedLimitParams, limit_mps: float, surge_mps: float) -> tuple[float, float]:

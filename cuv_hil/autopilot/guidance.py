@@ -17,8 +17,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
 
 from cuv_hil.autopilot.params import EllipseParams, GuidanceParams
 from cuv_hil.geo import wrap_pi
@@ -45,8 +45,7 @@ def paper_fig3_kinematics(t_s: float) -> tuple[float, float, float]:
 # --------------------------------------------------------------------------- references
 
 
-@dataclass(frozen=True, slots=True)
-class Target:
+class Target(NamedTuple):  # a tuple: built every control step, so it must be cheap
     north_m: float
     east_m: float
     depth_m: float | None  # None: keep the depth the vehicle has (or no depth control in 2-D)
@@ -64,9 +63,13 @@ class PointTarget:
     north_m: float
     east_m: float
     depth_m: float | None = None
+    _target: Target | None = field(default=None, init=False, repr=False, compare=False)  # the one answer, made once
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_target", Target(self.north_m, self.east_m, self.depth_m, final=True))
 
     def target(self, t_s: float, north_m: float, east_m: float) -> Target:
-        return Target(self.north_m, self.east_m, self.depth_m, final=True)
+        return self._target
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,6 +99,7 @@ class WaypointMission:
         self.current = 0
         self.reached: list[int] = []  # indices in the order they were reached (increasing)
         self._hold_until_s = 0.0  # the current waypoint, once reached, is held until then
+        self._target: Target | None = None  # the last answer, handed out again while it holds
 
     def target(self, t_s: float, north_m: float, east_m: float) -> Target:
         last = len(self.waypoints) - 1
@@ -112,9 +116,12 @@ class WaypointMission:
                 break
             i += 1
         self.current = i
-        wp = self.waypoints[i]
-        holding = i == last or (reached and reached[-1] == i)  # reached and not yet left: hold here
-        return Target(wp.north_m, wp.east_m, wp.depth_m, final=bool(holding), index=i)
+        holding = i == last or (bool(reached) and reached[-1] == i)  # reached and not yet left: hold here
+        cached = self._target
+        if cached is None or cached[4] != i or cached[3] is not holding:
+            wp = self.waypoints[i]
+            cached = self._target = Target(wp.north_m, wp.east_m, wp.depth_m, holding, i)
+        return cached
 
     def speed_in_effect_mps(self, index: int) -> float | None:
         """The speed set by the last waypoint up to ``index`` that sets one (None: none does)."""
@@ -176,16 +183,27 @@ class LineOfSight:
         self._held_heading_rad = None
 
     def step(self, north_m: float, east_m: float, heading_rad: float, target: Target) -> GuidanceOutput:
-        dn, de = target.north_m - north_m, target.east_m - east_m
+        return GuidanceOutput(*self.step_values(north_m, east_m, heading_rad, target))
+
+    def step_values(
+        self, north_m: float, east_m: float, heading_rad: float, target: Target
+    ) -> tuple[float, float, float, bool]:
+        """``step`` as a plain tuple (heading demand, distance, along-track error, holding): the control step's form."""
+        tn, te, _, final, _ = target
+        dn, de = tn - north_m, te - east_m
         distance = math.hypot(dn, de)
-        if not target.final or distance > self._p.hold_release_radius_m:
-            self._held_heading_rad = None
-        if self._held_heading_rad is None and target.final and distance < self._p.hold_radius_m:
-            self._held_heading_rad = heading_rad
-        if self._held_heading_rad is not None:
-            demand = self._held_heading_rad
-        else:
-            demand = line_of_sight_rad(north_m, east_m, target.north_m, target.east_m)
+        held = self._held_heading_rad
+        if not final or distance > self._p.hold_release_radius_m:
+            held = None
+        if held is None and final and distance < self._p.hold_radius_m:
+            held = heading_rad
+        self._held_heading_rad = held
+        if held is not None:
+            demand = held
+        else:  # line_of_sight_rad, written out: atan2 is already in [-π, π], where wrap_pi only maps -π to π
+            demand = math.atan2(te - east_m, tn - north_m)
+            if demand == -math.pi:
+                demand = math.pi
         # the component of the target vector along the body x axis
         along = dn * math.cos(heading_rad) + de * math.sin(heading_rad)
-        return GuidanceOutput(demand, distance, along, self._held_heading_rad is not None)
+        return demand, distance, along, held is not None

@@ -19,6 +19,12 @@ Modes served:
 Depth is controlled while the estimator has a fresh depth; a 2-D run without one leaves the
 verticals at zero. A mode whose inputs are missing refuses to engage (``can_engage``), and
 if they go missing while engaged ``command`` returns zero thrust and says why in the snapshot.
+
+Speed: ``command`` runs at 250 Hz inside the loop's tick, so the step is plain float arithmetic
+on constants computed once per tuning (``_Tuning``: PID gains as tuples, C⁻¹'s numbers, the
+vertical limits); the controllers' states are floats, and the snapshot is kept as the values
+it is made of and built into its dict only when asked for (``last_snapshot``: the flight log
+asks every step, a run without a log never does).
 """
 
 from __future__ import annotations
@@ -26,27 +32,65 @@ from __future__ import annotations
 import math
 
 from cuv_hil.autopilot import allocation
-from cuv_hil.autopilot.control import PidResult, PidState, pid_step, speed_cap_bounds_n
+from cuv_hil.autopilot.allocation import allocate_horizontal_c, horizontal_constants, surge_headroom_c
+from cuv_hil.autopilot.control import PidConstants, pid_constants, pid_update, speed_cap_bounds_n
 from cuv_hil.autopilot.estimate import Estimator, Health, NavEstimate
 from cuv_hil.autopilot.guidance import LineOfSight, PointTarget, Reference, Target, Waypoint, WaypointMission
 from cuv_hil.autopilot.measurements import Measurement
 from cuv_hil.autopilot.modes import Mode, ModeInputs
 from cuv_hil.autopilot.params import NavigationParams
-from cuv_hil.geo import wrap_pi
 
 ZERO: allocation.Thrusts = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+_PI, _TAU, _remainder = math.pi, math.tau, math.remainder
+_DEPTH_OFF = "off: no (fresh) depth estimate"
+_NON_FINITE = "non-finite thrust demand"
+_THRUST_KEYS = ("thrust_hl_n", "thrust_hr_n", "thrust_vfl_n", "thrust_vfr_n", "thrust_vbl_n", "thrust_vbr_n")
+_HEADING_KEYS = ("heading_demand_rad", "heading_error_rad", "yaw_moment_nm")
+_DEPTH_KEYS = ("depth_target_m", "depth_m", "depth_error_m", "heave_force_n", "depth_saturated", "depth_integral")
+# Mode members as module constants: ``Mode.AUTO`` is a class-attribute lookup through the enum's
+# metaclass and a Mode-keyed dict lookup hashes in Python, each a good part of a microsecond.
+_AUTO, _POSITION_HOLD, _DEPTH_HOLD, _SURFACE = Mode.AUTO, Mode.POSITION_HOLD, Mode.DEPTH_HOLD, Mode.SURFACE
+# the snapshot's parts, in its key order: (t_ns, mode, speed, heading, depth, track, inhibited, thrust)
+_T, _MODE, _SPEED, _HEADING, _DEPTH, _TRACK, _INHIBITED, _THRUST = range(8)
+
+
+def _wrap_pi(angle_rad: float) -> float:
+    """``cuv_hil.geo.wrap_pi``, here to save a module lookup per call (same operations, same floats)."""
+    wrapped = _remainder(angle_rad, _TAU)
+    return _PI if wrapped == -_PI else wrapped
+
+
+class _Tuning:
+    """What a step needs from the params, as plain floats: computed at construction and on ``retune``."""
+
+    __slots__ = ("surge", "yaw", "depth", "horizontal", "max_yaw_nm", "vertical_limit_n", "heave_ff_n",
+                 "heave_lo_n", "heave_hi_n", "surface_n", "speed_default_mps")
+
+    def __init__(self, params: NavigationParams) -> None:
+        ctl, alloc = params.control, params.allocation
+        self.surge: PidConstants = pid_constants(ctl.surge)
+        self.yaw: PidConstants = pid_constants(ctl.yaw)
+        self.depth: PidConstants = pid_constants(ctl.depth)
+        self.horizontal = horizontal_constants(alloc)
+        self.max_yaw_nm = allocation.max_yaw_nm(alloc)
+        limit = allocation.max_thrust_n(alloc.fit)
+        full = 4.0 * limit
+        self.vertical_limit_n = limit
+        self.heave_ff_n = ctl.net_buoyancy_n  # positive buoyancy pushes up: the verticals push down (+z) to cancel it
+        self.heave_lo_n, self.heave_hi_n = -full - ctl.net_buoyancy_n, full - ctl.net_buoyancy_n
+        self.surface_n = ctl.surface_vertical_thrust_n
+        self.speed_default_mps = params.guidance.speed_limit_mps or None
 
 
 class Navigator:
     def __init__(self, params: NavigationParams, estimator: Estimator) -> None:
         self.params = params
         self.estimator = estimator
+        self._tuning = _Tuning(params)
         self._los = LineOfSight(params.guidance)
         self._mode: Mode | None = None
         self._last_t_ns: int | None = None
-        self._surge = PidState()
-        self._yaw = PidState()
-        self._depth = PidState()
+        self._surge_i = self._yaw_i = self._depth_i = 0.0  # the PI integrals
         self._hold_reference: Reference | None = None  # set_target; else captured on engaging POSITION_HOLD
         self._auto_reference: Reference | None = None
         self._depth_target_m: float | None = None  # set_depth_target; else captured on engaging
@@ -55,14 +99,9 @@ class Navigator:
         self._engaged_heading_rad: float | None = None
         self._speed_cmd: tuple[Mode, float, bool] | None = None  # (mode given in, m/s, from the GCS): the speed limit
         self._speed_index: int | None = None  # the mission waypoint whose speed was applied; None: none yet
-        self.last_snapshot: dict = {}
+        self._parts: list | None = None  # the last step's snapshot, unbuilt
+        self._snapshot: dict | None = None  # ... and built, once asked for
         self._depth_fresh = False  # this step's depth health, set by command()
-        self._serve = {
-            Mode.DEPTH_HOLD: self._depth_hold,
-            Mode.POSITION_HOLD: self._position_hold,
-            Mode.AUTO: self._auto,
-            Mode.SURFACE: self._surface,
-        }
 
     # ---- inputs
 
@@ -116,7 +155,7 @@ class Navigator:
         cmd = self._speed_cmd
         if cmd is not None and cmd[0] is mode:
             return cmd[1]
-        return self.params.guidance.speed_limit_mps or None
+        return self._tuning.speed_default_mps
 
     @property
     def mission(self) -> Reference | None:
@@ -129,33 +168,34 @@ class Navigator:
         The estimator is retuned by its owner (it is injected, so is its noise model).
         """
         self.params = params
+        self._tuning = _Tuning(params)
         self._los = LineOfSight(params.guidance)
 
     # ---- engagement
 
     def can_engage(self, mode: Mode, now_ns: int | None = None) -> tuple[bool, str]:
         """Whether ``mode`` has what it steers by, and if not, why (one line)."""
-        reason = self._refusal(mode, self.estimator.health(now_ns))
+        reason = self._refusal(mode, self.estimator.health(now_ns), self.estimator.estimate())
         return (reason is None), (reason or "ok")
 
-    def _refusal(self, mode: Mode, health: Health) -> str | None:
-        if mode not in self._serve:
-            return f"{mode.name} is not served by the navigation stack"
-        if mode is Mode.SURFACE:
+    def _refusal(self, mode: Mode, health: Health, est: NavEstimate | None) -> str | None:
+        if mode is _SURFACE:
             return None
-        if self.estimator.estimate() is None:
+        if mode is not _AUTO and mode is not _POSITION_HOLD and mode is not _DEPTH_HOLD:
+            return f"{mode.name} is not served by the navigation stack"
+        if est is None:
             return "no estimate yet"
         if not health.healthy:
             return f"estimator unhealthy: {health.reason}"
-        if mode is Mode.DEPTH_HOLD and not health.depth_ok:
+        if mode is _DEPTH_HOLD and not health.depth_ok:
             return f"depth: {health.depth_reason}"
-        if mode is Mode.AUTO and self._auto_reference is None:
+        if mode is _AUTO and self._auto_reference is None:
             return "no mission or reference set"
         return None
 
     def _engage(self, mode: Mode, est: NavEstimate | None) -> None:
         self._mode = mode
-        self._surge, self._yaw, self._depth = PidState(), PidState(), PidState()
+        self._surge_i = self._yaw_i = self._depth_i = 0.0
         self._speed_index = None  # AUTO (re)starts with the speed its mission has in force
         if self._speed_cmd is not None and self._speed_cmd[0] is not mode:
             self._speed_cmd = None  # a commanded speed lasts until the mode changes
@@ -173,30 +213,58 @@ class Navigator:
 
     def command(self, t_ns: int, mode: Mode) -> tuple[allocation.Thrusts, dict]:
         """Thrust demands (N) for ``mode`` at ``t_ns``, and a snapshot for the log."""
-        est = self.estimator.estimate()
+        thrust = self._step(t_ns, mode)
+        return thrust, self.last_snapshot
+
+    @property
+    def last_snapshot(self) -> dict:
+        """The last step's setpoints, errors and outputs as a flat dict (built on first asking)."""
+        if self._snapshot is None:
+            self._snapshot = _snapshot(self._parts) if self._parts is not None else {}
+        return self._snapshot
+
+    def _step(self, t_ns: int, mode: Mode) -> allocation.Thrusts:
+        estimator = self.estimator
+        est = estimator.estimate()
         if mode is not self._mode:
             self._engage(mode, est)
-        dt_s = 0.0 if self._last_t_ns is None else max(0.0, (t_ns - self._last_t_ns) * 1e-9)
+        last = self._last_t_ns
+        dt_s = 0.0
+        if last is not None:
+            dt_s = (t_ns - last) * 1e-9
+            if not dt_s > 0.0:  # max(0.0, dt)
+                dt_s = 0.0
         self._last_t_ns = t_ns
-        snap: dict = {"t_ns": t_ns, "mode": mode.name}
-        health = self.estimator.health(t_ns)
+        parts = [t_ns, mode, None, None, None, None, None, ZERO]
+        self._parts, self._snapshot = parts, None
+        health = estimator.health(t_ns)
         self._depth_fresh = health.depth_ok
-        reason = self._refusal(mode, health)
+        reason = self._refusal(mode, health, est)
         if reason is not None:
-            snap["inhibited"] = reason
-            snap.update(_thrust_fields(ZERO))
-            return ZERO, snap
-        thrust = self._serve[mode](t_ns, dt_s, est, snap)
-        if not all(math.isfinite(f) for f in thrust):  # never hand NaN to the thrusters
-            snap["inhibited"] = "non-finite thrust demand"
-            thrust = ZERO
-        snap.update(_thrust_fields(thrust))
-        return thrust, snap
+            parts[_INHIBITED] = reason
+            return ZERO
+        if mode is _AUTO:
+            thrust = self._track(t_ns, dt_s, est, self._auto_reference, parts)
+        elif mode is _POSITION_HOLD:
+            if self._engaged_hold is None:  # engaged before the first estimate: hold where it now is
+                self._engaged_hold = PointTarget(est.north_m, est.east_m)
+            thrust = self._track(t_ns, dt_s, est, self._engaged_hold, parts)
+        elif mode is _DEPTH_HOLD:
+            thrust = self._depth_hold(dt_s, est, parts)
+        else:  # SURFACE (_refusal let only the served modes through)
+            v = self._tuning.surface_n
+            thrust = (0.0, 0.0, v, v, v, v)
+        a, b, c, d, e, f = thrust
+        if (a - a) + (b - b) + (c - c) + (d - d) + (e - e) + (f - f) != 0.0:  # never hand NaN or inf to the thrusters
+            parts[_INHIBITED] = _NON_FINITE
+            return ZERO
+        parts[_THRUST] = thrust
+        return thrust
 
     # ---- the process loop's Navigator protocol (cuv_hil.autopilot.process)
 
     def update(self, measurement: Measurement) -> None:
-        self.on_measurement(measurement)
+        self.estimator.on_measurement(measurement)
 
     def inputs(self, t_ns: int) -> ModeInputs:
         """What the mode machine may steer by: heading and position need a healthy estimate."""
@@ -206,32 +274,21 @@ class Navigator:
                           mission=self._auto_reference is not None)
 
     def thrust_demand_n(self, mode: Mode, t_ns: int) -> allocation.Thrusts:
-        """``command``'s thrusts; its snapshot is kept in ``last_snapshot`` for the loop to log."""
-        thrust, self.last_snapshot = self.command(t_ns, mode)
-        return thrust
+        """``command``'s thrusts; its snapshot is kept (unbuilt) for ``last_snapshot``."""
+        return self._step(t_ns, mode)
 
     # ---- the modes
 
-    def _surface(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
-        v = self.params.control.surface_vertical_thrust_n
-        return (0.0, 0.0, v, v, v, v)
-
-    def _depth_hold(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
-        assert est is not None and self._engaged_heading_rad is not None  # can_engage checked
-        yaw_error = wrap_pi(self._engaged_heading_rad - est.heading_rad)
-        yaw = self._yaw_step(yaw_error, dt_s, est)
-        hl, hr = allocation.allocate_horizontal(0.0, yaw.output, self.params.allocation)
-        snap.update({"heading_demand_rad": self._engaged_heading_rad, "heading_error_rad": yaw_error,
-                     "yaw_moment_nm": yaw.output})
-        return (hl, hr, *self._verticals(dt_s, est, None, snap))
-
-    def _position_hold(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
-        assert est is not None and self._engaged_hold is not None  # can_engage checked both
-        return self._track(t_ns, dt_s, est, self._engaged_hold, snap)
-
-    def _auto(self, t_ns: int, dt_s: float, est: NavEstimate | None, snap: dict) -> allocation.Thrusts:
-        assert est is not None and self._auto_reference is not None
-        return self._track(t_ns, dt_s, est, self._auto_reference, snap)
+    def _depth_hold(self, dt_s: float, est: NavEstimate | None, parts: list) -> allocation.Thrusts:
+        if self._engaged_heading_rad is None:  # engaged before the first estimate: hold the heading it now has
+            self._engaged_heading_rad = est.heading_rad
+        tuning = self._tuning
+        yaw_error = _wrap_pi(self._engaged_heading_rad - est.heading_rad)
+        limit = tuning.max_yaw_nm
+        yaw, _, _, self._yaw_i = pid_update(tuning.yaw, self._yaw_i, yaw_error, dt_s, est.yaw_rate_rads, -limit, limit)
+        hl, hr = allocate_horizontal_c(tuning.horizontal, 0.0, yaw)
+        parts[_HEADING] = (self._engaged_heading_rad, yaw_error, yaw)
+        return (hl, hr, *self._verticals(dt_s, est, None, parts))
 
     def _mission_speed(self, ref: Reference, index: int) -> None:
         """A mission's DO_CHANGE_SPEED takes effect at its waypoint: on arriving there, or starting AUTO there.
@@ -239,90 +296,104 @@ class Navigator:
         Starting, a speed the GCS already commanded in AUTO is kept (it came after the item);
         arriving, the waypoint's own speed overrides whatever was in force (it is the newer).
         """
-        if index == self._speed_index or not isinstance(ref, WaypointMission):
-            return
         starting = self._speed_index is None
-        self._speed_index = index
+        self._speed_index = index  # (for any reference: the next steps skip the call)
+        if not isinstance(ref, WaypointMission):
+            return
         if starting:
             cmd = self._speed_cmd
-            speed = None if cmd is not None and cmd[0] is Mode.AUTO and cmd[2] else ref.speed_in_effect_mps(index)
+            speed = None if cmd is not None and cmd[0] is _AUTO and cmd[2] else ref.speed_in_effect_mps(index)
         else:
             speed = ref.waypoints[index].speed_mps
         if speed is not None:
-            self._speed_cmd = (Mode.AUTO, speed, False)
+            self._speed_cmd = (_AUTO, speed, False)
 
-    def _track(self, t_ns: int, dt_s: float, est: NavEstimate, ref: Reference, snap: dict) -> allocation.Thrusts:
-        alloc = self.params.allocation
-        target: Target = ref.target(t_ns * 1e-9, est.north_m, est.east_m)
-        if self._mode is Mode.AUTO:
-            self._mission_speed(ref, target.index)
-        g = self._los.step(est.north_m, est.east_m, est.heading_rad, target)
-        yaw_error = wrap_pi(g.heading_demand_rad - est.heading_rad)
-        yaw = self._yaw_step(yaw_error, dt_s, est)
-        headroom = allocation.surge_headroom_n(yaw.output, alloc)
-        limit = self.speed_limit_mps(self._mode)
-        if limit is None:
-            surge = pid_step(self.params.control.surge, self._surge, g.along_track_error_m, dt_s,
-                             lo=-headroom, hi=headroom)
+    def _track(self, t_ns: int, dt_s: float, est: NavEstimate, ref: Reference, parts: list) -> allocation.Thrusts:
+        tuning = self._tuning
+        mode = self._mode
+        north, east, heading = est.north_m, est.east_m, est.heading_rad
+        target: Target = ref.target(t_ns * 1e-9, north, east)
+        if mode is _AUTO and target[4] != self._speed_index:  # a new waypoint, or (re)starting
+            self._mission_speed(ref, target[4])
+        demand, distance, along, holding = self._los.step_values(north, east, heading, target)
+        yaw_error = _wrap_pi(demand - heading)
+        limit = tuning.max_yaw_nm
+        yaw, _, yaw_sat, self._yaw_i = pid_update(tuning.yaw, self._yaw_i, yaw_error, dt_s, est.yaw_rate_rads,
+                                                  -limit, limit)
+        headroom = surge_headroom_c(tuning.horizontal, yaw)
+        cmd = self._speed_cmd
+        speed_limit = cmd[1] if cmd is not None and cmd[0] is mode else tuning.speed_default_mps
+        if speed_limit is None:
+            surge, _, surge_sat, self._surge_i = pid_update(tuning.surge, self._surge_i, along, dt_s, 0.0,
+                                                            -headroom, headroom)
         else:
-            surge = self._capped_surge(g.along_track_error_m, dt_s, est.surge_mps, limit, headroom, snap)
-        self._surge = surge.state
-        hl, hr = allocation.allocate_horizontal(surge.output, yaw.output, alloc)
-        verticals = self._verticals(dt_s, est, target.depth_m, snap)
-        snap.update({
-            "target_north_m": target.north_m, "target_east_m": target.east_m, "target_index": target.index,
-            "target_final": target.final, "distance_m": g.distance_m, "along_track_error_m": g.along_track_error_m,
-            "heading_demand_rad": g.heading_demand_rad, "heading_error_rad": yaw_error, "holding": g.holding,
-            "surge_force_n": surge.output, "surge_saturated": surge.saturated, "surge_integral": surge.state.integral,
-            "yaw_moment_nm": yaw.output, "yaw_saturated": yaw.saturated,
-            "north_m": est.north_m, "east_m": est.east_m, "heading_rad": est.heading_rad, "surge_mps": est.surge_mps,
-            "position_sigma_m": est.position_sigma_m,
-        })
+            surge, surge_sat = self._capped_surge(along, dt_s, est.surge_mps, speed_limit, headroom, parts)
+        hl, hr = allocate_horizontal_c(tuning.horizontal, surge, yaw)
+        verticals = self._verticals(dt_s, est, target[2], parts)
+        parts[_TRACK] = (target, distance, along, demand, yaw_error, holding, surge, surge_sat, self._surge_i,
+                         yaw, yaw_sat, est)
         return (hl, hr, *verticals)
 
     def _capped_surge(self, error_m: float, dt_s: float, surge_mps: float, limit_mps: float, headroom_n: float,
-                      snap: dict) -> PidResult:
+                      parts: list) -> tuple[float, bool]:
         """The surge PI inside the speed cap's bounds (so it stops integrating while capped)."""
         cap_lo, cap_hi = speed_cap_bounds_n(self.params.control.speed_limit, limit_mps, surge_mps)
         lo = max(-headroom_n, min(cap_lo, headroom_n))
         hi = min(headroom_n, max(cap_hi, -headroom_n))
-        surge = pid_step(self.params.control.surge, self._surge, error_m, dt_s, lo=lo, hi=hi)
-        capped = (surge.unclamped > hi and cap_hi < headroom_n) or (surge.unclamped < lo and cap_lo > -headroom_n)
-        snap.update({"speed_limit_mps": limit_mps, "speed_capped": capped})
-        return surge
-
-    def _yaw_step(self, yaw_error: float, dt_s: float, est: NavEstimate) -> PidResult:
-        limit = allocation.max_yaw_nm(self.params.allocation)
-        yaw = pid_step(self.params.control.yaw, self._yaw, yaw_error, dt_s, rate=est.yaw_rate_rads, lo=-limit, hi=limit)
-        self._yaw = yaw.state
-        return yaw
+        out, raw, saturated, self._surge_i = pid_update(self._tuning.surge, self._surge_i, error_m, dt_s, 0.0, lo, hi)
+        capped = (raw > hi and cap_hi < headroom_n) or (raw < lo and cap_lo > -headroom_n)
+        parts[_SPEED] = (limit_mps, capped)
+        return out, saturated
 
     def _verticals(
-        self, dt_s: float, est: NavEstimate | None, depth_target_m: float | None, snap: dict
+        self, dt_s: float, est: NavEstimate | None, depth_target_m: float | None, parts: list
     ) -> tuple[float, float, float, float]:
         target = depth_target_m if depth_target_m is not None else self._engaged_depth_m
         if est is None or est.depth_m is None or target is None or not self._depth_fresh:
-            snap["depth_control"] = "off: no (fresh) depth estimate"
+            parts[_DEPTH] = _DEPTH_OFF
             return (0.0, 0.0, 0.0, 0.0)
-        ctl, alloc = self.params.control, self.params.allocation
-        full = 4.0 * allocation.max_thrust_n(alloc.fit)
-        ff = ctl.net_buoyancy_n  # positive buoyancy pushes up: the verticals push down (+z) to cancel it
+        tuning = self._tuning
         error = target - est.depth_m
-        depth = pid_step(ctl.depth, self._depth, error, dt_s, rate=est.depth_rate_mps or 0.0,
-                         lo=-full - ff, hi=full - ff)
-        self._depth = depth.state
-        heave = ff + depth.output
-        snap.update({"depth_target_m": target, "depth_m": est.depth_m, "depth_error_m": error, "heave_force_n": heave,
-                     "depth_saturated": depth.saturated, "depth_integral": depth.state.integral})
-        return allocation.allocate_vertical(heave, alloc)
+        out, _, saturated, self._depth_i = pid_update(tuning.depth, self._depth_i, error, dt_s,
+                                                      est.depth_rate_mps or 0.0, tuning.heave_lo_n, tuning.heave_hi_n)
+        heave = tuning.heave_ff_n + out
+        parts[_DEPTH] = (target, est.depth_m, error, heave, saturated, self._depth_i)
+        limit = tuning.vertical_limit_n
+        each = heave / 4.0
+        each = -limit if each < -limit else limit if each > limit else each  # allocation.allocate_vertical
+        return each, each, each, each
+
+
+def _snapshot(parts: list) -> dict:
+    """A step's parts as the flight log's flat dict (keys in the order the step produced them)."""
+    t_ns, mode, speed, heading, depth, track, inhibited, thrust = parts
+    snap: dict = {"t_ns": t_ns, "mode": mode.name}
+    if speed is not None:
+        snap["speed_limit_mps"], snap["speed_capped"] = speed
+    if heading is not None:
+        snap.update(zip(_HEADING_KEYS, heading))
+    if depth is _DEPTH_OFF:
+        snap["depth_control"] = depth
+    elif depth is not None:
+        snap.update(zip(_DEPTH_KEYS, depth))
+    if track is not None:
+        target, distance, along, demand, yaw_error, holding, surge, surge_sat, surge_i, yaw, yaw_sat, est = track
+        snap.update({
+            "target_north_m": target.north_m, "target_east_m": target.east_m, "target_index": target.index,
+            "target_final": target.final, "distance_m": distance, "along_track_error_m": along,
+            "heading_demand_rad": demand, "heading_error_rad": yaw_error, "holding": holding,
+            "surge_force_n": surge, "surge_saturated": surge_sat, "surge_integral": surge_i,
+            "yaw_moment_nm": yaw, "yaw_saturated": yaw_sat,
+            "north_m": est.north_m, "east_m": est.east_m, "heading_rad": est.heading_rad, "surge_mps": est.surge_mps,
+            "position_sigma_m": est.position_sigma_m,
+        })
+    if inhibited is not None:
+        snap["inhibited"] = inhibited
+    snap.update(zip(_THRUST_KEYS, thrust))
+    return snap
 
 
 def _check_finite(*values: float | None) -> None:
     for v in values:
         if v is not None and not math.isfinite(v):
             raise ValueError(f"navigation target {v!r}: must be a finite number")
-
-
-def _thrust_fields(thrust: allocation.Thrusts) -> dict:
-    return {f"thrust_{name}_n": value for name, value in zip(("hl", "hr", "vfl", "vfr", "vbl", "vbr"), thrust)}
-

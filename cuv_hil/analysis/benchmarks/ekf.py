@@ -18,7 +18,13 @@ from filterpy.kalman import ExtendedKalmanFilter
 from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
 from cuv_hil.autopilot.ekf import EkfEstimator, process_jacobian
 from cuv_hil.autopilot.guidance import PointTarget
-from cuv_hil.autopilot.measurements import HeadingMeasurement, ImuMeasurement, PositionFix, VelocityMeasurement
+from cuv_hil.autopilot.measurements import (
+    DepthMeasurement,
+    HeadingMeasurement,
+    ImuMeasurement,
+    PositionFix,
+    VelocityMeasurement,
+)
 from cuv_hil.autopilot.modes import Mode
 from cuv_hil.autopilot.navigation import Navigator
 from cuv_hil.autopilot.params import NavigationParams
@@ -29,6 +35,7 @@ HELP = "navigation EKF: us per predict and per update beside a bare filterpy EKF
 DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "configs" / "autopilot" / "default.yaml"
 _RATIO = 1.5  # target: ours <= 1.5x the bare filter
 _ROUNDS = 3  # bare and ours measured alternately, best of each: a load change hits both
+_NAV_STEP_US = 10.0  # the Navigator's share of a 40 us autopilot step (replay at 100x real time)
 
 
 def _paired_ns(bare, ours, min_time_s: float) -> tuple[float, float]:
@@ -99,11 +106,12 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
 
     imu_ns = time_per_call_ns(imu_sample, min_time_s=min_s)
 
-    progress("Navigator.command in AUTO")
+    progress("Navigator in AUTO: the loop's step, and with the log's snapshot dict")
     nav = Navigator(params, EkfEstimator(params.ekf, params.depth_filter))
-    for m in (imu, heading, dvl):
+    for m in (imu, heading, dvl, DepthMeasurement(t_ns, 1.5)):  # depth too: the verticals' PI runs, as in the loop
         nav.on_measurement(m)
-    nav.set_reference(PointTarget(-30.0, -30.0))
+    nav.set_reference(PointTarget(-30.0, -30.0, 2.0))
+    step_ns = time_per_call_ns(lambda: nav.thrust_demand_n(Mode.AUTO, t_ns), min_time_s=min_s)
     command_ns = time_per_call_ns(lambda: nav.command(t_ns, Mode.AUTO), min_time_s=min_s)
 
     return [
@@ -116,5 +124,9 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
             f"{update_ns / bare_update_ns:.2f}x bare; heading, rate, accel, DVL: 4 gated scalar updates"),
         Row("ours: GPS fix (2-D gate, 2 scalar updates)", fix_ns / 1000, "us"),
         Row("ours: IMU sample end to end", imu_ns / 1000, "us", note="predict + 2 scalar updates, every 4 ms"),
-        Row("Navigator.command (AUTO)", command_ns / 1000, "us", note="LOS, PI/P, allocation, snapshot"),
+        Row("Navigator step (AUTO)", step_ns / 1000, "us",
+            note=f"target <= {_NAV_STEP_US:g} us ({'met' if step_ns <= _NAV_STEP_US * 1000 else 'missed'} here); "
+                 "thrust_demand_n, the loop's 250 Hz call: estimate, health, LOS, PI/P, depth PI, allocation"),
+        Row("Navigator.command (AUTO), snapshot built", command_ns / 1000, "us",
+            note="the step plus the flight log's snapshot dict (built only when a log asks)"),
     ]
