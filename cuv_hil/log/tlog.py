@@ -23,6 +23,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+import cuv_hil.mavlink.esc_status  # noqa: F401  (registers ESC_STATUS, which the HIL link carries)
 from cuv_hil.errors import UserError
 from cuv_hil.log.reader import FlightLog
 from cuv_hil.log.recorder import METADATA_NAME
