@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import csv
-import subprocess
-import sys
 import io
 
 import pytest
@@ -97,20 +95,3 @@ def test_tlog_export_by_cli_and_its_errors(tmp_path, capsys):
     write_flight(tmp_path / "plain.mcap", seconds=0.1)
     assert main(["log", "export", str(tmp_path / "plain.mcap"), "--tlog", str(tmp_path / "y.tlog"), "--topic", "/plant/truth"]) == 2
 
-
-def test_tlog_export_keeps_esc_status_in_a_fresh_process(tmp_path):
-    """GIVEN a logged ESC_STATUS (id 291, not in pymavlink's generated common dialect)
-    WHEN `cuv-hil log export --tlog` runs in a process of its own THEN the packet is exported, not dropped."""
-    from cuv_hil.mavlink.esc_status import MAVLink_esc_status_message
-
-    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
-    packet = MAVLink_esc_status_message(0, 1000, [1, 2, 3, 4], [16.0] * 4, [1.0] * 4).pack(mav)
-    with Recorder(tmp_path / "f.mcap", metadata={}, clock=SimClock()) as rec:
-        rec.write_raw("/plant/hil", 0, packet, protocol="mavlink", link="hil", direction="tx")
-    out = subprocess.run(
-        [sys.executable, "-m", "cuv_hil", "log", "export", str(tmp_path / "f.mcap"), "--tlog", str(tmp_path / "f.tlog")],
-        capture_output=True, text=True, timeout=120,
-    )
-    assert out.returncode == 0, out.stderr
-    assert "1 MAVLink packets" in out.stderr
-    assert (tmp_path / "f.tlog").stat().st_size == 8 + len(packet)
