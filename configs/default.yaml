@@ -18,14 +18,12 @@ bridge:
   failsafe_timeout_s: 0.5      # s of simulated time without a usable actuator message -> zero thrust (issue 4)
   peer_timeout_s: 5.0          # s wall time a lockstep tick waits; *assumed*: far above any scheduling hiccup
   startup_timeout_s: 30.0      # s wall time for the autopilot to start; *assumed*: a cold Python start on a busy host
-  spin_wait_s: 0.0005          # s wall time busy-polling for the answer before sleeping (lockstep); 3-5x the autopilot's step; backs off when spins do not pay (docs/hil.md)
 
 autopilot:
   link: udpin:127.0.0.1:14560
   initial_mode: MANUAL         # flies the scripted profile below, open loop (`cuv-hil demo` flies configs/demo.yaml)
   startup_timeout_s: 60.0      # s wall time to the first HIL_SENSOR; *assumed*: the plant may be started by hand
   peer_timeout_s: 5.0          # s wall time of silence counted as "plant lost"
-  spin_wait_s: 0.0005          # s wall time busy-polling for the next tick before sleeping; 3-5x the plant's tick work; backs off when spins do not pay (docs/hil.md)
   navigation: autopilot/default.yaml
   gcs: gcs.yaml                # ground-station link: udpout:127.0.0.1:14550, where QGroundControl listens; null = none
   gcs_loss_action: surface     # GCS heartbeat lost while armed: surface or continue; *assumed*: ArduSub's FS_GCS_ENABLE surface

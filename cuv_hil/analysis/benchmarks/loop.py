@@ -6,8 +6,8 @@ Both measured in the same run (the machine is shared: compare ratios):
 - tick: one full lockstep tick of ``cuv-hil run`` (plant dynamics, sensors,
   gateway, CAN frames, ESC nodes, autopilot in its own process), wall time per
   tick from the first answer to the end;
-- the same tick with each side sleeping on the link (no spin-wait), and with both sides
-  in one process (``--single-process``);
+- the same tick with both sides spin-waiting on the link (``spin_wait_s``), and with both
+  sides in one process (``--single-process``);
 - what each part of a tick costs, timed alone on the real objects the run builds
   (where the time goes, to know whose code to make faster).
 """
@@ -32,6 +32,7 @@ from cuv_hil.system import build_autopilot, build_plant, close_all, load_run_con
 
 HELP = "lockstep tick (plant + sensors + CAN + ESCs + autopilot) vs a bare pymavlink UDP round trip"
 _TICK_S = 0.004
+_SPIN_S = 0.0005  # 3-5x either side's step on an idle host
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -142,11 +143,10 @@ def tick_parts_us() -> list[tuple[str, float]]:
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     progress("floor: bare pymavlink HIL_SENSOR -> SERVO_OUTPUT_RAW round trip, two processes, UDP loopback")
     floor_us = floor_round_trip_us(args.round_trips)
-    spin_s = load_run_config().bridge.spin_wait_s
-    progress(f"our lockstep tick, two processes (shipped config: spin-wait {spin_s * 1e3:g} ms), {args.duration:g} s simulated")
+    progress(f"our lockstep tick, two processes (shipped config), {args.duration:g} s simulated")
     two = loop_tick(args.duration, single_process=False)
-    progress(f"our lockstep tick, two processes sleeping on the link (spin_wait_s 0), {args.duration:g} s simulated")
-    sleeping = loop_tick(args.duration, single_process=False, spin_s=0.0)
+    progress(f"our lockstep tick, two processes spin-waiting {_SPIN_S * 1e3:g} ms on the link, {args.duration:g} s simulated")
+    spin = loop_tick(args.duration, single_process=False, spin_s=_SPIN_S)
     progress(f"our lockstep tick, one process, {args.duration:g} s simulated")
     one = loop_tick(args.duration, single_process=True)
     progress("parts of a tick, each timed alone")
@@ -154,12 +154,12 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     ratio = two["tick_us"] / floor_us
     return [
         Row("floor: pymavlink round trip (2 processes, UDP)", floor_us, "us"),
-        Row("lockstep tick, 2 processes", two["tick_us"], "us", "<= 4x floor", ratio <= 4.0,
-            note=f"spin-wait {spin_s * 1e3:g} ms (shipped config)"),
+        Row("lockstep tick, 2 processes", two["tick_us"], "us", "<= 4x floor", ratio <= 4.0),
         Row("tick / floor", ratio, "x", "<= 4"),
         Row("real-time factor, 2 processes", two["rtf"], "x", ">= 15", two["rtf"] >= 15.0),
-        Row("lockstep tick, 2 processes, no spin-wait", sleeping["tick_us"], "us", note="spin_wait_s 0: each side sleeps on the link"),
-        Row("real-time factor, 2 processes, no spin-wait", sleeping["rtf"], "x"),
+        Row("lockstep tick, 2 processes, spin-wait", spin["tick_us"], "us",
+            note=f"spin_wait_s {_SPIN_S:g} on both sides (yields, backs off when spins do not pay)"),
+        Row("real-time factor, 2 processes, spin-wait", spin["rtf"], "x"),
         Row("lockstep tick, 1 process", one["tick_us"], "us", note="both sides stepped in turn"),
         Row("real-time factor, 1 process", one["rtf"], "x"),
         Row("tick budget at 250 Hz", _TICK_S * 1e6, "us", note="real time needs the tick below this"),
