@@ -84,3 +84,5 @@ def _print(r: dict) -> None:
         print(f"new log: {r['out']}")
     if r["damaged"]:
         print(f"warning: {r['damaged']}")
+    if r.get("defaults_filled"):
+        print(f"note: the log predates {', '.join(r['defaults_filled'])}: today's defaults used")

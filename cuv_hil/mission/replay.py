@@ -47,8 +47,11 @@ class Flight:
     defaults_filled: list[str] = field(default_factory=list)  # parameters the log predates: today's defaults
 
 
-def read_flight(log: FlightLog) -> Flight:
-    """The replay's view of a log; a damaged log gives what is readable (and says so)."""
+def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = None) -> Flight:
+    """The replay's view of a log; a damaged log gives what is readable (and says so).
+
+    ``progress(done, total)`` in messages of the topics read, every 1 % or so.
+    """
     flight = Flight()
     for name, meta in log.metadata:
         if name == "cuv-hil" and meta.get("segment") in _SEGMENTS and "config" in meta:
@@ -56,8 +59,12 @@ def read_flight(log: FlightLog) -> Flight:
     topics = {c.topic for c in log.channels.values()}
     if HIL_TOPIC not in topics:
         raise UserError(f"{log.path}: no {HIL_TOPIC} topic (the autopilot's HIL link bytes): nothing to replay")
-    wanted = [HIL_TOPIC, "/autopilot/estimate", "/autopilot/output", "/plant/truth"]
-    for m in log.messages([t for t in wanted if t in topics], allow_damaged=True):
+    wanted = [t for t in (HIL_TOPIC, "/autopilot/estimate", "/autopilot/output", "/plant/truth") if t in topics]
+    total = sum(t.count for t in log.summary().topics if t.topic in wanted)
+    every = max(1, total // 100)
+    for i, m in enumerate(log.messages(wanted, allow_damaged=True)):
+        if progress is not None and i % every == 0:
+            progress(i, total)
         d = m.data
         if m.topic == HIL_TOPIC:
             data = base64.b64decode(d["data"])
@@ -69,6 +76,8 @@ def read_flight(log: FlightLog) -> Flight:
         else:
             eta = d["eta"]
             flight.truth[m.t_ns] = (eta[0], eta[1], eta[5])
+    if progress is not None:
+        progress(total, total)
     error = log.damage_error()
     flight.damage = None if error is None else str(error)
     return flight
@@ -264,7 +273,7 @@ def replay(
 ) -> dict:
     """Replay ``path``; the comparison as a dict (``identical``, outputs, estimate, effort)."""
     log = open_log(path, None if progress is None else lambda done, total: progress("reading", done, total))
-    flight = read_flight(log)
+    flight = read_flight(log, None if progress is None else lambda done, total: progress("decoding", done, total))
     if not flight.rx:
         raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
     cfg = replay_config(flight, config=config, overrides=overrides)

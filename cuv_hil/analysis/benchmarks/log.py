@@ -62,7 +62,6 @@ def _lockstep_run_s(config, log_path: Path | None) -> tuple[float, float]:
 def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progress) -> list[Row]:
     """Logging overhead on the real loop, size of a real flight, replay speed of it."""
     from cuv_hil.config import with_overrides
-    from cuv_hil.mission.replay import read_flight, replay_config, run_replay
     from cuv_hil.system import load_run_config
 
     base = load_run_config()
@@ -93,18 +92,48 @@ def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progr
     flight_path = tmp_path / "flight10.mcap"
     _lockstep_wall_s(with_overrides(base, {"duration_s": replay_min * 60}), flight_path)
     size = flight_path.stat().st_size
-    progress("replaying it")
-    flight = read_flight(open_log(flight_path))
-    answers, _, wall_s = run_replay(flight, replay_config(flight))
-    identical = answers == flight.tx
-    speed = replay_min * 60 / wall_s
-    rows += [
-        Row("real flight log per flight-minute", size / replay_min / 1e6, "MB/min",
-            note=f"{open_log(flight_path).message_count / replay_min:.0f} messages/min, both sides, all topics"),
-        Row(f"replay of a {replay_min:g}-minute flight", speed, "x real time", ">= 100 x", speed >= 100,
-            f"{len(flight.rx)} datagrams in {wall_s:.1f} s; outputs {'identical' if identical else 'DIFFER'}"),
-    ]
+    rows.append(Row("real flight log per flight-minute", size / replay_min / 1e6, "MB/min",
+                    note=f"{open_log(flight_path).message_count / replay_min:.0f} messages/min, both sides, all topics"))
+    rows += _replay_rows(flight_path, progress)
     return rows
+
+
+def _replay_rows(flight_path: Path, progress: Progress, runs: int = 3) -> list[Row]:
+    """Replay of a real flight through a fresh autopilot (``cuv-hil replay``'s loop), median of ``runs``.
+
+    The figure is the loop (datagrams in, answers out, as ``replay`` runs it); reading the log
+    (the reader's index pass and the decoding of its topics) and the comparison are timed apart.
+    """
+    from cuv_hil.mission.replay import compare, read_flight, replay_config, run_replay
+
+    progress(f"replaying it ({runs} runs)")
+    t0 = time.perf_counter()
+    log = open_log(flight_path)
+    t1 = time.perf_counter()
+    flight = read_flight(log)
+    t2 = time.perf_counter()
+    config = replay_config(flight)
+    sim_s = (flight.rx[-1][0] - flight.rx[0][0]) / 1e9 if flight.rx else 0.0
+    walls, cpus, verdicts = [], [], []
+    for _ in range(runs):
+        c0 = time.process_time()
+        answers, replayed, wall_s = run_replay(flight, config)
+        cpus.append(time.process_time() - c0)
+        walls.append(wall_s)
+        t3 = time.perf_counter()
+        verdicts.append(compare(flight, answers, replayed)["identical"])
+        compare_s = time.perf_counter() - t3
+    wall_s, cpu_s = sorted(walls)[runs // 2], sorted(cpus)[runs // 2]
+    speed = sim_s / wall_s
+    identical = all(verdicts)
+    per_tick_us = wall_s / max(1, len(flight.rx)) * 1e6
+    return [
+        Row(f"replay of a {sim_s / 60:.3g}-minute flight", speed, "x real time", ">= 100 x", speed >= 100,
+            f"median of {runs}: {len(flight.rx)} datagrams in {wall_s:.1f} s ({per_tick_us:.0f} us each; "
+            f"CPU {sim_s / cpu_s:.0f} x); outputs and estimates {'identical' if identical else 'DIFFER'}"),
+        Row("replay: reading the log first", (t2 - t0), "s",
+            note=f"index pass {t1 - t0:.1f} s + decoding the replay's topics {t2 - t1:.1f} s; comparison {compare_s:.1f} s"),
+    ]
 
 
 def _message_20(rng: np.random.Generator) -> dict:
