@@ -37,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tracemalloc
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,6 +65,9 @@ class Probes:
     flushes: list[tuple[int, int, int]] = field(default_factory=list)  # (start, stop, bytes)
     imports: list[tuple[int, str]] = field(default_factory=list)
     loop_started: bool = False
+    trace_frames: int = 0  # > 0: tracemalloc from the loop's start, a snapshot after warm-up and at the end
+    warmup_ns: int = 30_000_000_000
+    warm_snapshot: object = None
     worst_work: list[tuple[int, int, int]] = field(default_factory=list)  # (work ns, sim t_ns, cpu ns), top 20
     _gc_start: int = 0
 
@@ -114,7 +118,11 @@ def install(probes: Probes, clock: ProbeClock) -> None:
     class ProbedTiming(TickTiming):
         def record(self, start_ns: int, end_ns: int, deadline_ns: int) -> None:
             super().record(start_ns, end_ns, deadline_ns)
+            if not probes.loop_started and probes.trace_frames:
+                tracemalloc.start(probes.trace_frames)
             probes.loop_started = True
+            if probes.trace_frames and probes.warm_snapshot is None and deadline_ns >= probes.warmup_ns:
+                probes.warm_snapshot = tracemalloc.take_snapshot()
             end_mono = time.monotonic_ns()
             cpu = time.thread_time_ns() - clock.wake_cpu
             work = end_mono - clock.wake_mono
@@ -194,8 +202,14 @@ def run(args: argparse.Namespace) -> dict:
         recorder._flush_period_ns = round(args.flush_period_s * 1e9)
     bridge, closers = build_plant(config, recorder=recorder)
     follow.source = lambda: bridge.t_ns
+    probes.trace_frames = args.tracemalloc
+    growth = []
     try:
         summary = bridge.run_realtime(config.duration_ns, clock)
+        if probes.warm_snapshot is not None:
+            end = tracemalloc.take_snapshot()
+            stats = end.compare_to(probes.warm_snapshot, "traceback" if args.tracemalloc > 1 else "lineno")
+            growth = [(s.size_diff, s.count_diff, "\n      ".join(s.traceback.format()[-2 * args.tracemalloc:])) for s in stats[:15]]
     finally:
         close_all(closers)
         if recorder is not None:
@@ -210,6 +224,7 @@ def run(args: argparse.Namespace) -> dict:
     flush_ms = sorted((b - a) / 1e6 for a, b, _ in probes.flushes)
     gc_ms = {g: sorted((b - a) / 1e6 for gg, a, b, _ in probes.gc if gg == g) for g in (0, 1, 2)}
     return {
+        "memory_growth_after_30_s": growth,
         "timing": summary["timing"],
         "load_average": os.getloadavg(),
         "episodes": found,
@@ -229,6 +244,8 @@ def main() -> int:
     parser.add_argument("--no-log", action="store_true", help="no flight log on either side")
     parser.add_argument("--no-gcs", action="store_true", help="no GCS link on the autopilot")
     parser.add_argument("--flush-period-s", type=float, help="the plant's flight-log chunk period (default: the recorder's)")
+    parser.add_argument("--tracemalloc", type=int, default=0, metavar="FRAMES",
+                        help="trace allocations (FRAMES deep) and print what grew after 30 s")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     result = run(args)
@@ -245,6 +262,8 @@ def main() -> int:
               f"{e['work_cpu_ms']:8.3f} ms, invol {e['involuntary_switches']}, majflt {e['major_faults']}, "
               f"late ticks {e['late_ticks']}, gc {e['gc']}, flush {e['flushes']}, imports {e['imports']}")
     print("worst tick work:", result["worst_work"][:8])
+    for size, count, where in result["memory_growth_after_30_s"]:
+        print(f"  {size / 1024:+9.1f} kB {count:+7d} blocks  {where}")
     return 0
 
 
