@@ -72,8 +72,12 @@ def process_model(x: np.ndarray, dt_s: float) -> np.ndarray:
 def fill_process_jacobian(F: np.ndarray, x: np.ndarray, dt_s: float) -> None:
     """Write ∂f/∂x of eq. (25) at ``x`` into ``F`` (6×6, identity outside the entries set here)."""
     psi, _, _, _, u, u_dot = x.ravel().tolist()
-    c, s = math.cos(psi), math.sin(psi)
-    ds = dt_s * u + 0.5 * dt_s * dt_s * u_dot
+    half_dt2 = 0.5 * dt_s * dt_s
+    _write_jacobian(F, math.cos(psi), math.sin(psi), dt_s * u + half_dt2 * u_dot, dt_s)
+
+
+def _write_jacobian(F: np.ndarray, c: float, s: float, ds: float, dt_s: float) -> None:
+    """The non-identity entries of eq. (25)'s Jacobian, from cos ψ, sin ψ and the distance run ``ds``."""
     half_dt2 = 0.5 * dt_s * dt_s
     F[PSI, PSI_DOT] = dt_s
     F[X, PSI] = -s * ds
@@ -202,14 +206,7 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         half_dt2 = 0.5 * dt_s * dt_s
         ds = dt_s * u + half_dt2 * u_dot
         F = self.F
-        F[PSI, PSI_DOT] = dt_s
-        F[X, PSI] = -s * ds
-        F[X, U] = dt_s * c
-        F[X, U_DOT] = half_dt2 * c
-        F[Y, PSI] = c * ds
-        F[Y, U] = dt_s * s
-        F[Y, U_DOT] = half_dt2 * s
-        F[U, U_DOT] = dt_s
+        _write_jacobian(F, c, s, ds, dt_s)
         if dt_s != self._q_dt_s:
             self.Q = self._q_per_s * dt_s
             self._q_dt_s = dt_s

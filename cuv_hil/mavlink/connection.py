@@ -61,6 +61,16 @@ class LinkTap(Protocol):
     def received(self, data: bytes, msgs: Sequence) -> None: ...
 
 
+def pack_frames(codec, mav: mavlink2.MAVLink, msgs: Sequence[MAVLinkMessage]) -> bytes:
+    """The messages packed back to back, each with the next sequence number of ``mav``."""
+    frames = []
+    pack = codec.pack
+    for msg in msgs:
+        frames.append(pack(msg))
+        mav.seq = (mav.seq + 1) & 0xFF
+    return b"".join(frames)
+
+
 def _is_loopback(host: str) -> bool:
     try:
         return host == "localhost" or ipaddress.ip_address(host).is_loopback
@@ -129,17 +139,11 @@ class Link:
 
     def send_many(self, msgs: Sequence[MAVLinkMessage]) -> None:
         """Write the messages as one write (one datagram on UDP: a tick's messages travel together)."""
-        frames = []
-        mav = self._mav
-        pack = self._codec.pack
-        for msg in msgs:
-            frames.append(pack(msg))
-            mav.seq = (mav.seq + 1) & 0xFF
-        if not frames:
+        data = pack_frames(self._codec, self._mav, msgs)
+        if not data:
             return
-        data = b"".join(frames)
         if self.write_bytes(data):
-            self.counters.sent += len(frames)
+            self.counters.sent += len(msgs)
             if self.tap is not None:
                 self.tap.sent(data, msgs)
 

@@ -15,7 +15,7 @@ import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink's dialect
 from pymavlink.dialects.v20 import common as mavlink2
 
 from cuv_hil.mavlink.codec import FrameCodec
-from cuv_hil.mavlink.connection import LinkCounters, LinkTap
+from cuv_hil.mavlink.connection import LinkCounters, LinkTap, pack_frames
 
 
 class ReplayLink:
@@ -52,17 +52,11 @@ class ReplayLink:
         self.send_many((msg,))
 
     def send_many(self, msgs: Sequence) -> None:
-        mav = self._mav
-        pack = self._codec.pack
-        frames = []
-        for msg in msgs:
-            frames.append(pack(msg))
-            mav.seq = (mav.seq + 1) & 0xFF
-        if not frames:
+        data = pack_frames(self._codec, self._mav, msgs)
+        if not data:
             return
-        data = b"".join(frames)
         self.sent.append(data)
-        self.counters.sent += len(frames)
+        self.counters.sent += len(msgs)
         if self.tap is not None:
             self.tap.sent(data, msgs)
 
