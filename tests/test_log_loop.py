@@ -108,7 +108,7 @@ def test_bench_log_rows_on_the_real_loop():
     rows = {row.name: row for row in bench.run(args, lambda _: None)}
     for name in ("logging overhead on the loop", "real flight log per flight-minute", "replay of a 0.02-minute flight"):
         assert name in rows and rows[name].value > 0
-    assert "outputs identical" in rows["replay of a 0.02-minute flight"].note
+    assert "outputs and estimates identical" in rows["replay of a 0.02-minute flight"].note
     with pytest.raises(SystemExit):
         parser.parse_args(["--loop-seconds", "0"])
 

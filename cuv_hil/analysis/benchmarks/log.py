@@ -94,11 +94,11 @@ def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progr
     size = flight_path.stat().st_size
     rows.append(Row("real flight log per flight-minute", size / replay_min / 1e6, "MB/min",
                     note=f"{open_log(flight_path).message_count / replay_min:.0f} messages/min, both sides, all topics"))
-    rows += _replay_rows(flight_path, progress)
+    rows += _replay_rows(flight_path, replay_min, progress)
     return rows
 
 
-def _replay_rows(flight_path: Path, progress: Progress, runs: int = 3) -> list[Row]:
+def _replay_rows(flight_path: Path, flight_min: float, progress: Progress, runs: int = 3) -> list[Row]:
     """Replay of a real flight through a fresh autopilot (``cuv-hil replay``'s loop), median of ``runs``.
 
     The figure is the loop (datagrams in, answers out, as ``replay`` runs it); reading the log
@@ -128,7 +128,8 @@ def _replay_rows(flight_path: Path, progress: Progress, runs: int = 3) -> list[R
     identical = all(verdicts)
     per_tick_us = wall_s / max(1, len(flight.rx)) * 1e6
     return [
-        Row(f"replay of a {sim_s / 60:.3g}-minute flight", speed, "x real time", ">= 100 x", speed >= 100,
+        # named for the flight asked for: the logged input spans a tick or two less
+        Row(f"replay of a {flight_min:g}-minute flight", speed, "x real time", ">= 100 x", speed >= 100,
             f"median of {runs}: {len(flight.rx)} datagrams in {wall_s:.1f} s ({per_tick_us:.0f} us each; "
             f"CPU {sim_s / cpu_s:.0f} x); outputs and estimates {'identical' if identical else 'DIFFER'}"),
         Row("replay: reading the log first", (t2 - t0), "s",
