@@ -42,7 +42,8 @@ def _positive(text: str) -> float:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--runs", type=_positive_int, default=4, help="closed-loop missions per pool size (default 4)")
+    p.add_argument("--runs", type=_positive_int, default=8,
+                   help="closed-loop missions per pool size (default 8: with 4, the last run of unequal length leaves a worker idle)")
     p.add_argument("--duration", type=_positive, help="cut the ellipse mission to this many simulated s (default: all of it)")
     p.add_argument("--open-loop-draws", type=_positive_int, default=4, help="parameter draws of the open-loop campaign (x 20 seeds)")
     p.add_argument("--own-sessions", action="store_true",
