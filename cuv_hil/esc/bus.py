@@ -81,21 +81,9 @@ class Frame(can.Message):
         channel = self.channel
         if not (channel is None or type(channel) in (str, int)):  # shared when immutable, as deepcopy would
             channel = copy.deepcopy(channel, memo)
-        # the twelve fields set here, not through a call: this runs for every frame and receiving bus
-        out = _new_frame(Frame)
-        out.timestamp = self.timestamp
-        out.arbitration_id = self.arbitration_id
-        out.is_extended_id = self.is_extended_id
-        out.is_remote_frame = self.is_remote_frame
-        out.is_error_frame = self.is_error_frame
-        out.channel = channel
-        out.dlc = self.dlc
-        out.data = self.data
-        out.is_fd = self.is_fd
-        out.is_rx = self.is_rx
-        out.bitrate_switch = self.bitrate_switch
-        out.error_state_indicator = self.error_state_indicator
-        return out
+        return _frame(self.timestamp, self.arbitration_id, self.is_extended_id, self.is_remote_frame,
+                      self.is_error_frame, channel, self.dlc, self.data, self.is_fd, self.is_rx,
+                      self.bitrate_switch, self.error_state_indicator)
 
     def __copy__(self) -> "Frame":
         return _frame(self.timestamp, self.arbitration_id, self.is_extended_id, self.is_remote_frame,
@@ -130,20 +118,7 @@ def message_of(can_id: int, data: bytes) -> Frame:
     """A python-can message of one codec frame (always an extended data frame)."""
     if type(data) is not bytes:
         data = bytes(data)
-    out = _new_frame(Frame)  # the fields of can.Message(0.0, id, True, ...) set here: every frame sent comes here
-    out.timestamp = 0.0
-    out.arbitration_id = can_id & CAN_EFF_MASK
-    out.is_extended_id = True
-    out.is_remote_frame = False
-    out.is_error_frame = False
-    out.channel = None
-    out.dlc = len(data)
-    out.data = data
-    out.is_fd = False
-    out.is_rx = True
-    out.bitrate_switch = False
-    out.error_state_indicator = False
-    return out
+    return _frame(0.0, can_id & CAN_EFF_MASK, True, False, False, None, len(data), data, False, True, False, False)
 
 
 def pending(bus: can.BusABC, counters: dict[str, int]) -> Iterator[can.Message]:
