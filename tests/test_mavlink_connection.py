@@ -114,6 +114,22 @@ def test_a_burst_of_10k_messages_is_received_or_counted(pair):
     assert [m.time_usec for m in drain(server, 1)] == [99]
 
 
+def test_a_datagram_the_socket_refuses_is_a_send_error_on_both_ends(pair):
+    server, client = pair
+    # GIVEN a server that has heard from its client (a udpin: link answers who spoke)
+    client.send(hil.hil_sensor(4000))
+    assert len(drain(server, 1)) == 1
+    # WHEN each writes a datagram longer than UDP allows (pymavlink's write would swallow the EMSGSIZE)
+    too_long = b"\xfd" * 70_000
+    assert client.write_bytes(too_long) is False
+    assert server.write_bytes(too_long) is False
+    # THEN each counts it, sends nothing for it, and the link still works
+    assert client.counters.send_errors == 1 and server.counters.send_errors == 1
+    assert client.counters.sent == 1 and server.counters.sent == 0
+    server.send(hil.servo_output_raw(4000, [1600] * 6))
+    assert drain(client, 1)[0].servo1_raw == 1600 and server.counters.sent == 1
+
+
 def test_tcp_links_work_too():
     port = free_udp_port()
     listener = Link(f"tcpin:127.0.0.1:{port}", name="ap", source_system=1, source_component=1, peer=PLANT)

@@ -106,6 +106,7 @@ class Link:
         except (OSError, ValueError) as exc:
             raise UserError(f"link {name}: cannot open {url!r}: {exc}") from None
         self._datagrams = isinstance(self._conn, mavutil.mavudp)
+        self._destination: tuple[str, int] | None = None  # a udpout: peer's resolved address
         if self._datagrams and not self._conn.udp_server and _is_loopback(self._conn.destination_addr[0]):
             # Left unbound, a sending socket is bound by the kernel to 0.0.0.0 at its first
             # datagram, and every interface can then reach it: a loopback peer gets a loopback socket.
@@ -150,11 +151,31 @@ class Link:
     def write_bytes(self, data: bytes) -> bool:
         """Raw bytes on the transport (also how tests inject garbage); False if refused."""
         try:
-            self._conn.write(data)
+            if self._datagrams and not self._conn.broadcast:
+                self._write_datagram(data)
+            else:
+                self._conn.write(data)
         except OSError:
             self.counters.send_errors += 1
             return False
         return True
+
+    def _write_datagram(self, data: bytes) -> None:
+        """pymavlink's ``mavudp.write`` without its ``except socket.error: pass``: a refused
+        datagram (too long, no buffer, no route) raises here and is counted as a send error.
+
+        A ``udpin:`` link answers every address it has heard from (as ``mavudp`` does with its
+        default client timeout 0); before any has spoken there is nobody to send to.
+        """
+        conn = self._conn
+        if conn.udp_server:
+            for address in tuple(conn.clients):
+                conn.port.sendto(data, address)
+            return
+        if self._destination is None:  # a name resolved once, as mavudp does
+            host, port = conn.destination_addr
+            self._destination = (socket.gethostbyname(host), port)
+        conn.port.sendto(data, self._destination)
 
     # ---------------------------------------------------------------- receiving
 
