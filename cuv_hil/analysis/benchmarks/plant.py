@@ -9,17 +9,24 @@ model. The floor rows (one Python float multiply-add, one numpy multiply over K)
 fast this machine is running now: the machine is shared, so compare against them. The
 batched rows also give the CPU time of this thread per vehicle-step (``thread_time``): on
 a loaded host the wall figure counts the time other jobs held the core, the CPU one does not.
+
+The host's speed swings by 1.5x between sessions, so the issue's scale is measured too:
+one step of Fossen's REMUS 100 model (``_fossen_remus100``, his ``dynamics()`` computed as
+his simulator does) is timed in the same run, and the two single-vehicle figures are also
+given as a ratio to it, against the targets scaled the same way (10/85 and 30/85).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 import timeit
 
 import numpy as np
 
 from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
+from cuv_hil.analysis.benchmarks._fossen_remus100 import Remus100
 from cuv_hil.config import load
 from cuv_hil.errors import UserError
 from cuv_hil.plant.batched import BatchedDecoupled
@@ -32,6 +39,7 @@ from cuv_hil.plant.vehicle import Vehicle
 HELP = "plant physics: µs per 1 ms RK4 step (decoupled + sensors, 6-DOF), ns per vehicle-step batched"
 
 _MS = 1_000_000
+_REMUS_US = 85.0  # issue #2: "Fossen's Python Vehicle Simulator takes about 85 us per step" (REMUS 100)
 DEMAND = (35.0, 25.0, 1.25, 1.25, 1.25, 1.25)  # turning to starboard, verticals holding the 5 N buoyancy
 
 
@@ -100,6 +108,9 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     def in_floats(us_value: float) -> str:
         return f"= {us_value * 1e3 / float_ns:.0f} Python multiply-adds"
 
+    progress("reference: Fossen's REMUS 100 step")
+    remus_us, remus_step_us = _remus_us(per_call_ns)
+
     progress("decoupled model + sensors")
     vehicle = Vehicle(params, "decoupled", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
     suite = SensorSuite(load(CONFIG_DIR / "sensors" / "default.yaml", SensorParams), seed=1)
@@ -122,6 +133,13 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     us6 = per_call_ns(lambda: six.step(DEMAND, _MS)) / 1e3
     rows.append(Row("6-DOF: 1 ms step", us6, "us", "<= 30 us", us6 <= 30.0,
                     f"{in_floats(us6)}; couplings and Coriolis on; Fossen's PVS REMUS 100: ~85 us"))
+    rows.append(Row("reference: Fossen's PVS REMUS 100 dynamics() step, this run", remus_us, "us",
+                    note=f"the issue's ~85 us; with attitudeEuler (his main loop's step) {remus_step_us:.1f} us; "
+                         f"{in_floats(remus_us)}"))
+    rows.append(Row("decoupled + sensors / REMUS 100 step", us / remus_us, "x", f"<= {10 / _REMUS_US:.3f} (10/85)",
+                    us / remus_us <= 10 / _REMUS_US, f"= {us / remus_us * _REMUS_US:.1f} us on an 85 us host"))
+    rows.append(Row("6-DOF step / REMUS 100 step", us6 / remus_us, "x", f"<= {30 / _REMUS_US:.3f} (30/85)",
+                    us6 / remus_us <= 30 / _REMUS_US, f"= {us6 / remus_us * _REMUS_US:.1f} us on an 85 us host"))
 
     progress(f"batched, K = {k}")
     eta0 = np.zeros((6, k))
@@ -143,3 +161,23 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     rows.append(Row(f"floor: one numpy multiply over K = {k}, per element", element_ns, "ns"))
     rows.append(Row("floor: one Python float multiply-add", float_ns, "ns"))
     return rows
+
+
+def _remus_us(per_call_ns) -> tuple[float, float]:
+    """µs per ``dynamics()`` call and per main-loop step (with ``attitudeEuler``) of Fossen's REMUS 100.
+
+    A turning, diving run at full propeller speed (his ``stepInput``: rudder 5°, stern
+    plane -5°, 1525 rpm) at his default 0.02 s sample time; the state is carried on, so
+    every call works on a moving vehicle.
+    """
+    remus = Remus100()
+    state = [np.zeros(6), np.zeros(6), np.array([0.0, 0.0, 1000.0])]
+    control = np.array([math.radians(5.0), math.radians(-5.0), 1525.0])
+
+    def dynamics() -> None:
+        state[1], state[2] = remus.dynamics(state[0], state[1], state[2], control, 0.02)
+
+    def step() -> None:
+        state[0], state[1], state[2] = remus.step(state[0], state[1], state[2], control, 0.02)
+
+    return per_call_ns(dynamics) / 1e3, per_call_ns(step) / 1e3
