@@ -19,7 +19,7 @@ import logging
 import threading
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Callable, Protocol, Sequence
 
 from cuv_hil.clock import wall_time_ns
 from cuv_hil.errors import ConfigError
@@ -35,7 +35,7 @@ from cuv_hil.mavlink.gcs.params import ParameterService, ParamFile
 from cuv_hil.mavlink.gcs.signing import SigningGuard, load_key, timestamp_10us
 from cuv_hil.mavlink.gcs.status import StatusMonitor
 from cuv_hil.mavlink.gcs.telemetry import TelemetryService
-from cuv_hil.mavlink.gcs.vehicle import ManualInput, ParamStore, VehicleInterface
+from cuv_hil.mavlink.gcs.vehicle import ManualInput, ModeInfo, ParamStore, VehicleInterface, VehicleSnapshot
 
 _log = logging.getLogger(__name__)
 _MESSAGES_PER_WRITE = 16  # a tick's messages in datagrams of ~1 kB (well under a typical MTU)
@@ -89,6 +89,7 @@ class GcsServer:
         check_loopback(params.connection, params.allow_non_loopback)
         self.params = params
         self._vehicle = vehicle
+        vehicle = self._view = _SnapshotPerStep(vehicle)  # what the services see
         self.counters = ServerCounters()
         self.signing: SigningGuard | None = None
         if params.signing.passphrase_file is not None:
@@ -148,8 +149,11 @@ class GcsServer:
 
     def step(self, now_ns: int) -> None:
         out: list[Message] = []
+        view = self._view
+        view.invalidate()  # the autopilot's loop ran since the last step
         for msg in self.link.receive():
             out += self._route(msg, now_ns)
+            view.invalidate()  # a handler may have changed what a snapshot shows (a PARAM_SET, ...)
         for service in self._pollers:
             out += service.poll(now_ns)
         out += self._status.poll(now_ns)
@@ -222,3 +226,45 @@ class GcsServer:
 
 class _Clock(Protocol):
     def now_ns(self) -> int: ...
+
+
+class _SnapshotPerStep:
+    """The vehicle as the services see it: one snapshot per step, not one per service.
+
+    The mission service and the status monitor ask for ``snapshot(now_ns)`` in every step,
+    the heartbeat and the telemetry streams when due; the autopilot's adapter builds it from the EKF
+    estimate, ESC battery and outputs (~20 us each time). Built once, it is kept until the
+    vehicle is asked to do anything (arm, a mode, a mission, sticks, the GCS link's state)
+    or the server invalidates it (each step's start, after each message handled): every
+    service still sees the vehicle as a fresh snapshot would show it.
+    """
+
+    def __init__(self, vehicle: VehicleInterface) -> None:
+        self._vehicle = vehicle
+        self._snapshot: VehicleSnapshot | None = None
+        self._at_ns = 0
+
+    def invalidate(self) -> None:
+        self._snapshot = None
+
+    def snapshot(self, now_ns: int) -> VehicleSnapshot:
+        if self._snapshot is None or self._at_ns != now_ns:
+            self._snapshot = self._vehicle.snapshot(now_ns)
+            self._at_ns = now_ns
+        return self._snapshot
+
+    def modes(self) -> Sequence[ModeInfo]:
+        return self._vehicle.modes()
+
+    def take_reached_items(self) -> Sequence[int]:
+        return self._vehicle.take_reached_items()  # progress already made: a query, it changes no snapshot
+
+    def __getattr__(self, name: str):
+        """Every other VehicleInterface method: called through, after dropping the snapshot."""
+        method = getattr(self._vehicle, name)
+
+        def call(*args, **kwargs):
+            self._snapshot = None
+            return method(*args, **kwargs)
+
+        return call
