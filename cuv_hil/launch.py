@@ -34,6 +34,7 @@ from cuv_hil.config import dump, with_overrides
 from cuv_hil.errors import PeerError
 from cuv_hil.autopilot.process import AutopilotProcess
 from cuv_hil.plant.bridge import PlantBridge
+from cuv_hil.plant.timing import frozen_heap
 from cuv_hil.system import RunConfig, build_autopilot, build_plant, close_all
 
 StopFlag = Callable[[], bool]
@@ -123,7 +124,10 @@ def run_autopilot_side(
     process, closers = build_autopilot(config, recorder=recorder)
     clock.source = lambda: process.t_ns
     try:
-        summary = process.run(should_stop)
+        # A full GC of the start-up heap (EKF, scipy, pydantic models, pymavlink's dialect:
+        # ~110 000 objects) takes 80-105 ms of CPU: 20-25 ticks at 250 Hz without an answer.
+        with frozen_heap():
+            summary = process.run(should_stop)
     except PeerError as exc:
         summary = process.summary()
         summary["error"] = str(exc)

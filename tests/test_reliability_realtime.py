@@ -143,3 +143,24 @@ def test_a_real_time_run_writes_its_log_in_fifth_of_a_second_chunks(tmp_path):
     # THEN real time flushed a chunk every 0.2 s (a 1 s chunk's flush overran a tick), lockstep once
     assert flushed["realtime"] == 5
     assert flushed["lockstep"] == 1
+
+
+def test_the_autopilot_serves_with_its_start_up_heap_frozen():
+    # GIVEN the autopilot side as `cuv-hil autopilot` runs it (no plant: it is stopped at once)
+    from cuv_hil.config import with_overrides
+    from cuv_hil.launch import run_autopilot_side, with_free_port
+    from cuv_hil.system import load_run_config
+
+    config = with_free_port(with_overrides(load_run_config(), {"autopilot.gcs": None}))
+    seen = []
+
+    def stop() -> bool:  # looked at by the serving loop before its first wait
+        seen.append(gc.get_freeze_count())
+        return True
+
+    summary = run_autopilot_side(config, should_stop=stop)
+    # THEN the loop ran with the objects built at start-up (EKF, models, dialect) out of the
+    # collector's walks (a full GC of them takes 80-105 ms), and the heap is thawed after it
+    assert "error" not in summary
+    assert seen and seen[0] > 50_000
+    assert gc.get_freeze_count() == 0
