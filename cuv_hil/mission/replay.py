@@ -103,30 +103,32 @@ def replay_config(flight: Flight, *, config=None, overrides: dict[str, Any] | No
     """The logged run config (or ``config``), with ``overrides`` (dotted names) applied.
 
     A log written before a parameter existed lacks it: such parameters take today's default
-    (``configs/default.yaml``) and are named in ``flight.defaults_filled``; a logged config
-    that is wrong otherwise is an error, as before.
+    (``configs/default.yaml``) and are named in ``flight.defaults_filled``, also those the
+    config model would fill silently with a default of its own (``guidance.speed_limit_mps``);
+    a logged config that is wrong otherwise is an error, as before.
     """
     from cuv_hil.system import RunConfig, load_run_config
 
     if config is None:
         if flight.config is None:
             raise UserError("the log carries no autopilot config (metadata 'config'): give one with --config")
+        merged, filled = _with_missing(flight.config, load_run_config().model_dump(mode="json"), RunConfig)
         try:
-            config = from_mapping(flight.config, RunConfig, source="the log's metadata")
-        except ConfigError as exc:
-            merged, filled = _with_missing(flight.config, load_run_config().model_dump(mode="json"))
-            if not filled:
-                raise
-            try:
-                config = from_mapping(merged, RunConfig, source="the log's metadata")
-            except ConfigError:
-                raise exc from None
-            flight.defaults_filled = filled
+            config = from_mapping(merged, RunConfig, source="the log's metadata")
+        except ConfigError:
+            if filled:  # the logged config's own error, not one the filled defaults made
+                from_mapping(flight.config, RunConfig, source="the log's metadata")
+            raise
+        flight.defaults_filled = filled
     return with_overrides(config, overrides) if overrides else config
 
 
-def _with_missing(logged: Any, default: Any, prefix: str = "") -> tuple[Any, list[str]]:
-    """``logged`` with every key it lacks taken from ``default``, recursively; the dotted names taken."""
+def _with_missing(logged: Any, default: Any, model: Any, prefix: str = "") -> tuple[Any, list[str]]:
+    """``logged`` with every field of ``model`` it lacks taken from ``default``; the dotted names taken.
+
+    It descends only into fields that are themselves a model (or a model or None): the keys
+    of a union of models (a reference of another kind than the default's) are the log's own,
+    not missing ones."""
     if not (isinstance(logged, dict) and isinstance(default, dict)):
         return logged, []
     out, filled = dict(logged), []
@@ -134,10 +136,24 @@ def _with_missing(logged: Any, default: Any, prefix: str = "") -> tuple[Any, lis
         if key not in logged:
             out[key] = value
             filled.append(prefix + key)
-        else:
-            out[key], more = _with_missing(logged[key], value, f"{prefix}{key}.")
+            continue
+        field_info = model.model_fields.get(key)
+        sub = _single_model(field_info.annotation) if field_info is not None else None
+        if sub is not None:
+            out[key], more = _with_missing(logged[key], value, sub, f"{prefix}{key}.")
             filled += more
     return out, filled
+
+
+def _single_model(annotation: Any) -> Any:
+    """The model class of a field typed ``Model`` or ``Model | None``; None for anything else."""
+    import types
+    import typing
+
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        annotation = args[0] if len(args) == 1 else None
+    return annotation if isinstance(annotation, type) and hasattr(annotation, "model_fields") else None
 
 
 def build_replay_autopilot(config, *, recorder=None) -> tuple:
