@@ -9,7 +9,13 @@ plant's side only:
   to its end, involuntary context switches and major page faults (getrusage);
 - Python's garbage collector (``gc.callbacks``: generation, start, stop);
 - every flight-log chunk flush (``SegmentWriter.flush``: start, stop, bytes);
-- every module imported after the loop started (``sys.addaudithook``, event ``import``).
+- every module imported after the loop started (``sys.addaudithook``, event ``import``);
+- for each late tick also its minor page faults and the CPU it woke and ended on (a
+  migration), and the hypervisor's steal time (``/proc/stat``) of the seconds around it;
+- how old the newest autopilot answer in each tick's input is, in ticks (1: it kept up;
+  more: the autopilot stalled, the plant flew on with an older command).
+
+``--pin P,A`` and ``--mlockall`` try two remedies in the run (CPU affinity, locked memory).
 
 A late tick (its work ended more than one tick after its deadline, the run summary's
 "missed deadline") starts an *episode*: it and the late ticks after it while the loop
@@ -28,6 +34,7 @@ this process for the run.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import gc
 import json
 import os
@@ -48,19 +55,24 @@ from cuv_hil.clock import MonotonicClock  # noqa: E402
 from cuv_hil.config import dump, with_overrides  # noqa: E402
 from cuv_hil.launch import FollowClock, open_recorder, with_free_port  # noqa: E402
 from cuv_hil.log import segment_writer  # noqa: E402
+from cuv_hil.mavlink import hil  # noqa: E402
 from cuv_hil.plant import bridge as bridge_module  # noqa: E402
 from cuv_hil.plant.timing import TickTiming  # noqa: E402
 from cuv_hil.system import build_plant, close_all, load_run_config  # noqa: E402
 
 _RUSAGE = getattr(resource, "RUSAGE_THREAD", resource.RUSAGE_SELF)
+_ANSWERS = (hil.ID_SERVO_OUTPUT_RAW, hil.ID_HIL_ACTUATOR_CONTROLS)
 
 
 @dataclass
 class Probes:
     """Everything noted during the run, in ``time.monotonic_ns`` of this process."""
 
-    ticks: list[tuple[int, int, int, int, int, int, int]] = field(default_factory=list)
-    # (sim t_ns, wake mono ns, end mono ns, cpu ns, involuntary switches, major faults, late ns)
+    ticks: list[tuple[int, ...]] = field(default_factory=list)
+    # (sim t_ns, wake mono ns, end mono ns, cpu ns, involuntary switches, major faults, late ns,
+    #  minor faults, CPU number at the wake, CPU number at the end)
+    steal: list[tuple[int, int]] = field(default_factory=list)  # (mono ns, steal ns summed over CPUs) once a second
+    answer_age: dict[int, int] = field(default_factory=dict)  # ticks between a tick and the answer it applied: count
     gc: list[tuple[int, int, int, int]] = field(default_factory=list)  # (generation, start, stop, collected)
     flushes: list[tuple[int, int, int]] = field(default_factory=list)  # (start, stop, bytes)
     imports: list[tuple[int, str]] = field(default_factory=list)
@@ -80,12 +92,32 @@ class ProbeClock(MonotonicClock):
         self.wake_mono = 0
         self.wake_cpu = 0
         self.wake_usage = resource.getrusage(_RUSAGE)
+        self.wake_on = -1
 
     def sleep_until_ns(self, t_ns: int) -> None:
         super().sleep_until_ns(t_ns)
         self.wake_mono = time.monotonic_ns()
         self.wake_cpu = time.thread_time_ns()
         self.wake_usage = resource.getrusage(_RUSAGE)
+        self.wake_on = _cpu()
+
+
+def _libc_sched_getcpu():
+    try:
+        return ctypes.CDLL(None, use_errno=True).sched_getcpu
+    except (OSError, AttributeError):
+        return lambda: -1
+
+
+_cpu = _libc_sched_getcpu()
+_USER_HZ = os.sysconf("SC_CLK_TCK")
+
+
+def steal_ns() -> int:
+    """Time the hypervisor ran something else on this VM's vCPUs (``/proc/stat``, all CPUs)."""
+    with open("/proc/stat") as f:
+        fields = f.readline().split()
+    return int(fields[8]) * 1_000_000_000 // _USER_HZ if len(fields) > 8 else 0
 
 
 def install(probes: Probes, clock: ProbeClock) -> None:
@@ -142,17 +174,34 @@ def install(probes: Probes, clock: ProbeClock) -> None:
                         usage.ru_nivcsw - clock.wake_usage.ru_nivcsw,
                         usage.ru_majflt - clock.wake_usage.ru_majflt,
                         late,
+                        usage.ru_minflt - clock.wake_usage.ru_minflt,
+                        clock.wake_on,
+                        _cpu(),
                     )
                 )
+            if deadline_ns % 1_000_000_000 < self.tick_ns:
+                probes.steal.append((end_mono, steal_ns()))
 
     bridge_module.TickTiming = ProbedTiming
+
+    original_take_latest = bridge_module.PlantBridge._take_latest
+
+    def take_latest(self, msgs: list, t_ns: int) -> None:
+        # the newest answer in this tick's input, against this tick: 1 = the autopilot kept up
+        newest = max((m.time_usec for m in msgs if m.get_msgId() in _ANSWERS), default=None)
+        if newest is not None and probes.loop_started:
+            age = (t_ns // 1000 - newest) * 1000 // self._tick_ns
+            probes.answer_age[age] = probes.answer_age.get(age, 0) + 1
+        original_take_latest(self, msgs, t_ns)
+
+    bridge_module.PlantBridge._take_latest = take_latest
 
 
 def episodes(probes: Probes, tick_ns: int) -> list[dict]:
     """Group late ticks that follow each other; describe each group's first tick."""
     out: list[dict] = []
     last_t = None
-    for t_ns, wake, end, cpu, nivcsw, majflt, late in probes.ticks:
+    for t_ns, wake, end, cpu, nivcsw, majflt, late, minflt, cpu_wake, cpu_end in probes.ticks:
         if last_t is not None and t_ns - last_t <= tick_ns and late > 0 and out:
             out[-1]["late_ticks"] += 1
             last_t = t_ns
@@ -163,6 +212,8 @@ def episodes(probes: Probes, tick_ns: int) -> list[dict]:
         gcs = [(g, (b - a) / 1e6) for g, a, b, _ in probes.gc if a < window[1] and b > window[0]]
         flushes = [((b - a) / 1e6, n) for a, b, n in probes.flushes if a < window[1] and b > window[0]]
         imports = [name for at, name in probes.imports if window[0] <= at <= window[1]]
+        # the steal of the second around the stall (read once a second: a coarse witness)
+        steal = [(b - a) / 1e6 for (ta, a), (tb, b) in zip(probes.steal, probes.steal[1:]) if ta <= window[1] and tb >= window[0]]
         out.append(
             {
                 "sim_t_s": round(t_ns / 1e9, 3),
@@ -171,6 +222,9 @@ def episodes(probes: Probes, tick_ns: int) -> list[dict]:
                 "work_cpu_ms": round(cpu / 1e6, 3),
                 "involuntary_switches": nivcsw,
                 "major_faults": majflt,
+                "minor_faults": minflt,
+                "cpu_at_wake_end": (cpu_wake, cpu_end),
+                "steal_ms_that_second": steal,
                 "gc": gcs,
                 "flushes": flushes,
                 "imports": imports,
@@ -193,6 +247,14 @@ def run(args: argparse.Namespace) -> dict:
     if not args.no_log:
         argv += ["--log", str(workdir / "autopilot.mcap")]
     autopilot = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    if args.pin is not None:  # an experiment: plant and autopilot each on its own core
+        plant_cpu, autopilot_cpu = args.pin
+        os.sched_setaffinity(0, {plant_cpu})
+        os.sched_setaffinity(autopilot.pid, {autopilot_cpu})
+    if args.mlockall:  # an experiment: no page of this process is ever reclaimed or faulted in late
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
+            raise OSError(ctypes.get_errno(), "mlockall")
     probes = Probes()
     clock = ProbeClock(config.speed)
     install(probes, clock)
@@ -232,6 +294,8 @@ def run(args: argparse.Namespace) -> dict:
                     "median_ms": flush_ms[len(flush_ms) // 2] if flush_ms else 0.0},
         "gc": {f"gen{g}": {"count": len(v), "max_ms": v[-1] if v else 0.0} for g, v in gc_ms.items()},
         "imports_in_loop": [name for _, name in probes.imports],
+        "answer_age_ticks": dict(sorted(probes.answer_age.items())),
+        "steal_ms_total": (probes.steal[-1][1] - probes.steal[0][1]) / 1e6 if len(probes.steal) > 1 else 0.0,
         "worst_work": [{"sim_t_s": round(t / 1e9, 3), "wall_ms": round(w / 1e6, 3), "cpu_ms": round(c / 1e6, 3)}
                        for w, t, c in probes.worst_work],
     }  # fmt: skip
@@ -246,6 +310,9 @@ def main() -> int:
     parser.add_argument("--flush-period-s", type=float, help="the plant's flight-log chunk period (default: the recorder's)")
     parser.add_argument("--tracemalloc", type=int, default=0, metavar="FRAMES",
                         help="trace allocations (FRAMES deep) and print what grew after 30 s")
+    parser.add_argument("--pin", type=lambda v: tuple(int(c) for c in v.split(",")), metavar="PLANT,AUTOPILOT",
+                        help="pin the plant and the autopilot to these CPUs (an experiment)")
+    parser.add_argument("--mlockall", action="store_true", help="lock the plant's memory (an experiment)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     result = run(args)
@@ -257,9 +324,11 @@ def main() -> int:
           f"{t['jitter_p50_us']:.1f}/{t['jitter_p99_us']:.1f}/{t['jitter_max_us']:.0f} us, load {result['load_average']}")
     print(f"flushes {result['flushes']}; gc {result['gc']}")
     print(f"imports after the loop started: {result['imports_in_loop']}")
+    print(f"answer age (ticks: count): {result['answer_age_ticks']}; steal {result['steal_ms_total']:.1f} ms in all")
     for e in result["episodes"]:
         print(f"  t={e['sim_t_s']:9.3f} s late {e['late_ms']:8.3f} ms, work wall {e['work_wall_ms']:8.3f} cpu "
               f"{e['work_cpu_ms']:8.3f} ms, invol {e['involuntary_switches']}, majflt {e['major_faults']}, "
+              f"minflt {e['minor_faults']}, cpu {e['cpu_at_wake_end']}, steal {e['steal_ms_that_second']}, "
               f"late ticks {e['late_ticks']}, gc {e['gc']}, flush {e['flushes']}, imports {e['imports']}")
     print("worst tick work:", result["worst_work"][:8])
     for size, count, where in result["memory_growth_after_30_s"]:
