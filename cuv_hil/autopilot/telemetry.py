@@ -5,18 +5,26 @@ vector and covariance, the navigation snapshot (setpoints, errors, controller ou
 at 25 Hz the estimate as Foxglove pose and location fix; every mode change and event.
 The HIL link's datagrams and messages are logged by a tap (``cuv_hil.log.link_tap``),
 stamped for received datagrams with the time of the HIL_SENSOR they carry.
+
+The per-step records (output, estimate, pose and fix) are *packed* (``cuv_hil.log.packed``):
+one ``struct`` pack of their values each, expanded to the same JSON messages after the flight.
+The EKF's state and covariance are read as the filter's own floats (``state()``,
+``covariance()``), not as arrays: reading ``filter.x`` would make it build arrays each step.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import fields
+from operator import attrgetter
 from typing import Callable, Sequence
 
 from cuv_hil.autopilot.estimate import NavEstimate
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
 from cuv_hil.log import schemas
 from cuv_hil.log.link_tap import MavlinkTap, RecorderLike
+from cuv_hil.log.packed import Layout, check_packer, declare_packed
 from cuv_hil.mavlink import hil
 
 _POSE_EVERY_STEPS = 10  # 25 Hz at the 250 Hz HIL rate
@@ -43,6 +51,12 @@ ESTIMATE_SCHEMA = {
     "required": ["t_ns", "heading_rad", "north_m", "east_m"],
 }
 _ESTIMATE_FIELDS = tuple(f.name for f in fields(NavEstimate))
+_ESTIMATE_VALUES = attrgetter(*_ESTIMATE_FIELDS)
+_NAN = float("nan")
+_NED = b"ned"
+_OUTPUT = struct.Struct("<32p6d6d")  # mode, thrust_n, duty_pct
+_POSE = struct.Struct("<qq32p7d")  # timestamp, frame_id, position, orientation (x, y, z, w)
+_FIX = struct.Struct("<qq32p3d9dq")  # timestamp, frame_id, latitude, longitude, altitude, covariance, its type
 SNAPSHOT_SCHEMA = {
     "type": "object",
     "title": "cuv_hil.NavigationSnapshot",
@@ -66,7 +80,12 @@ class AutopilotTelemetry:
         self._origin = origin
         self._now = now
         self._steps = 0
-        recorder.channel("/autopilot/estimate", ESTIMATE_SCHEMA["title"], ESTIMATE_SCHEMA)
+        self._append = recorder.append
+        self._mode_bytes: dict[str, bytes] = {}
+        self._output_id: int | None = None
+        self._estimate: tuple | None = None  # (channel id, packers: base, with x and P_diag, with P too)
+        self._pose_id: int | None = None
+        self._fix_id: int | None = None
         recorder.channel("/autopilot/navigation", SNAPSHOT_SCHEMA["title"], SNAPSHOT_SCHEMA)
 
     def attach(self, link) -> None:
@@ -77,39 +96,89 @@ class AutopilotTelemetry:
 
     def step(self, t_ns: int, mode_name: str, thrust_n: Sequence[float], duty_pct: Sequence[float],
              navigator, snapshot: dict | None) -> None:
-        rec = self._rec
-        rec.write("/autopilot/output", t_ns, {"mode": mode_name, "thrust_n": thrust_n, "duty_pct": duty_pct})
+        mode_bytes = self._mode_bytes.get(mode_name)
+        if mode_bytes is None:
+            mode_bytes = self._mode_bytes[mode_name] = mode_name.encode()
+        data = _OUTPUT.pack(mode_bytes, *thrust_n, *duty_pct)
+        if self._output_id is None:
+            self._output_id = declare_packed(self._rec, "/autopilot/output",
+                                             {"mode": mode_name, "thrust_n": thrust_n, "duty_pct": duty_pct}, data)
+        self._append(self._output_id, t_ns, data)
         estimator = getattr(navigator, "estimator", None)
         estimate = estimator.estimate() if estimator is not None else None
         if estimate is not None:
-            record = {name: getattr(estimate, name) for name in _ESTIMATE_FIELDS}
-            ekf = getattr(estimator, "filter", None)
             pose_step = self._steps % _POSE_EVERY_STEPS == 0
-            if ekf is not None:
-                record["x"] = ekf.x.ravel()
-                record["P_diag"] = ekf.P.diagonal().copy()
-                if pose_step:
-                    record["P"] = ekf.P
-            rec.write("/autopilot/estimate", t_ns, record)
+            self._log_estimate(t_ns, estimate, getattr(estimator, "filter", None), pose_step)
             if pose_step:
                 self._pose(t_ns, estimate)
         if snapshot:
-            rec.write("/autopilot/navigation", t_ns, snapshot)
+            self._rec.write("/autopilot/navigation", t_ns, snapshot)
         self._steps += 1
+
+    def _log_estimate(self, t_ns: int, estimate: NavEstimate, ekf, with_p: bool) -> None:
+        values = _ESTIMATE_VALUES(estimate)
+        if None in values:  # no depth estimate: JSON null, as orjson writes NaN
+            values = tuple(_NAN if v is None else v for v in values)
+        if ekf is None:
+            x = p = None
+        elif hasattr(ekf, "covariance"):  # the filter's own floats: no arrays built
+            x, p = ekf.state(), ekf.covariance()
+        else:
+            x, p = ekf.x.ravel().tolist(), ekf.P.ravel().tolist()
+        known = self._estimate
+        if known is None:
+            known = self._estimate = self._declare_estimate(t_ns, estimate, x, p)
+        channel_id, base, with_x, with_all, n = known
+        if x is None:
+            data = base.pack(*values)
+        elif with_p:
+            data = with_all.pack(*values, *x, *p[:: n + 1], *p)
+        else:
+            data = with_x.pack(*values, *x, *p[:: n + 1])
+        self._append(channel_id, t_ns, data)
+
+    def _declare_estimate(self, t_ns: int, estimate: NavEstimate, x, p) -> tuple:
+        """The estimate's packed channel (its schema as declared), with a layout per shape the
+        record takes: without a filter, with the filter's state and variances, and with its
+        covariance too; checked against the message this step would have written."""
+        n = len(x) if x is not None else 0
+        base = [(name, "q" if name == "t_ns" else "d", 0) for name in _ESTIMATE_FIELDS]
+        layouts = [Layout(base)]
+        if n:
+            layouts += [Layout(base + [("x", "d", n), ("P_diag", "d", n)]),
+                        Layout(base + [("x", "d", n), ("P_diag", "d", n), ("P", "d", [n, n])])]
+        channel_id = self._rec.packed_channel("/autopilot/estimate", ESTIMATE_SCHEMA["title"], ESTIMATE_SCHEMA, layouts)
+        structs = [layout.struct for layout in layouts] + [None, None]
+        message = {name: getattr(estimate, name) for name in _ESTIMATE_FIELDS}
+        values = tuple(_NAN if v is None else v for v in message.values())
+        if n:
+            message["x"], message["P_diag"] = list(x), list(p[:: n + 1])
+            check_packer("/autopilot/estimate", layouts[1], message, structs[1].pack(*values, *x, *p[:: n + 1]))
+        else:
+            check_packer("/autopilot/estimate", layouts[0], message, structs[0].pack(*values))
+        return channel_id, structs[0], structs[1], structs[2], n
 
     def _pose(self, t_ns: int, est) -> None:
         depth_m = est.depth_m if est.depth_m is not None else 0.0
         q = hil.quaternion_from_euler(0.0, 0.0, est.heading_rad)  # the EKF estimates heading only
-        self._rec.write("/autopilot/pose", t_ns, schemas.pose_in_frame(t_ns, "ned", (est.north_m, est.east_m, depth_m), q),
-                        schema_name=schemas.POSE_IN_FRAME)
+        sec, nsec = divmod(t_ns, 1_000_000_000)
+        data = _POSE.pack(sec, nsec, _NED, est.north_m, est.east_m, depth_m, q[1], q[2], q[3], q[0])
+        if self._pose_id is None:
+            self._pose_id = declare_packed(
+                self._rec, "/autopilot/pose", schemas.pose_in_frame(t_ns, "ned", (est.north_m, est.east_m, depth_m), q),
+                data, schema_name=schemas.POSE_IN_FRAME)
+        self._append(self._pose_id, t_ns, data)
         lat, lon = ned_to_lat_lon(est.north_m, est.east_m, self._origin)
         var = est.position_sigma_m**2 if math.isfinite(est.position_sigma_m) else 0.0
-        self._rec.write(
-            "/autopilot/fix", t_ns,
-            schemas.location_fix(t_ns, "ned", lat, lon, -depth_m, (var, 0, 0, 0, var, 0, 0, 0, 0),
-                                 schemas.COVARIANCE_APPROXIMATED),
-            schema_name=schemas.LOCATION_FIX,
-        )
+        data = _FIX.pack(sec, nsec, _NED, lat, lon, -depth_m, var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 0.0,
+                         schemas.COVARIANCE_APPROXIMATED)
+        if self._fix_id is None:
+            self._fix_id = declare_packed(
+                self._rec, "/autopilot/fix",
+                schemas.location_fix(t_ns, "ned", lat, lon, -depth_m, (var, 0, 0, 0, var, 0, 0, 0, 0),
+                                     schemas.COVARIANCE_APPROXIMATED),
+                data, schema_name=schemas.LOCATION_FIX)
+        self._append(self._fix_id, t_ns, data)
 
     def mode(self, t_ns: int, previous: str, mode: str) -> None:
         self._rec.write("/autopilot/mode", t_ns, {"mode": mode, "previous": previous})

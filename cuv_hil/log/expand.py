@@ -28,7 +28,10 @@ from typing import Any
 import orjson
 from mcap.records import Channel
 
-from cuv_hil.log.recorder import COMPACT_LINK_ENCODING, link_bytes
+from functools import lru_cache
+
+from cuv_hil.log.packed import PackedFormat
+from cuv_hil.log.recorder import COMPACT_LINK_ENCODING, PACKED_ENCODING, link_bytes
 from cuv_hil.log.schemas import infer_schema, schema_bytes
 
 _U32 = struct.Struct("<I")
@@ -39,7 +42,18 @@ OutputChannel = Callable[[str, str, bytes], int]
 
 
 def is_compact(channel: Channel) -> bool:
-    return channel.message_encoding == COMPACT_LINK_ENCODING
+    """A channel of a segment that is expanded into JSON: compact link bytes or packed telemetry."""
+    return channel.message_encoding in (COMPACT_LINK_ENCODING, PACKED_ENCODING)
+
+
+@lru_cache(maxsize=256)
+def _packed_format(layouts: str) -> PackedFormat:
+    return PackedFormat.from_metadata(layouts)
+
+
+def packed_format(channel: Channel) -> PackedFormat:
+    """The layouts of a packed channel (``ValueError`` if its metadata does not give them)."""
+    return _packed_format(channel.metadata.get("layouts", ""))
 
 
 def _split(payload: str, data: bytes) -> tuple[bytes, bytes, dict[str, int]]:
@@ -58,7 +72,11 @@ def _split(payload: str, data: bytes) -> tuple[bytes, bytes, dict[str, int]]:
 
 
 def link_message(channel: Channel, data: bytes) -> dict:
-    """The ``cuv_hil.LinkBytes`` message of one compact record (what a reader of a segment sees)."""
+    """The message of one compact record (what a reader of a segment sees): for a link
+    channel its ``cuv_hil.LinkBytes`` message, for a packed one the message it packs, as
+    the finished log's JSON reads back."""
+    if channel.message_encoding == PACKED_ENCODING:
+        return orjson.loads(packed_format(channel).json(data))
     meta = channel.metadata
     raw, _, ids = _split(meta.get("payload", ""), data)
     return link_bytes(meta.get("protocol", ""), meta.get("link", ""), meta.get("direction", ""), raw, ids)
@@ -108,6 +126,9 @@ class Expansion:
 
         name, _, data = schema
         link_id = self._output_channel(channel.topic, name, data)
+        if channel.message_encoding == PACKED_ENCODING:  # the message the record packs, on its own topic
+            to_json = packed_format(channel).json
+            return lambda record, counted=0: [(link_id, to_json(record))]
         meta = dict(channel.metadata)
         payload, protocol, link, direction = meta.get("payload", ""), meta.get("protocol", ""), meta.get("link", ""), meta.get("direction", "")
         prefix = f"{channel.topic}/{direction}/"

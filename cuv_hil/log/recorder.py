@@ -1,12 +1,16 @@
 """The flight recorder: one process, one MCAP segment, zstd chunks.
 
-The hot path is an append: every ``write``/``append`` queues ``(channel, time, bytes)``
-and the queue is packed into a chunk, compressed and written at the flush. JSON channels
-hold what the caller wrote (orjson); the link taps write *compact* channels instead (a
-datagram's bytes as they crossed the link, a CAN frame's identifier and bytes), and the
-expensive part -- base64 JSON of the raw bytes, decoding every MAVLink message into its
-fields -- happens after the flight, in :mod:`cuv_hil.log.expand`: at :meth:`Recorder.close`
-(in place), in ``merge`` and in ``recover`` (a killed process's segment).
+The hot path is an append: every ``write``/``append`` packs its MCAP message record into
+the open chunk at once (one ``struct.pack``), so the flush only compresses and writes the
+chunk -- the packing is spread evenly over the ticks instead of bursting on the flush tick.
+JSON channels hold what the caller wrote (orjson); the link taps write *compact* channels
+instead (a datagram's bytes as they crossed the link, a CAN frame's identifier and bytes),
+and the components' per-tick telemetry *packed* channels (:mod:`cuv_hil.log.packed`: one
+``struct`` record of a message's values, no dict and no JSON on the tick). The expensive
+part -- base64 JSON of the raw bytes, decoding every MAVLink message into its fields, the
+JSON of the packed messages -- happens after the flight, in :mod:`cuv_hil.log.expand`: at
+:meth:`Recorder.close` (in place), in ``merge`` and in ``recover`` (a killed process's
+segment).
 
 Durability: every ``flush_period_ns`` of the injected clock (checked on each write and on
 :meth:`Recorder.poll`) and whenever ``chunk_size`` bytes are queued, the queue is written
@@ -31,10 +35,9 @@ import os
 import platform
 import threading
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
-from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +47,7 @@ from cuv_hil.clock import Clock, wall_time_ns
 from cuv_hil.errors import UserError
 from cuv_hil.log.errors import LogSchemaError
 from cuv_hil.log.schemas import KNOWN_SCHEMAS, LINK_BYTES, JsonSchema, infer_schema, schema_bytes
+from cuv_hil.log.packed import Layout, PackedFormat, layout_of
 from cuv_hil.log.segment_writer import SegmentWriter
 
 PROFILE = "cuv-hil"
@@ -56,9 +60,14 @@ _TIME_END = 1 << 64
 #: Message encoding of the compact link channels of a segment (expanded by merge/recover/close).
 COMPACT_LINK_ENCODING = "cuv-hil.link"
 COMPACT_PAYLOADS = frozenset({"mavlink", "mavlink-listed", "bytes", "can"})
+#: Message encoding of a segment's packed telemetry channels (:mod:`cuv_hil.log.packed`).
+PACKED_ENCODING = "cuv-hil.packed"
 #: zstd level of a segment's chunks: compressed in the loop at each flush, so the fastest
 #: level that still shrinks the data well; the finished log is recompressed at MERGE_ZSTD_LEVEL.
 SEGMENT_ZSTD_LEVEL = 1
+#: The open chunk is compressed in steps of this many bytes as it grows (about every 10 ticks
+#: of a two-sided run), so no tick compresses a whole flush period's data at once.
+FEED_BYTES = 16 * 1024
 
 
 def package_versions() -> dict[str, str]:
@@ -144,9 +153,10 @@ class Recorder:
     """Write one MCAP segment. ``log_time`` of every message is the caller's ``t_ns``
     (simulated time); ``publish_time`` is the same unless given.
 
-    The hot path only queues ``(channel, time, bytes)``: the queue is packed into a chunk
-    and compressed at the flush, at most once per ``flush_period_ns``. Channels declared
-    with :meth:`link_channel` hold compact raw records (a datagram's bytes, a CAN frame's
+    The hot path packs each message into the open chunk; the chunk is compressed and
+    written at the flush, at most once per ``flush_period_ns``. Channels declared with
+    :meth:`packed_channel` hold packed telemetry records, those declared
+    with :meth:`link_channel` compact raw records (a datagram's bytes, a CAN frame's
     identifier and bytes) that :mod:`cuv_hil.log.expand` turns into the JSON channels of a
     flight log (``cuv_hil.LinkBytes`` and the decoded MAVLink messages); :meth:`close`
     does that in place (``finalize``), and ``merge``/``recover`` do it for a segment whose
@@ -181,8 +191,9 @@ class Recorder:
         self._link_channels: dict[tuple, int] = {}
         self._topic_of: dict[int, str] = {}  # channel id -> topic
         self._schemas: dict[str, tuple[int, bytes]] = {}  # name -> (id, schema JSON)
-        self._queue: list[tuple[int, int, bytes, int, int]] = []  # (channel, log time, data, publish time, sequence)
-        self._queued_bytes = 0
+        self._packed: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema name) of a packed channel
+        # messages per channel id in the open chunk (records are packed into it as they come)
+        self._pending: list[int] = [0]
         self._written: Counter[str] = Counter()  # flushed to the file
         self._dropped: Counter[str] = Counter()
         self._chunks_flushed = 0
@@ -193,7 +204,8 @@ class Recorder:
             self._file = _DirectFile(self.path, overwrite=overwrite)
         except OSError as exc:
             raise UserError(f"cannot create flight log {self.path}: {exc.strerror or exc}") from exc
-        self._writer = SegmentWriter(self._file, zstd_level=zstd_level)
+        self._writer = SegmentWriter(self._file, zstd_level=zstd_level, feed_bytes=FEED_BYTES)
+        self._add = self._writer.add_unindexed
         self._last_flush_ns = clock.now_ns()
         versions = package_versions()
         record = {key: _as_text(value) for key, value in metadata.items()}
@@ -237,6 +249,8 @@ class Recorder:
         return known[0]
 
     def _declare(self, topic: str, schema_name: str, json_schema: JsonSchema | None) -> _Channel:
+        if topic in self._packed:
+            raise LogSchemaError(f"topic {topic!r} is a packed channel, not a JSON one")
         existing = self._channels.get(topic)
         if existing is not None:
             if existing.schema_name != schema_name:
@@ -245,8 +259,13 @@ class Recorder:
         schema_id = self._schema_id(schema_name, json_schema)
         channel = _Channel(self._writer.register_channel(topic, "json", schema_id), schema_name)
         self._channels[topic] = channel
-        self._topic_of[channel.id] = topic
+        self._registered(channel.id, topic)
         return channel
+
+    def _registered(self, channel_id: int, topic: str) -> None:
+        self._topic_of[channel_id] = topic
+        while len(self._pending) <= channel_id:
+            self._pending.append(0)
 
     def link_channel(self, topic: str, *, protocol: str, link: str, direction: str, payload: str) -> int:
         """A compact channel for the bytes one direction of a link moved; its id for :meth:`append`.
@@ -275,8 +294,55 @@ class Recorder:
                     topic, COMPACT_LINK_ENCODING, self._schema_id(LINK_BYTES, None), metadata
                 )
                 self._link_channels[key] = channel_id
-                self._topic_of[channel_id] = topic
+                self._registered(channel_id, topic)
             return channel_id
+
+    def packed_channel(
+        self, topic: str, schema_name: str, json_schema: JsonSchema | None, layouts: Sequence[Layout]
+    ) -> int:
+        """A packed channel (:mod:`cuv_hil.log.packed`) for ``topic``; its id for :meth:`append`.
+
+        Each record is one message's values packed in one of ``layouts``; the finished log
+        has a JSON channel on ``topic`` with ``schema_name`` (a known schema if ``json_schema``
+        is None) and each record expanded to the message it packs. Declaring it again with
+        the same schema name returns the same id (the layouts of the first declaration hold).
+        """
+        with self._lock:
+            known = self._packed.get(topic)
+            if known is not None:
+                if known[1] != schema_name:
+                    raise LogSchemaError(f"topic {topic!r} has schema {known[1]!r}, not {schema_name!r}")
+                return known[0]
+            if topic in self._channels or any(key[0] == topic for key in self._link_channels):
+                raise LogSchemaError(f"topic {topic!r} is already declared, not as a packed channel")
+            fmt = PackedFormat(layouts)
+            channel_id = self._writer.register_channel(
+                topic, PACKED_ENCODING, self._schema_id(schema_name, json_schema), {"layouts": fmt.metadata()}
+            )
+            self._packed[topic] = (channel_id, schema_name)
+            self._registered(channel_id, topic)
+            return channel_id
+
+    def packed_channel_like(
+        self, topic: str, message: Mapping[str, Any], *, schema_name: str | None = None
+    ) -> tuple[int, Layout]:
+        """A packed channel whose one layout and schema are those of ``message`` (the first
+        one), as :meth:`write` would have declared the topic: a known schema by
+        ``schema_name``, or one inferred from ``message``. Returns the channel id and the
+        layout, whose ``struct`` the caller packs the values with, in ``message``'s key order.
+        """
+        try:
+            layout = Layout(layout_of(message))
+        except TypeError as exc:
+            raise LogSchemaError(f"message on {topic!r} does not pack: {exc}") from exc
+        if schema_name is not None and schema_name in KNOWN_SCHEMAS:
+            return self.packed_channel(topic, schema_name, None, [layout]), layout
+        name = schema_name or "cuv_hil.inferred" + topic.replace("/", ".")
+        try:
+            inferred = infer_schema(message, title=name)
+        except TypeError as exc:
+            raise LogSchemaError(f"message on {topic!r}: {exc}") from exc
+        return self.packed_channel(topic, name, inferred, [layout]), layout
 
     # -- writing ----------------------------------------------------------------------
 
@@ -300,6 +366,8 @@ class Recorder:
             if channel is None:
                 if any(key[0] == topic for key in self._link_channels):
                     raise LogSchemaError(f"topic {topic!r} holds compact link bytes, not {schema_name or 'JSON'}")
+                if topic in self._packed:
+                    raise LogSchemaError(f"topic {topic!r} is a packed channel: append its packed records")
                 channel = self._declare_first(topic, message, schema_name)
             elif schema_name is not None and schema_name != channel.schema_name:
                 raise LogSchemaError(f"topic {topic!r} has schema {channel.schema_name!r}, not {schema_name!r}")
@@ -348,15 +416,17 @@ class Recorder:
             return self._queue_one(channel.id, t_ns, orjson.dumps(message), t_ns if publish_ns is None else publish_ns)
 
     def append(self, channel_id: int, t_ns: int, data: bytes, count: int = 0) -> bool:
-        """Queue one compact record on a channel from :meth:`link_channel` (the taps' hot path);
-        ``count``: the messages the link counted for it (kept in the record's MCAP sequence
-        field, so the expansion can check it decoded exactly that many)."""
-        with self._lock:  # _queue_one inlined for the common case: this runs ~7 times a tick
+        """Add one record on a channel from :meth:`link_channel` or :meth:`packed_channel`
+        (the taps' and the telemetry's hot path); ``count``: the messages the link counted for
+        it (kept in the record's MCAP sequence field, so the expansion can check it decoded
+        exactly that many; 0 for a packed record)."""
+        with self._lock:  # _queue_one inlined for the common case: this runs ~20 times a tick
             if self._error is None and not self._closed and t_ns.__class__ is int and 0 <= t_ns < _TIME_END:
-                self._queue.append((channel_id, t_ns, data, t_ns, count))
-                self._queued_bytes += len(data)
-                if self._clock.now_ns() - self._last_flush_ns >= self._flush_period_ns or self._queued_bytes >= self._chunk_size:
-                    self._flush(self._clock.now_ns())
+                self._add(channel_id, t_ns, data, t_ns, count)
+                self._pending[channel_id] += 1
+                now_ns = self._clock.now_ns()
+                if now_ns - self._last_flush_ns >= self._flush_period_ns or self._writer.pending_bytes >= self._chunk_size:
+                    self._flush(now_ns)
                 return self._error is None
             return self._queue_one(channel_id, t_ns, data, t_ns, count)
 
@@ -364,13 +434,13 @@ class Recorder:
         if self._error is not None or self._closed:
             self._dropped[self._topic_of[channel_id]] += 1
             return False
-        # packed at the flush: refuse a time struct cannot pack now, while the caller can see it
+        # refuse a time struct cannot pack with the caller's topic in the error
         if t_ns.__class__ is not int or publish_ns.__class__ is not int or not (0 <= t_ns < _TIME_END and 0 <= publish_ns < _TIME_END):
             t_ns, publish_ns = _checked_time(self._topic_of[channel_id], t_ns), _checked_time(self._topic_of[channel_id], publish_ns)
-        self._queue.append((channel_id, t_ns, data, publish_ns, sequence))
-        self._queued_bytes += len(data)
+        self._add(channel_id, t_ns, data, publish_ns, sequence)
+        self._pending[channel_id] += 1
         now_ns = self._clock.now_ns()
-        if now_ns - self._last_flush_ns >= self._flush_period_ns or self._queued_bytes >= self._chunk_size:
+        if now_ns - self._last_flush_ns >= self._flush_period_ns or self._writer.pending_bytes >= self._chunk_size:
             self._flush(now_ns)
         return self._error is None
 
@@ -415,35 +485,34 @@ class Recorder:
             if self._error is None and not self._closed:
                 self._flush(self._clock.now_ns())
 
-    def _queued_per_topic(self) -> Counter[str]:
+    def _take_pending(self) -> Counter[str]:
+        """The open chunk's messages per topic (a link topic has a channel per direction); resets them."""
         per_topic: Counter[str] = Counter()
-        for cid, n in Counter(map(itemgetter(0), self._queue)).items():
-            per_topic[self._topic_of[cid]] += n  # a link topic has a channel per direction
+        pending = self._pending
+        for cid, n in enumerate(pending):
+            if n:
+                per_topic[self._topic_of[cid]] += n
+        self._pending = [0] * len(pending)
         return per_topic
 
     def _flush(self, now_ns: int) -> None:
         self._last_flush_ns = now_ns
-        if not self._queue:
+        if not any(self._pending):
             return
         durable = self._file.tell()
         try:
-            self._writer.add_batch(self._queue, indexed=False)
             self._writer.flush()
         except OSError as exc:
             self._file.cut(durable)
             self._degrade(exc)
             return
-        self._written.update(self._queued_per_topic())
-        self._queue = []
-        self._queued_bytes = 0
+        self._written.update(self._take_pending())
         self._chunks_flushed += 1
 
     def _degrade(self, exc: OSError) -> None:
         # the open chunk never reached the file whole: its messages are lost
         self._error = f"{self.path}: {exc.strerror or exc}"
-        self._dropped.update(self._queued_per_topic())
-        self._queue = []
-        self._queued_bytes = 0
+        self._dropped.update(self._take_pending())
 
     # -- state ------------------------------------------------------------------------
 
@@ -481,16 +550,14 @@ class Recorder:
                 if self._error is None:
                     durable = self._file.tell()
                     try:
-                        self._writer.add_batch(self._queue, indexed=False)
                         self._writer.finish()
-                        self._written.update(self._queued_per_topic())
-                        self._queue = []
+                        self._written.update(self._take_pending())
                     except OSError as exc:
                         self._file.cut(durable)
                         self._degrade(exc)
                 self._closed = True
                 self._file.close()
-                if self._error is None and self.finalize and self._link_channels:
+                if self._error is None and self.finalize and (self._link_channels or self._packed):
                     self._expand_in_place()
         return self.stats()
 

@@ -71,9 +71,19 @@ def _encode(*records: McapRecord) -> bytes:
 
 
 class SegmentWriter:
-    def __init__(self, stream: _Stream, *, zstd_level: int = 3) -> None:
+    """``feed_bytes`` > 0: compress the open chunk as it grows, that many bytes at a time
+    (a zstd stream, the CRC kept up alongside), so a flush only ends the stream and writes
+    -- a recorder in a real-time loop then pays for compression evenly, in small steps,
+    instead of all at once on the flush tick. 0: compress the whole chunk at the flush."""
+
+    def __init__(self, stream: _Stream, *, zstd_level: int = 3, feed_bytes: int = 0) -> None:
         self._stream = stream
         self._compressor = zstandard.ZstdCompressor(level=zstd_level)
+        self._feed_bytes = int(feed_bytes)
+        self._fed = 0  # bytes of the open chunk already given to the stream compressor
+        self._crc = 0
+        self._compressed: list[bytes] = []
+        self._stream_compressor = self._compressor.compressobj() if feed_bytes > 0 else None
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._chunk = bytearray()
@@ -131,6 +141,52 @@ class SegmentWriter:
         self._chunk_messages += 1
         self._counts[channel_id] += 1
 
+    def add_unindexed(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+        """Append one message with no message index entry (the recorder's hot path: the record
+        is packed into the open chunk at once, so a flush only compresses and writes; MCAP
+        makes message indexes optional, readers fall back to reading the chunk, and the merge
+        that finishes a log writes them). Raises ``struct.error`` for a time that does not pack,
+        before anything changes."""
+        header = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
+        chunk = self._chunk
+        chunk += header
+        chunk += data
+        if self._chunk_messages == 0:
+            self._chunk_start_ns = self._chunk_end_ns = log_time
+        elif log_time < self._chunk_start_ns:
+            self._chunk_start_ns = log_time
+        elif log_time > self._chunk_end_ns:
+            self._chunk_end_ns = log_time
+        self._chunk_messages += 1
+        self._counts[channel_id] += 1
+        if self._feed_bytes and len(chunk) - self._fed >= self._feed_bytes:
+            self._feed()
+
+    def _feed(self) -> None:
+        """Give the chunk's new bytes to the stream compressor (zstd runs without the GIL)."""
+        piece = bytes(memoryview(self._chunk)[self._fed :])
+        self._crc = zlib.crc32(piece, self._crc)
+        stream = self._stream_compressor
+        out = stream.compress(piece)
+        if out:
+            self._compressed.append(out)
+        # end the block now: zstd would otherwise buffer up to 128 kB and compress it in one go
+        self._compressed.append(stream.flush(zstandard.COMPRESSOBJ_FLUSH_BLOCK))
+        self._fed = len(self._chunk)
+
+    def _compress_chunk(self) -> tuple[bytes, int, int]:
+        """(compressed data, uncompressed size, CRC of the uncompressed data) of the open chunk."""
+        if self._stream_compressor is None:
+            data = bytes(self._chunk)
+            return self._compressor.compress(data), len(data), zlib.crc32(data)
+        if self._fed < len(self._chunk):
+            self._feed()
+        self._compressed.append(self._stream_compressor.flush())
+        result = b"".join(self._compressed), self._fed, self._crc
+        self._stream_compressor = self._compressor.compressobj()
+        self._compressed, self._fed, self._crc = [], 0, 0
+        return result
+
     def add_batch(self, records: list[tuple[int, int, bytes, int, int]], *, indexed: bool = True) -> None:
         """Append many messages ``(channel id, log time, data, publish time, sequence)`` at once.
 
@@ -174,13 +230,12 @@ class SegmentWriter:
         """Write the open chunk (if it holds a message) and its message indexes."""
         if self._chunk_messages == 0:
             return
-        data = bytes(self._chunk)
-        compressed = self._compressor.compress(data)
+        compressed, size, crc = self._compress_chunk()
         chunk = Chunk(
             message_start_time=self._chunk_start_ns,
             message_end_time=self._chunk_end_ns,
-            uncompressed_size=len(data),
-            uncompressed_crc=zlib.crc32(data),
+            uncompressed_size=size,
+            uncompressed_crc=crc,
             compression="zstd",
             data=compressed,
         )
@@ -203,7 +258,7 @@ class SegmentWriter:
                 message_index_length=len(index_bytes),
                 compression="zstd",
                 compressed_size=len(compressed),
-                uncompressed_size=len(data),
+                uncompressed_size=size,
             )
         )
         self._chunk_count += 1

@@ -4,16 +4,23 @@ Per tick: ground truth (η, ν, ν̇, thrusts, current), every sensor sample, th
 ESC command sent and each fresh ESC status; at 25 Hz the truth as Foxglove pose and
 location fix; once the ENU→NED frame transform. The HIL link's datagrams and messages
 and the gateway's CAN frames are logged by taps (``cuv_hil.log.link_tap``).
+
+The per-tick records are *packed* (``cuv_hil.log.packed``): each is one ``struct`` pack of
+its values, on a channel declared from the first message as the dict it used to be; the
+log holds that dict's JSON once expanded after the flight. No dict and no JSON on the tick.
 """
 
 from __future__ import annotations
 
+import struct
 from dataclasses import fields
+from operator import attrgetter
 from typing import Callable
 
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
 from cuv_hil.log import schemas
 from cuv_hil.log.link_tap import CanTap, MavlinkTap, RecorderLike
+from cuv_hil.log.packed import Layout, declare_packed, layout_of
 from cuv_hil.mavlink import hil
 from cuv_hil.plant.state import Truth
 
@@ -21,6 +28,16 @@ _POSE_EVERY_TICKS = 10  # Foxglove's 3D and map panels: 25 Hz is plenty
 SENSOR_TOPICS = {"ImuSample": "imu", "MagSample": "mag", "PressureSample": "pressure", "DvlSample": "dvl", "GpsSample": "gps"}
 _ESC_NAMES = ("hl", "hr", "vfl", "vfr", "vbl", "vbr")
 _NO_COMMAND = (0,) * len(_ESC_NAMES)
+_ESC_NAME_BYTES = tuple(name.encode() for name in _ESC_NAMES)
+_NED = b"ned"
+# the packers of the fixed-shape records, in their messages' key order (checked against the
+# layout of the first message by declare_packed)
+_TRUTH = struct.Struct("<33d")  # eta, nu, nu_dot, thrust_n, esc_duty_pct (6 each), current_ned_mps (3)
+_COMMAND = struct.Struct("<6q??")  # raw, sent, failsafe
+_STATUS = struct.Struct("<32pqqdddqq")  # esc, node_id, error_count, voltage_v, current_a, temperature_k, rpm, power_rating_pct
+_POSE = struct.Struct("<qq32p7d")  # timestamp, frame_id, position, orientation (x, y, z, w)
+_FIX = struct.Struct("<qq32p3d9dq")  # timestamp, frame_id, latitude, longitude, altitude, covariance, its type
+_ZERO_COVARIANCE = (0.0,) * 9
 
 
 class PlantTelemetry:
@@ -30,7 +47,14 @@ class PlantTelemetry:
         self._now = now
         self._ticks = 0
         self._status_t_ns = [-1] * len(_ESC_NAMES)
-        self._sample_fields: dict[type, tuple[str, str, tuple[str, ...]]] = {}
+        self._append = recorder.append
+        # per sample type: (channel id or None before its first sample, topic, field names, packer)
+        self._samples: dict[type, list] = {}
+        self._truth_id: int | None = None
+        self._command_id: int | None = None
+        self._status_ids: list[int | None] = [None] * len(_ESC_NAMES)
+        self._pose_id: int | None = None
+        self._fix_id: int | None = None
         recorder.write("/foxglove/ned_in_enu", 0, schemas.ned_in_enu_transform(0), schema_name=schemas.FRAME_TRANSFORM)
 
     def attach(self, link, gateway) -> None:
@@ -39,37 +63,58 @@ class PlantTelemetry:
         gateway.tap = CanTap(self._rec, "/plant/can", "esc", self._now)
 
     def tick(self, truth: Truth, samples: list, esc_duty_pct) -> None:
-        rec, t_ns = self._rec, truth.t_ns
-        rec.write("/plant/truth", t_ns, {
-            "eta": truth.eta, "nu": truth.nu, "nu_dot": truth.nu_dot, "thrust_n": truth.thrust_n,
-            "esc_duty_pct": esc_duty_pct, "current_ned_mps": truth.current_ned_mps,
-        })
+        t_ns = truth.t_ns
+        data = _TRUTH.pack(*truth.eta, *truth.nu, *truth.nu_dot, *truth.thrust_n, *esc_duty_pct, *truth.current_ned_mps)
+        if self._truth_id is None:
+            self._truth_id = declare_packed(self._rec, "/plant/truth", {
+                "eta": truth.eta, "nu": truth.nu, "nu_dot": truth.nu_dot, "thrust_n": truth.thrust_n,
+                "esc_duty_pct": esc_duty_pct, "current_ned_mps": truth.current_ned_mps,
+            }, data)
+        append = self._append
+        append(self._truth_id, t_ns, data)
         for sample in samples:
-            topic, names = self._fields_of(sample)
-            rec.write(topic, sample.t_ns, {name: getattr(sample, name) for name in names})
+            known = self._samples.get(sample.__class__)
+            if known is None:
+                known = self._first_sample(sample)
+            else:
+                append(known[0], sample.t_ns, known[1](sample))
         if self._ticks % _POSE_EVERY_TICKS == 0:
             x, y, z, phi, theta, psi = truth.eta
             q = hil.quaternion_from_euler(phi, theta, psi)
-            rec.write("/plant/pose", t_ns, schemas.pose_in_frame(t_ns, "ned", (x, y, z), q),
-                      schema_name=schemas.POSE_IN_FRAME)
+            sec, nsec = divmod(t_ns, 1_000_000_000)
+            data = _POSE.pack(sec, nsec, _NED, x, y, z, q[1], q[2], q[3], q[0])
+            if self._pose_id is None:
+                self._pose_id = declare_packed(self._rec, "/plant/pose", schemas.pose_in_frame(t_ns, "ned", (x, y, z), q),
+                                               data, schema_name=schemas.POSE_IN_FRAME)
+            append(self._pose_id, t_ns, data)
             lat, lon = ned_to_lat_lon(x, y, self._origin)
-            rec.write("/plant/fix", t_ns, schemas.location_fix(t_ns, "ned", lat, lon, -z),
-                      schema_name=schemas.LOCATION_FIX)
+            data = _FIX.pack(sec, nsec, _NED, lat, lon, -z, *_ZERO_COVARIANCE, schemas.COVARIANCE_UNKNOWN)
+            if self._fix_id is None:
+                self._fix_id = declare_packed(self._rec, "/plant/fix", schemas.location_fix(t_ns, "ned", lat, lon, -z),
+                                              data, schema_name=schemas.LOCATION_FIX)
+            append(self._fix_id, t_ns, data)
         self._ticks += 1
 
-    def _fields_of(self, sample) -> tuple[str, tuple[str, ...]]:
-        known = self._sample_fields.get(type(sample))
-        if known is None:
-            name = type(sample).__name__
-            topic = f"/plant/sensors/{SENSOR_TOPICS.get(name, name.lower())}"
-            known = self._sample_fields[type(sample)] = (topic, tuple(f.name for f in fields(sample) if f.name != "t_ns"))
+    def _first_sample(self, sample) -> list:
+        """Declare a sample type's topic from its first sample (logged here) and build its packer."""
+        name = type(sample).__name__
+        topic = f"/plant/sensors/{SENSOR_TOPICS.get(name, name.lower())}"
+        names = tuple(f.name for f in fields(sample) if f.name != "t_ns")
+        message = {name: getattr(sample, name) for name in names}
+        pack = _sample_packer(Layout(layout_of(message)), names)
+        channel_id = declare_packed(self._rec, topic, message, pack(sample))
+        known = self._samples[sample.__class__] = [channel_id, pack]
+        self._append(channel_id, sample.t_ns, pack(sample))
         return known
 
     def command(self, t_ns: int, raw_command: tuple[int, ...] | None, failsafe: bool) -> None:
         """The RawCommand values the gateway sent this tick (None: rejected, nothing sent)."""
         sent = raw_command is not None
-        self._rec.write("/plant/esc/command", t_ns, {"raw": raw_command if sent else _NO_COMMAND, "sent": sent,
-                                                     "failsafe": failsafe})
+        data = _COMMAND.pack(*(raw_command if sent else _NO_COMMAND), sent, failsafe)
+        if self._command_id is None:
+            self._command_id = declare_packed(self._rec, "/plant/esc/command", {
+                "raw": raw_command if sent else _NO_COMMAND, "sent": sent, "failsafe": failsafe}, data)
+        self._append(self._command_id, t_ns, data)
 
     def statuses(self, readings) -> None:
         """Each ESC status the gateway took since the last call, on ``/esc/<index>/status``."""
@@ -78,11 +123,43 @@ class PlantTelemetry:
                 continue
             self._status_t_ns[index] = reading.t_ns
             s = reading.status
-            self._rec.write(f"/esc/{index}/status", reading.t_ns, {
-                "esc": _ESC_NAMES[index], "node_id": reading.source_node_id, "error_count": s.error_count,
-                "voltage_v": s.voltage, "current_a": s.current, "temperature_k": s.temperature, "rpm": s.rpm,
-                "power_rating_pct": s.power_rating_pct,
-            })
+            data = _STATUS.pack(_ESC_NAME_BYTES[index], reading.source_node_id, s.error_count, s.voltage, s.current,
+                                s.temperature, s.rpm, s.power_rating_pct)
+            channel_id = self._status_ids[index]
+            if channel_id is None:
+                channel_id = self._status_ids[index] = declare_packed(self._rec, f"/esc/{index}/status", {
+                    "esc": _ESC_NAMES[index], "node_id": reading.source_node_id, "error_count": s.error_count,
+                    "voltage_v": s.voltage, "current_a": s.current, "temperature_k": s.temperature, "rpm": s.rpm,
+                    "power_rating_pct": s.power_rating_pct,
+                }, data)
+            self._append(channel_id, reading.t_ns, data)
 
     def event(self, t_ns: int, kind: str) -> None:
         self._rec.write("/plant/events", t_ns, {"event": kind})
+
+
+def _sample_packer(layout: Layout, names: tuple[str, ...]) -> Callable[[object], bytes]:
+    """bytes of a sample's fields ``names`` in ``layout`` (tuples flattened, strings encoded)."""
+    pack = layout.struct.pack
+    kinds = tuple((kind, size) for _, kind, size in layout.fields)
+    get = attrgetter(*names) if len(names) > 1 else (lambda s, a=attrgetter(names[0]): (a(s),))
+    if all(kind != "s" and size and not isinstance(size, list) for kind, size in kinds):  # all flat tuples: the IMU, the magnetometer
+        return lambda sample: pack(*[v for seq in get(sample) for v in seq])
+    if all(not size and kind != "s" for kind, size in kinds):  # all scalars: the pressure sensor
+        return lambda sample: pack(*get(sample))
+
+    def generic(sample) -> bytes:
+        values: list = []
+        for value, (kind, size) in zip(get(sample), kinds):
+            if kind == "s":
+                values.append(value.encode())
+            elif isinstance(size, list):
+                for row in value:
+                    values.extend(row)
+            elif size:
+                values.extend(value)
+            else:
+                values.append(value)
+        return pack(*values)
+
+    return generic
