@@ -29,6 +29,13 @@ from cuv_hil.log.segment_writer import SegmentWriter
 
 _REPORT_EVERY = 5000
 _CHUNK_BYTES = 1 << 20
+_RECORD_BYTES = 31  # a message record's opcode, length, channel, sequence and two times
+#: Topics a finished log keeps in chunks of their own: what ``cuv-hil replay`` reads
+#: (mission/replay.py), so reading them decompresses nothing else (with
+#: ``open_log(check_chunks=False)``, which finds each chunk's channels in its message indexes).
+#: MCAP lets chunks overlap in time; readers in log-time order -- ours, the mcap library's,
+#: Foxglove -- merge them, and the chunk indexes list each chunk's channels.
+OWN_CHUNK_TOPICS = frozenset({"/autopilot/link/hil", "/autopilot/estimate", "/autopilot/output", "/plant/truth"})
 #: zstd level of a finished log (merge, recover, a recorder's close): written once, after
 #: the flight, so a level that compresses better than the segments' in-flight level.
 MERGE_ZSTD_LEVEL = 3
@@ -74,6 +81,30 @@ def merge(
     logs = [open_log(p) for p in segments]
     note = {"merged_from": [str(p) for p in segments]}
     return write_combined(logs, out_path, progress=progress, overwrite=overwrite, note=("cuv-hil.merge", note))
+
+
+class _ChunkGroup:
+    """The messages of one group of channels waiting for their own chunk."""
+
+    __slots__ = ("records", "nbytes")
+
+    def __init__(self) -> None:
+        self.records: list[tuple[int, int, bytes, int, int]] = []
+        self.nbytes = 0
+
+
+def _write_groups(writer: SegmentWriter, groups: Sequence[_ChunkGroup]) -> None:
+    """Each group's messages as a chunk of its own, all groups at once (when one is full): the
+    groups' chunks then span the same time, so a reader in log-time order holds one chunk per
+    group at a time, and a file cut short has lost the same span of every topic."""
+    for group in groups:
+        if group.records:
+            # the writer's open chunk is empty between groups: this chunk holds this group only
+            # (and any schema and channel records registered since the last one, before their messages)
+            writer.add_batch(group.records)
+            writer.flush()
+            group.records.clear()
+            group.nbytes = 0
 
 
 class _Remap:
@@ -161,7 +192,13 @@ def write_combined(
             remap = _Remap(writer)
             expansions = [Expansion(remap.json_channel) for _ in logs]
             targets: dict[tuple[int, int], object] = {}  # (input, channel) -> output id, or an expander
-            add, batch = writer.add_message, []
+            own, rest = groups = (_ChunkGroup(), _ChunkGroup())
+            group_of: dict[int, _ChunkGroup] = {}  # output channel -> the group whose chunks hold it
+
+            def group(out_id: int) -> _ChunkGroup:
+                g = group_of[out_id] = own if writer.channels[out_id].topic in OWN_CHUNK_TOPICS else rest
+                return g
+
             for done, (log_time, i, channel, raw) in enumerate(_ordered(logs), start=1):
                 key = (i, raw.channel_id)
                 target = targets.get(key)
@@ -171,18 +208,23 @@ def write_combined(
                         expansions[i].expander(channel, log.schema_of(channel)) if is_compact(channel) else remap.channel(log, channel)
                     )
                 if target.__class__ is int:
-                    add(target, log_time, raw.data, raw.publish_time, raw.sequence)
+                    g = group_of.get(target) or group(target)
+                    g.records.append((target, log_time, raw.data, raw.publish_time, raw.sequence))
+                    g.nbytes += _RECORD_BYTES + len(raw.data)
                     counts[target] += 1
+                    if g.nbytes >= _CHUNK_BYTES:
+                        _write_groups(writer, groups)
                 else:
                     for out_id, data in target(raw.data, raw.sequence):
-                        batch.append((out_id, log_time, data, raw.publish_time, 0))
+                        g = group_of.get(out_id) or group(out_id)
+                        g.records.append((out_id, log_time, data, raw.publish_time, 0))
+                        g.nbytes += _RECORD_BYTES + len(data)
                         counts[out_id] += 1
-                    writer.add_batch(batch)
-                    batch.clear()
-                if writer.pending_bytes >= _CHUNK_BYTES:
-                    writer.flush()
+                        if g.nbytes >= _CHUNK_BYTES:
+                            _write_groups(writer, groups)
                 if progress is not None and done % _REPORT_EVERY == 0:
                     progress(done, total)
+            _write_groups(writer, groups)
             writer.finish()
     except BaseException as exc:
         out_path.unlink(missing_ok=True)  # we created it: leave no half-written log behind

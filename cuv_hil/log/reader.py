@@ -30,7 +30,7 @@ from mcap.records import Attachment, Channel
 from cuv_hil.log.errors import DamagedLogError, ForeignLogError
 from cuv_hil.log.expand import is_compact, link_message
 from cuv_hil.log.recorder import PROFILE
-from cuv_hil.log.scan import Damage, Index, Progress, RawMessage, read_block, scan
+from cuv_hil.log.scan import BAD_CHUNK_ERRORS, RECORD_HEADER_BYTES, Damage, Index, Progress, RawMessage, read_block, scan
 
 
 @dataclass(frozen=True)
@@ -195,22 +195,33 @@ class FlightLog:
             (b for b in self._index.blocks if b.channel_ids & wanted and b.end_ns >= lo and b.start_ns < hi),
             key=lambda b: (b.start_ns, b.offset),
         )
+        # only the wanted channels' records are built (all of them: read_block skips nothing)
+        only = None if wanted == set(self._index.channels) else frozenset(wanted)
+        channels = self._index.channels
         pending: list[tuple[int, int, RawMessage]] = []  # (log time, file order, message)
         order = 0
+        push, pop = heapq.heappush, heapq.heappop
         with open(self.path, "rb") as f:
             for block in blocks:
                 # nothing in this or a later block is earlier than block.start_ns
                 while pending and pending[0][0] <= block.start_ns:
-                    yield self._index.channels[pending[0][2].channel_id], heapq.heappop(pending)[2]
+                    message = pop(pending)[2]
+                    yield channels[message.channel_id], message
                 try:
-                    for message in read_block(f, block):
-                        if message.channel_id in wanted and lo <= message.log_time < hi:
-                            heapq.heappush(pending, (message.log_time, order, message))
-                            order += 1
-                except ValueError as exc:  # changed on disk since it was indexed
-                    raise DamagedLogError(f"{self.path}: chunk at byte {block.offset} no longer reads: {exc}", offset=block.offset) from exc
+                    messages = read_block(f, block, only)
+                except BAD_CHUNK_ERRORS as exc:
+                    if block.checked:  # checked when indexed: changed on disk since
+                        raise DamagedLogError(f"{self.path}: chunk at byte {block.offset} no longer reads: {exc}", offset=block.offset) from exc
+                    # indexed from its message indexes (open_log(check_chunks=False)): damage found now
+                    self._index.damage.append(Damage(block.offset - RECORD_HEADER_BYTES, f"bad chunk record: {exc}"))
+                    continue
+                for message in messages:
+                    if lo <= message.log_time < hi:
+                        push(pending, (message.log_time, order, message))
+                        order += 1
             while pending:
-                yield self._index.channels[pending[0][2].channel_id], heapq.heappop(pending)[2]
+                message = pop(pending)[2]
+                yield channels[message.channel_id], message
         error = self.damage_error()
         if error is not None and not allow_damaged:
             raise error
@@ -253,6 +264,11 @@ class FlightLog:
             yield LogMessage(channel.topic, raw.log_time, raw.publish_time, names[raw.channel_id], data)
 
 
-def open_log(path: str | os.PathLike, progress: Progress | None = None) -> FlightLog:
-    """Index a flight log (one pass over the file; ``progress(done_bytes, total_bytes)``)."""
-    return FlightLog(scan(path, progress))
+def open_log(path: str | os.PathLike, progress: Progress | None = None, *, check_chunks: bool = True) -> FlightLog:
+    """Index a flight log (one pass over the file; ``progress(done_bytes, total_bytes)``).
+
+    ``check_chunks=False`` (a reader of a few topics, as replay): a finished log's chunks are
+    indexed from their message indexes and decompressed only when read, so reading some topics
+    touches only the chunks that hold them; a bad chunk is then found when read (added to
+    ``damage``: ``messages()`` skips it and raises at the end, as for damage found at open)."""
+    return FlightLog(scan(path, progress, check_chunks=check_chunks))

@@ -23,13 +23,17 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, Header, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Header, Metadata, Schema, Statistics
 
 from cuv_hil.log.errors import LogFormatError
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
+RECORD_HEADER_BYTES = _RECORD_HEADER.size  # opcode and length before each record's body
 _MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_CHANNEL_ID = struct.Struct("<H")
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size and CRC, compression's length
+_INDEX_HEAD = struct.Struct("<HI")  # message index: channel id, entries' byte length
 _VALID_OPCODES = frozenset(int(op) for op in Opcode)
 _MAX_RECORD_BYTES = 1 << 32
 
@@ -65,6 +69,7 @@ class Block:
     end_ns: int
     channel_ids: frozenset[int]
     is_chunk: bool
+    checked: bool = True  # False: indexed from its message indexes, decompressed and checked when read
 
 
 @dataclass(frozen=True)
@@ -89,6 +94,7 @@ class Index:
     attachments: list[Attachment] = field(default_factory=list)
     damage: list[Damage] = field(default_factory=list)
     complete: bool = False  # footer and closing magic found
+    statistics: tuple[int, dict[int, int]] | None = None  # the summary's message count and per-channel counts
 
     @property
     def message_count(self) -> int:
@@ -99,9 +105,30 @@ def _read_body(stream: io.BufferedReader, length: int) -> ReadDataStream:
     return ReadDataStream(io.BytesIO(stream.read(length)))
 
 
-def scan(path: str | os.PathLike, progress: Progress | None = None) -> Index:
-    """Index ``path``; raise :class:`LogFormatError` only if it is not MCAP at all."""
-    path = Path(path)
+def scan(path: str | os.PathLike, progress: Progress | None = None, *, check_chunks: bool = True) -> Index:
+    """Index ``path``; raise :class:`LogFormatError` only if it is not MCAP at all.
+
+    ``check_chunks=False``: index a finished log's chunks from their message indexes (see the
+    module's docstring); a chunk's damage is then found when a reader reads it."""
+    if not check_chunks:
+        index = _scan(Path(path), progress, lazy=True)
+        if _proven(index):
+            return index
+    return _scan(Path(path), progress, lazy=False)
+
+
+def _proven(index: Index) -> bool:
+    """Whether a lazily indexed file's message indexes listed every message (its statistics agree)."""
+    if not any(not b.checked for b in index.blocks):
+        return True  # nothing was taken on trust
+    if not index.complete or index.damage or index.statistics is None:
+        return False
+    total, per_channel = index.statistics
+    counts = {cid: s.count for cid, s in index.channel_stats.items()}
+    return total == index.message_count and {c: n for c, n in per_channel.items() if n} == counts
+
+
+def _scan(path: Path, progress: Progress | None, *, lazy: bool) -> Index:
     try:
         f = open(path, "rb")
     except OSError as exc:
@@ -120,11 +147,75 @@ def scan(path: str | os.PathLike, progress: Progress | None = None) -> Index:
         if len(magic) < len(MAGIC):
             index.damage.append(Damage(0, f"file ends inside the MCAP magic ({size} bytes)"))
             return index
-        _walk(f, index, progress)
+        _walk(f, index, progress, _Lazy() if lazy else None)
     return index
 
 
-def _walk(f: io.BufferedReader, index: Index, progress: Progress | None) -> None:
+class _Lazy:
+    """The chunk just walked past (not decompressed) and the message indexes that follow it."""
+
+    def __init__(self) -> None:
+        self.chunk: tuple[int, int] | None = None  # (body offset, length)
+        self.channels: dict[int, tuple[int, int, int]] = {}  # channel -> (count, first, last time)
+
+    def open(self, body_at: int, length: int) -> None:
+        self.chunk = (body_at, length)
+        self.channels = {}
+
+    def add_index(self, body: bytes) -> None:
+        channel_id, n_bytes = _INDEX_HEAD.unpack_from(body)
+        if n_bytes % 16 or n_bytes > len(body) - _INDEX_HEAD.size:
+            raise ValueError(f"message index of channel {channel_id} claims {n_bytes} bytes of entries")
+        if n_bytes == 0:
+            return
+        times = struct.unpack_from(f"<{n_bytes // 8}Q", body, _INDEX_HEAD.size)[::2]  # (log time, offset) pairs
+        count, first, last = self.channels.get(channel_id, (0, 1 << 64, 0))
+        self.channels[channel_id] = (count + len(times), min(first, min(times)), max(last, max(times)))
+
+    def close(self, f: io.BufferedReader, index: Index, *, trust: bool = True) -> None:
+        """Index the chunk: from its message indexes, or (it had none, or ``trust`` is off: the
+        walk ended among them) by reading it."""
+        if self.chunk is None:
+            return
+        body_at, length = self.chunk
+        self.chunk = None
+        if not self.channels or not trust:
+            back = f.tell()
+            f.seek(body_at)
+            try:
+                _index_chunk(index, Chunk.read(_read_body(f, length)), body_at, length)
+            except (McapError, ValueError, OverflowError, struct.error, zstandard.ZstdError) as exc:
+                index.damage.append(Damage(body_at - _RECORD_HEADER.size, f"bad chunk record: {exc}"))
+            f.seek(back)
+            return
+        for channel_id, (count, first, last) in self.channels.items():
+            stats = index.channel_stats.get(channel_id)
+            if stats is None:
+                stats = index.channel_stats[channel_id] = ChannelStats()
+            if stats.count == 0 or first < stats.first_ns:
+                stats.first_ns = first
+            stats.last_ns = max(stats.last_ns, last)
+            stats.count += count
+        index.blocks.append(
+            Block(
+                body_at,
+                length,
+                min(c[1] for c in self.channels.values()),
+                max(c[2] for c in self.channels.values()),
+                frozenset(self.channels),
+                is_chunk=True,
+                checked=False,
+            )
+        )
+
+
+def _walk(f: io.BufferedReader, index: Index, progress: Progress | None, lazy: _Lazy | None = None) -> None:
+    _walk_records(f, index, progress, lazy)
+    if lazy is not None:
+        lazy.close(f, index, trust=False)  # the walk broke off after a chunk: its indexes may be cut
+
+
+def _walk_records(f: io.BufferedReader, index: Index, progress: Progress | None, lazy: _Lazy | None) -> None:
     pos = len(MAGIC)
     size = index.size
     next_report = 0
@@ -145,8 +236,10 @@ def _walk(f: io.BufferedReader, index: Index, progress: Progress | None) -> None
         if length > size - body_at or length > _MAX_RECORD_BYTES:
             index.damage.append(Damage(pos, f"record claims {length} bytes, {size - body_at} left (truncated)"))
             return
+        if lazy is not None and opcode != Opcode.MESSAGE_INDEX:
+            lazy.close(f, index)  # the records after a chunk that index it have all been seen
         try:
-            ended = _record(f, index, opcode, length, body_at)
+            ended = _record(f, index, opcode, length, body_at, lazy)
         except (McapError, ValueError, OverflowError, struct.error, zstandard.ZstdError) as exc:  # OverflowError: a length field past 2**63
             f.seek(body_at + length)  # the framing held: skip this record only
             name = Opcode(opcode).name if opcode in _VALID_OPCODES else f"0x{opcode:02x}"
@@ -163,9 +256,22 @@ def _walk(f: io.BufferedReader, index: Index, progress: Progress | None) -> None
             return
 
 
-def _record(f: io.BufferedReader, index: Index, opcode: int, length: int, body_at: int) -> bool:
+def _record(f: io.BufferedReader, index: Index, opcode: int, length: int, body_at: int, lazy: _Lazy | None) -> bool:
     """Handle one record; True at the footer. Raises on a damaged record."""
-    if opcode == Opcode.CHUNK:
+    if lazy is not None and opcode == Opcode.CHUNK:
+        head = f.read(_CHUNK_HEAD.size)
+        if len(head) < _CHUNK_HEAD.size or _CHUNK_HEAD.size + _CHUNK_HEAD.unpack(head)[4] + 8 > length:
+            raise ValueError("chunk header runs past its record")
+        f.seek(body_at + length)
+        lazy.open(body_at, length)
+    elif lazy is not None and opcode == Opcode.MESSAGE_INDEX:
+        body = f.read(length)
+        if lazy.chunk is not None:
+            lazy.add_index(body)
+    elif lazy is not None and opcode == Opcode.STATISTICS:
+        stats = Statistics.read(_read_body(f, length))
+        index.statistics = (stats.message_count, dict(stats.channel_message_counts))
+    elif opcode == Opcode.CHUNK:
         chunk = Chunk.read(_read_body(f, length))
         _index_chunk(index, chunk, body_at, length)
     elif opcode == Opcode.MESSAGE:
@@ -274,17 +380,31 @@ def _index_chunk(index: Index, chunk: Chunk, body_at: int, length: int) -> None:
         )
 
 
-def read_block(f: io.BufferedReader, block: Block) -> Iterator[RawMessage]:
-    """The messages of one block, in file order (re-checked: the file may have changed)."""
+#: what reading a chunk raises when its bytes are bad (read_block checks them again)
+BAD_CHUNK_ERRORS = (McapError, ValueError, OverflowError, struct.error, zstandard.ZstdError)
+
+
+def read_block(f: io.BufferedReader, block: Block, channel_ids: frozenset[int] | set[int] | None = None) -> list[RawMessage]:
+    """The messages of one block, in file order (re-checked: the file may have changed; raises
+    one of ``BAD_CHUNK_ERRORS``); with ``channel_ids``, only theirs: the others' records are
+    stepped over by their channel id, nothing is built for them."""
     f.seek(block.offset)
     body = f.read(block.length)
     if not block.is_chunk:
-        yield _message(body, 0, len(body))
-        return
+        return [_message(body, 0, len(body))]
     data = chunk_records(Chunk.read(ReadDataStream(io.BytesIO(body))))
-    for opcode, start, stop in _iter_chunk(data):
-        if opcode == Opcode.MESSAGE:
-            yield _message(data, start, stop)
+    unpack_head, unpack_channel, message_op = _RECORD_HEADER.unpack_from, _CHANNEL_ID.unpack_from, Opcode.MESSAGE
+    header_size, end, pos = _RECORD_HEADER.size, len(data), 0
+    out = []
+    while pos < end:
+        opcode, length = unpack_head(data, pos)
+        start = pos + header_size
+        pos = start + length
+        if pos > end:
+            raise ValueError("record runs past the end of its chunk")
+        if opcode == message_op and (channel_ids is None or unpack_channel(data, start)[0] in channel_ids):
+            out.append(_message(data, start, pos))
+    return out
 
 
 def _message(data: bytes, start: int, stop: int) -> RawMessage:

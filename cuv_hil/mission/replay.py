@@ -19,17 +19,24 @@ from __future__ import annotations
 import base64
 import json
 import math
+import struct
 from dataclasses import dataclass, field
 from typing import Any, Callable
+
+import orjson
 
 from cuv_hil.clock import MonotonicClock
 from cuv_hil.config import from_mapping, with_overrides
 from cuv_hil.errors import ConfigError, UserError
 from cuv_hil.log import FlightLog, open_log
+from cuv_hil.log.errors import DamagedLogError
+from cuv_hil.log.expand import is_compact, link_message
 from cuv_hil.log.recorder import Recorder, run_metadata
 from cuv_hil.mission.replay_link import ReplayLink
 
 HIL_TOPIC = "/autopilot/link/hil"
+#: what replay reads of a log: the input and answers, the estimates, the thrusts, the truth
+REPLAY_TOPICS = (HIL_TOPIC, "/autopilot/estimate", "/autopilot/output", "/plant/truth")
 _SEGMENTS = ("autopilot", "single-process")
 
 
@@ -50,32 +57,45 @@ class Flight:
 def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = None) -> Flight:
     """The replay's view of a log; a damaged log gives what is readable (and says so).
 
-    ``progress(done, total)`` in messages of the topics read, every 1 % or so.
+    ``progress(done, total)`` in messages of the topics read, every 1 % or so. Only the four
+    topics' records are built and decoded (a finished log keeps them in chunks of their own:
+    ``log.merge.OWN_CHUNK_TOPICS``; open the log with ``check_chunks=False`` and no other chunk
+    is even decompressed).
     """
     flight = Flight()
     for name, meta in log.metadata:
         if name == "cuv-hil" and meta.get("segment") in _SEGMENTS and "config" in meta:
             flight.config = json.loads(meta["config"])
-    topics = {c.topic for c in log.channels.values()}
+    channels = log.channels
+    topics = {c.topic for c in channels.values()}
     if HIL_TOPIC not in topics:
         raise UserError(f"{log.path}: no {HIL_TOPIC} topic (the autopilot's HIL link bytes): nothing to replay")
-    wanted = [t for t in (HIL_TOPIC, "/autopilot/estimate", "/autopilot/output", "/plant/truth") if t in topics]
+    wanted = [t for t in REPLAY_TOPICS if t in topics]
+    for channel in channels.values():
+        if channel.topic in wanted and channel.message_encoding != "json" and not is_compact(channel):
+            raise UserError(f"{log.path}: topic {channel.topic!r} is encoded as {channel.message_encoding!r}, not json")
     total = sum(t.count for t in log.summary().topics if t.topic in wanted)
     every = max(1, total // 100)
-    for i, m in enumerate(log.messages(wanted, allow_damaged=True)):
+    rx, tx, estimates, thrusts, truth = flight.rx, flight.tx, flight.estimates, flight.thrusts, flight.truth
+    loads, b64decode = orjson.loads, base64.b64decode
+    for i, (channel, raw) in enumerate(log.raw_messages(wanted, allow_damaged=True)):
         if progress is not None and i % every == 0:
             progress(i, total)
-        d = m.data
-        if m.topic == HIL_TOPIC:
-            data = base64.b64decode(d["data"])
-            (flight.rx.append((m.t_ns, data)) if d["direction"] == "rx" else flight.tx.append(data))
-        elif m.topic == "/autopilot/estimate":
-            flight.estimates[m.t_ns] = (d["north_m"], d["east_m"], d["heading_rad"])
-        elif m.topic == "/autopilot/output":
-            flight.thrusts[m.t_ns] = tuple(d["thrust_n"])
+        topic, t_ns = channel.topic, raw.log_time
+        try:
+            d = loads(raw.data) if channel.message_encoding == "json" else link_message(channel, raw.data)
+        except (ValueError, struct.error) as exc:  # orjson's decode error is a ValueError
+            raise DamagedLogError(f"{log.path}: a message on {topic!r} at t={t_ns} ns does not decode: {exc}", offset=-1) from exc
+        if topic == HIL_TOPIC:
+            data = b64decode(d["data"])
+            (rx.append((t_ns, data)) if d["direction"] == "rx" else tx.append(data))
+        elif topic == "/autopilot/estimate":
+            estimates[t_ns] = (d["north_m"], d["east_m"], d["heading_rad"])
+        elif topic == "/autopilot/output":
+            thrusts[t_ns] = tuple(d["thrust_n"])
         else:
             eta = d["eta"]
-            flight.truth[m.t_ns] = (eta[0], eta[1], eta[5])
+            truth[t_ns] = (eta[0], eta[1], eta[5])
     if progress is not None:
         progress(total, total)
     error = log.damage_error()
@@ -288,7 +308,8 @@ def replay(
     progress: Callable[[str, int, int], None] | None = None,
 ) -> dict:
     """Replay ``path``; the comparison as a dict (``identical``, outputs, estimate, effort)."""
-    log = open_log(path, None if progress is None else lambda done, total: progress("reading", done, total))
+    # only the replay's chunks are decompressed (and checked: damage found there is reported)
+    log = open_log(path, None if progress is None else lambda done, total: progress("reading", done, total), check_chunks=False)
     flight = read_flight(log, None if progress is None else lambda done, total: progress("decoding", done, total))
     if not flight.rx:
         raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
