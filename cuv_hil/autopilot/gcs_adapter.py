@@ -34,7 +34,7 @@ import math
 from dataclasses import replace
 from typing import Sequence
 
-from cuv_hil.autopilot.allocation import duty_pct_to_pwm_us, thrust_to_duty_pct
+from cuv_hil.autopilot.allocation import duty_pct_to_pwm_us
 from cuv_hil.autopilot.guidance import Waypoint, WaypointMission
 from cuv_hil.autopilot.modes import Mode, mode_from_custom
 from cuv_hil.autopilot.navigation import Navigator
@@ -56,6 +56,7 @@ from cuv_hil.mavlink.gcs.vehicle import (
 _POSITION_COMMANDS = (mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_TIME)
 _STICK_SCALE = 1000  # MANUAL_CONTROL units per full stick
 _ESC_NAMES = ("HL", "HR", "VFL", "VFR", "VBL", "VBR")
+_ZERO6 = (0.0,) * 6
 
 
 class GcsAdapter:
@@ -71,6 +72,8 @@ class GcsAdapter:
         self._launch: tuple[float, float] | None = None
         self._gcs_lost_at_ns: int | None = None
         self._gcs_failsafe: str | None = None
+        self._servo_key: tuple | None = None  # (duties, PWM map, channels) that _servo was built from
+        self._servo: tuple[int, ...] = ()
 
     @property
     def launch_ned(self) -> tuple[float, float] | None:
@@ -95,10 +98,10 @@ class GcsAdapter:
                                         est.surge_mps * s, est.depth_rate_mps or 0.0)
             attitude = Attitude(0.0, 0.0, est.heading_rad, 0.0, 0.0, est.yaw_rate_rads)  # the EKF holds heading only
             speed = est.surge_mps
-        fit, pwm = p.params.navigation.allocation.fit, p.params.navigation.allocation.pwm
-        duty = [thrust_to_duty_pct(f, fit) if p.mode.armed else 0.0 for f in p.thrust_n]
+        armed = p.mode.armed
+        duty = p.duty_pct if armed else _ZERO6
         return VehicleSnapshot(
-            armed=p.mode.armed,
+            armed=armed,
             custom_mode=int(p.mode),
             estimator_healthy=health.healthy,
             failsafe=self._failsafe(t_ns),
@@ -107,10 +110,21 @@ class GcsAdapter:
             speed_through_water_mps=speed,
             throttle_pct=int(round(max((abs(d) for d in duty[:2]), default=0.0))),
             battery=p.escs.battery(t_ns),
-            servo_pwm_us=tuple(by_channel([duty_pct_to_pwm_us(d, pwm, r) for d, r in zip(duty, pwm.reversed)],
-                                          p.params.output.channels, 0)),
+            servo_pwm_us=self._servo_pwm_us(duty),
             mission_seq=self._current_seq(),
         )
+
+    def _servo_pwm_us(self, duty: Sequence[float]) -> tuple[int, ...]:
+        """The outputs by channel, remembered while the duties and the maps stay (the GCS asks every step)."""
+        params = self._process.params
+        pwm, channels = params.navigation.allocation.pwm, params.output.channels
+        key = (duty, pwm, channels)
+        last = self._servo_key
+        if last is None or last[0] != duty or last[1] is not pwm or last[2] is not channels:
+            self._servo = tuple(by_channel([duty_pct_to_pwm_us(d, pwm, r) for d, r in zip(duty, pwm.reversed)],
+                                           channels, 0))
+            self._servo_key = key
+        return self._servo
 
     def _failsafe(self, t_ns: int) -> str | None:
         texts = [self._gcs_failsafe] if self._gcs_failsafe else []

@@ -121,6 +121,8 @@ class AutopilotProcess:
         self._gcs_due_ns = 0
         self._gcs_now = GCS_TIME[params.gcs_time](self)
         self.thrust_n: Six = _ZERO6
+        fit = params.navigation.allocation.fit
+        self.duty_pct: Six = tuple(thrust_to_duty_pct(f, fit) for f in _ZERO6)  # of thrust_n, as last sent
         self._heard_ns: int | None = None  # io_clock time of the last message from the plant
         self._lost = False
         self.request_mode(params.start_mode)  # a refusal leaves DISARMED and says why in last_refusal
@@ -207,7 +209,7 @@ class AutopilotProcess:
         params = self.params  # read per tick: a PARAM_SET may replace it
         allocation = params.navigation.allocation
         fit = allocation.fit
-        duty = tuple([thrust_to_duty_pct(f, fit) for f in self.thrust_n])
+        duty = self.duty_pct = tuple([thrust_to_duty_pct(f, fit) for f in self.thrust_n])
         answer = self._encode(time_usec, duty, self.mode.armed, params.output, allocation.pwm)
         self.link.send(answer)
         self._last_answer = answer
