@@ -10,7 +10,8 @@ plant's side only:
 - Python's garbage collector (``gc.callbacks``: generation, start, stop);
 - every flight-log chunk flush (``SegmentWriter.flush``: start, stop, bytes);
 - every module imported after the loop started (``sys.addaudithook``, event ``import``);
-- for each late tick also its minor page faults and the CPU it woke and ended on (a
+- for each late tick also its voluntary context switches (the tick blocked: a write into a
+  throttled page cache, a lock), minor page faults and the CPU it woke and ended on (a
   migration), and the hypervisor's steal time (``/proc/stat``) of the seconds around it;
 - how old the newest autopilot answer in each tick's input is, in ticks (1: it kept up;
   more: the autopilot stalled, the plant flew on with an older command).
@@ -70,7 +71,7 @@ class Probes:
 
     ticks: list[tuple[int, ...]] = field(default_factory=list)
     # (sim t_ns, wake mono ns, end mono ns, cpu ns, involuntary switches, major faults, late ns,
-    #  minor faults, CPU number at the wake, CPU number at the end)
+    #  minor faults, CPU number at the wake, CPU number at the end, voluntary switches: blocked in the tick)
     steal: list[tuple[int, int]] = field(default_factory=list)  # (mono ns, steal ns summed over CPUs) once a second
     answer_age: dict[int, int] = field(default_factory=dict)  # ticks between a tick and the answer it applied: count
     gc: list[tuple[int, int, int, int]] = field(default_factory=list)  # (generation, start, stop, collected)
@@ -177,6 +178,7 @@ def install(probes: Probes, clock: ProbeClock) -> None:
                         usage.ru_minflt - clock.wake_usage.ru_minflt,
                         clock.wake_on,
                         _cpu(),
+                        usage.ru_nvcsw - clock.wake_usage.ru_nvcsw,
                     )
                 )
             if deadline_ns % 1_000_000_000 < self.tick_ns:
@@ -201,7 +203,7 @@ def episodes(probes: Probes, tick_ns: int) -> list[dict]:
     """Group late ticks that follow each other; describe each group's first tick."""
     out: list[dict] = []
     last_t = None
-    for t_ns, wake, end, cpu, nivcsw, majflt, late, minflt, cpu_wake, cpu_end in probes.ticks:
+    for t_ns, wake, end, cpu, nivcsw, majflt, late, minflt, cpu_wake, cpu_end, nvcsw in probes.ticks:
         if last_t is not None and t_ns - last_t <= tick_ns and late > 0 and out:
             out[-1]["late_ticks"] += 1
             last_t = t_ns
@@ -221,6 +223,7 @@ def episodes(probes: Probes, tick_ns: int) -> list[dict]:
                 "work_wall_ms": round((end - wake) / 1e6, 3),
                 "work_cpu_ms": round(cpu / 1e6, 3),
                 "involuntary_switches": nivcsw,
+                "voluntary_switches": nvcsw,
                 "major_faults": majflt,
                 "minor_faults": minflt,
                 "cpu_at_wake_end": (cpu_wake, cpu_end),
@@ -327,7 +330,7 @@ def main() -> int:
     print(f"answer age (ticks: count): {result['answer_age_ticks']}; steal {result['steal_ms_total']:.1f} ms in all")
     for e in result["episodes"]:
         print(f"  t={e['sim_t_s']:9.3f} s late {e['late_ms']:8.3f} ms, work wall {e['work_wall_ms']:8.3f} cpu "
-              f"{e['work_cpu_ms']:8.3f} ms, invol {e['involuntary_switches']}, majflt {e['major_faults']}, "
+              f"{e['work_cpu_ms']:8.3f} ms, invol {e['involuntary_switches']}, vol {e['voluntary_switches']}, majflt {e['major_faults']}, "
               f"minflt {e['minor_faults']}, cpu {e['cpu_at_wake_end']}, steal {e['steal_ms_that_second']}, "
               f"late ticks {e['late_ticks']}, gc {e['gc']}, flush {e['flushes']}, imports {e['imports']}")
     print("worst tick work:", result["worst_work"][:8])
