@@ -1,4 +1,4 @@
-"""`cuv-hil paper fig4|fig5|fig7|consistency|surfacing|current|all --out DIR`: the paper's experiments.
+"""`cuv-hil paper fig4|fig5|fig7|consistency|nees_model|surfacing|current|all --out DIR`: the paper's experiments.
 
 Each runs through the HIL loop in lockstep, both sides in one process (``--single-process``:
 the same MAVLink bytes over the same UDP socket pair), writes its PNGs and merges its numbers

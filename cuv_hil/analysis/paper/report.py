@@ -19,7 +19,7 @@ from typing import Any
 
 from cuv_hil.analysis.paper.metrics import CLAIMS
 
-EXPERIMENTS = ("fig4", "fig5", "fig7", "consistency", "surfacing", "current")
+EXPERIMENTS = ("fig4", "fig5", "fig7", "consistency", "nees_model", "surfacing", "current")
 BLOCKS = ("verdicts", "verdicts-quick")  # the full runs' table, the quick runs' table
 
 
@@ -133,6 +133,19 @@ def summary_rows(metrics: dict) -> list[tuple[str, str, str]]:
             for start, q in starts.items():
                 rows.append((f"NEES, {name}, {start}", f"mean ANEES {q['mean_anees']:.2f} (95 % bounds {lo:.2f}–{hi:.2f}, "
                              f"{c['seeds']} seeds); inside {100 * q['fraction_inside_bounds']:.0f} % of the time",
+                             "consistent" if q["consistent"] else "inconsistent"))
+    if "nees_model" in metrics:
+        c = metrics["nees_model"]
+        lo, hi = c["bounds_95"]
+        for name, truths in c["filters"].items():
+            predicted = truths["predicted u̇ ratio, constant truth"]
+            for truth, q in truths.items():
+                if not isinstance(q, dict):
+                    continue
+                u_dot = q["mean_normalised_error_per_state"]["u̇"]
+                rows.append((f"NEES, {name}, {truth} (synthetic)",
+                             f"mean ANEES {q['mean_anees']:.2f} ({lo:.2f}–{hi:.2f}), inside {100 * q['fraction_inside_bounds']:.0f} %; "
+                             f"u̇ e²/P {u_dot:.2f} (constant truth predicts {predicted:.2f})",
                              "consistent" if q["consistent"] else "inconsistent"))
     if "surfacing" in metrics:
         s = metrics["surfacing"]
