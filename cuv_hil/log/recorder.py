@@ -192,8 +192,6 @@ class Recorder:
         self._topic_of: dict[int, str] = {}  # channel id -> topic
         self._schemas: dict[str, tuple[int, bytes]] = {}  # name -> (id, schema JSON)
         self._packed: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema name) of a packed channel
-        # messages per channel id in the open chunk (records are packed into it as they come)
-        self._pending: list[int] = [0]
         self._written: Counter[str] = Counter()  # flushed to the file
         self._dropped: Counter[str] = Counter()
         self._chunks_flushed = 0
@@ -207,6 +205,8 @@ class Recorder:
         self._writer = SegmentWriter(self._file, zstd_level=zstd_level, feed_bytes=FEED_BYTES)
         self._add = self._writer.add_unindexed
         self._last_flush_ns = clock.now_ns()
+        self._flush_due_ns = self._last_flush_ns + self._flush_period_ns
+        self._writing = True  # neither degraded nor closed: the hot path's one test
         versions = package_versions()
         record = {key: _as_text(value) for key, value in metadata.items()}
         record.setdefault("versions", _as_text(versions))
@@ -264,8 +264,6 @@ class Recorder:
 
     def _registered(self, channel_id: int, topic: str) -> None:
         self._topic_of[channel_id] = topic
-        while len(self._pending) <= channel_id:
-            self._pending.append(0)
 
     def link_channel(self, topic: str, *, protocol: str, link: str, direction: str, payload: str) -> int:
         """A compact channel for the bytes one direction of a link moved; its id for :meth:`append`.
@@ -420,12 +418,11 @@ class Recorder:
         (the taps' and the telemetry's hot path); ``count``: the messages the link counted for
         it (kept in the record's MCAP sequence field, so the expansion can check it decoded
         exactly that many; 0 for a packed record)."""
-        with self._lock:  # _queue_one inlined for the common case: this runs ~20 times a tick
-            if self._error is None and not self._closed and t_ns.__class__ is int and 0 <= t_ns < _TIME_END:
-                self._add(channel_id, t_ns, data, t_ns, count)
-                self._pending[channel_id] += 1
+        with self._lock:  # _queue_one inlined for the common case: this runs ~14 times a tick
+            if self._writing and t_ns.__class__ is int and 0 <= t_ns < _TIME_END:
+                size = self._add(channel_id, t_ns, data, t_ns, count)
                 now_ns = self._clock.now_ns()
-                if now_ns - self._last_flush_ns >= self._flush_period_ns or self._writer.pending_bytes >= self._chunk_size:
+                if now_ns >= self._flush_due_ns or size >= self._chunk_size:
                     self._flush(now_ns)
                 return self._error is None
             return self._queue_one(channel_id, t_ns, data, t_ns, count)
@@ -437,10 +434,9 @@ class Recorder:
         # refuse a time struct cannot pack with the caller's topic in the error
         if t_ns.__class__ is not int or publish_ns.__class__ is not int or not (0 <= t_ns < _TIME_END and 0 <= publish_ns < _TIME_END):
             t_ns, publish_ns = _checked_time(self._topic_of[channel_id], t_ns), _checked_time(self._topic_of[channel_id], publish_ns)
-        self._add(channel_id, t_ns, data, publish_ns, sequence)
-        self._pending[channel_id] += 1
+        size = self._add(channel_id, t_ns, data, publish_ns, sequence)
         now_ns = self._clock.now_ns()
-        if now_ns - self._last_flush_ns >= self._flush_period_ns or self._writer.pending_bytes >= self._chunk_size:
+        if now_ns >= self._flush_due_ns or size >= self._chunk_size:
             self._flush(now_ns)
         return self._error is None
 
@@ -485,19 +481,19 @@ class Recorder:
             if self._error is None and not self._closed:
                 self._flush(self._clock.now_ns())
 
-    def _take_pending(self) -> Counter[str]:
-        """The open chunk's messages per topic (a link topic has a channel per direction); resets them."""
+    def _per_topic(self, counts: list[int]) -> Counter[str]:
+        """Messages per topic of per-channel-id counts (a link topic has a channel per direction)."""
         per_topic: Counter[str] = Counter()
-        pending = self._pending
-        for cid, n in enumerate(pending):
+        for cid, n in enumerate(counts):
             if n:
                 per_topic[self._topic_of[cid]] += n
-        self._pending = [0] * len(pending)
         return per_topic
 
     def _flush(self, now_ns: int) -> None:
         self._last_flush_ns = now_ns
-        if not any(self._pending):
+        self._flush_due_ns = now_ns + self._flush_period_ns
+        pending = self._writer.open_counts
+        if not any(pending):
             return
         durable = self._file.tell()
         try:
@@ -506,13 +502,15 @@ class Recorder:
             self._file.cut(durable)
             self._degrade(exc)
             return
-        self._written.update(self._take_pending())
+        self._written.update(self._per_topic(pending))
         self._chunks_flushed += 1
 
     def _degrade(self, exc: OSError) -> None:
         # the open chunk never reached the file whole: its messages are lost
         self._error = f"{self.path}: {exc.strerror or exc}"
-        self._dropped.update(self._take_pending())
+        self._writing = False
+        self._dropped.update(self._per_topic(self._writer.open_counts))
+        self._writer.open_counts = [0] * len(self._writer.open_counts)
 
     # -- state ------------------------------------------------------------------------
 
@@ -549,13 +547,16 @@ class Recorder:
             if not self._closed:
                 if self._error is None:
                     durable = self._file.tell()
+                    pending = self._writer.open_counts
                     try:
                         self._writer.finish()
-                        self._written.update(self._take_pending())
+                        self._written.update(self._per_topic(pending))
                     except OSError as exc:
                         self._file.cut(durable)
+                        self._writer.open_counts = pending  # the last chunk went with the cut, written or not
                         self._degrade(exc)
                 self._closed = True
+                self._writing = False
                 self._file.close()
                 if self._error is None and self.finalize and (self._link_channels or self._packed):
                     self._expand_in_place()

@@ -79,8 +79,12 @@ class SegmentWriter:
     def __init__(self, stream: _Stream, *, zstd_level: int = 3, feed_bytes: int = 0) -> None:
         self._stream = stream
         self._compressor = zstandard.ZstdCompressor(level=zstd_level)
-        self._feed_bytes = int(feed_bytes)
+        self._feed_bytes = int(feed_bytes) if feed_bytes > 0 else 1 << 62
         self._fed = 0  # bytes of the open chunk already given to the stream compressor
+        self._feed_at = self._feed_bytes  # open chunk size at which to compress the next piece
+        # messages per channel id that add_unindexed put in the open chunk (folded into the
+        # totals when the chunk is written): what a recorder counts as written, or lost
+        self.open_counts: list[int] = [0]
         self._crc = 0
         self._compressed: list[bytes] = []
         self._stream_compressor = self._compressor.compressobj() if feed_bytes > 0 else None
@@ -120,6 +124,7 @@ class SegmentWriter:
         )
         self._channels[channel.id] = channel
         self._chunk += _encode(channel)
+        self.open_counts += [0] * (channel.id + 1 - len(self.open_counts))
         return channel.id
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
@@ -141,12 +146,12 @@ class SegmentWriter:
         self._chunk_messages += 1
         self._counts[channel_id] += 1
 
-    def add_unindexed(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+    def add_unindexed(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> int:
         """Append one message with no message index entry (the recorder's hot path: the record
         is packed into the open chunk at once, so a flush only compresses and writes; MCAP
         makes message indexes optional, readers fall back to reading the chunk, and the merge
         that finishes a log writes them). Raises ``struct.error`` for a time that does not pack,
-        before anything changes."""
+        before anything changes. Returns the open chunk's size in bytes."""
         header = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
         chunk = self._chunk
         chunk += header
@@ -158,9 +163,11 @@ class SegmentWriter:
         elif log_time > self._chunk_end_ns:
             self._chunk_end_ns = log_time
         self._chunk_messages += 1
-        self._counts[channel_id] += 1
-        if self._feed_bytes and len(chunk) - self._fed >= self._feed_bytes:
+        self.open_counts[channel_id] += 1
+        size = len(chunk)
+        if size >= self._feed_at:
             self._feed()
+        return size
 
     def _feed(self) -> None:
         """Give the chunk's new bytes to the stream compressor (zstd runs without the GIL)."""
@@ -173,9 +180,11 @@ class SegmentWriter:
         # end the block now: zstd would otherwise buffer up to 128 kB and compress it in one go
         self._compressed.append(stream.flush(zstandard.COMPRESSOBJ_FLUSH_BLOCK))
         self._fed = len(self._chunk)
+        self._feed_at = self._fed + self._feed_bytes
 
     def _compress_chunk(self) -> tuple[bytes, int, int]:
         """(compressed data, uncompressed size, CRC of the uncompressed data) of the open chunk."""
+        self._feed_at = self._feed_bytes
         if self._stream_compressor is None:
             data = bytes(self._chunk)
             return self._compressor.compress(data), len(data), zlib.crc32(data)
@@ -262,6 +271,11 @@ class SegmentWriter:
             )
         )
         self._chunk_count += 1
+        counts = self._counts
+        for channel_id, n in enumerate(self.open_counts):
+            if n:
+                counts[channel_id] += n
+        self.open_counts = [0] * len(self.open_counts)
         if self._start_ns is None or chunk.message_start_time < self._start_ns:
             self._start_ns = chunk.message_start_time
         self._end_ns = max(self._end_ns, chunk.message_end_time)
