@@ -15,6 +15,7 @@ one process. None of this prints: the CLI does.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import json
 import os
@@ -24,6 +25,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -325,6 +327,31 @@ def _combine(
     return out
 
 
+@contextlib.contextmanager
+def _interruptible():
+    """SIGINT/SIGTERM raise KeyboardInterrupt inside the block (after the handlers already set,
+    e.g. the CLI's stop flag, have run): the loop's handlers only set a flag, which the merge
+    after the loop never looks at, so a signal during a minutes-long merge was ignored."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def interrupt(signum, frame):
+        handler = previous[signum]
+        if callable(handler):
+            handler(signum, frame)
+        raise KeyboardInterrupt
+
+    for sig in previous:
+        signal.signal(sig, interrupt)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def _merge_segments(segments: list[str], log_path: str) -> dict:
     from cuv_hil.log.merge import merge
 
@@ -333,7 +360,14 @@ def _merge_segments(segments: list[str], log_path: str) -> dict:
         return {"path": log_path, "error": "no segment was written"}
     Path(log_path).parent.mkdir(parents=True, exist_ok=True)
     try:
-        report = merge(present, log_path, overwrite=True)
+        with _interruptible():
+            report = merge(present, log_path, overwrite=True)
+    except KeyboardInterrupt:  # Ctrl-C/SIGTERM while merging: the merge removed its output
+        keep = Path(f"{log_path}.segments")
+        keep.mkdir(parents=True, exist_ok=True)
+        kept = [str(shutil.move(s, keep / Path(s).name)) for s in present]  # out of the run's workdir, which goes
+        return {"path": str(keep), "error": f"merge interrupted; segments kept: finish the log with "
+                f"'cuv-hil log merge {log_path} {' '.join(kept)}'"}
     except Exception as exc:  # keep the segments rather than lose the flight
         keep = Path(f"{log_path}.segments")
         keep.mkdir(parents=True, exist_ok=True)

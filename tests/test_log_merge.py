@@ -114,3 +114,38 @@ def test_a_topic_with_two_schemas_across_segments_is_a_reported_conflict(tmp_pat
     assert report.conflicts == ("/shared",) and report.messages == 2
     assert progress[-1] == (2, 2)
     assert sorted((m.data["v"] for m in open_log(tmp_path / "m.mcap").messages("/shared")), key=str) == [1.0, "text"]
+
+
+@pytest.mark.timeout(300)
+def test_a_signal_during_the_runs_merge_keeps_the_segments_and_says_how_to_finish(tmp_path):
+    """GIVEN a two-process run merging its segments WHEN SIGTERM arrives THEN the merge stops, its
+    half-written output is gone, the segments are kept and the command that finishes the log works."""
+    import re
+    import signal
+    import time
+    from pathlib import Path
+
+    log = tmp_path / "flight.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cuv_hil", "run", "--duration", "30", "--no-gcs", "--log", str(log), "--json"],
+        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while not log.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)  # the merge creates its output first
+        assert log.exists(), "the run ended or timed out before its merge began"
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    result = orjson.loads(out)
+    assert proc.returncode == 130
+    assert not log.exists()
+    kept = Path(result["log"]["path"])
+    assert sorted(p.name for p in kept.iterdir()) == ["autopilot.mcap", "plant.mcap"]
+    command = re.search(r"'cuv-hil (log merge [^']+)'", result["log"]["error"]).group(1).split()
+    assert main(command) == 0
+    assert open_log(log).summary().complete and open_log(log).message_count > 30 * 250 * 10
