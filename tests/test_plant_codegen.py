@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cuv_hil.plant.codegen import compile_function, const, linear_map, sparse_sum
+from cuv_hil.plant.codegen import compile_function, const, linear_map, magnitude, sparse_sum
 
 
 def test_sparse_sum_writes_only_non_zero_terms():
@@ -35,3 +35,12 @@ def test_linear_map_equals_the_matrix_product(shape):
 def test_compiled_function_keeps_its_source():
     f = compile_function("twice", ["x"], ["return 2.0 * x"])
     assert f(3.0) == 6.0 and "def twice(x):" in f.source
+
+
+def test_magnitude_is_abs_bit_for_bit():
+    f = compile_function("mag", ["x"], [f"return {magnitude('x')}"])
+    for x in (0.0, -0.0, 1.5, -1.5, 1e-310, -1e-310, float("inf"), -float("inf")):
+        assert repr(f(x)) == repr(abs(x))
+    assert f(float("nan")) != f(float("nan"))
+    with pytest.raises(ValueError, match="plain name"):
+        magnitude("a + b")

@@ -7,8 +7,8 @@ import math
 import pytest
 
 from cuv_hil.plant.decoupled import DecoupledDynamics
-from cuv_hil.plant.codegen import DerivativeSpec
-from cuv_hil.plant.integrator import rk4_fused, rk4_step
+from cuv_hil.plant.codegen import DerivativeSpec, compile_derivative_of_thrust
+from cuv_hil.plant.integrator import rk4_fused, rk4_lagged, rk4_step
 from cuv_hil.plant.sixdof import SixDofDynamics
 from cuv_hil.plant.params import load_vehicle
 
@@ -53,6 +53,26 @@ def test_fused_stepper_is_the_same_arithmetic(model, current):
     for _ in range(200):
         a = rk4_step(dyn.derivative, a, 0.001, tau, water)
         b = step(b, 0.001, tau, water)
+    assert a == b
+
+
+@pytest.mark.parametrize("model", [DecoupledDynamics, SixDofDynamics])
+@pytest.mark.parametrize("current", [True, False])
+def test_lagged_stepper_and_derivative_of_thrust_are_the_same_arithmetic(model, current):
+    """GIVEN a lagging thrust WHEN the force is formed inside the generated code THEN bit-identical to the map + stepper."""
+    dyn = model(load_vehicle(), current=current)
+    x = dyn.state_from((1.0, -2.0, 3.0, 0.05, -0.03, 0.2), (0.3, 0.02, 0.05, 0.01, -0.02, 0.1))
+    demand, thrust = (42.55, -10.0, 5.0, 4.0, -6.0, 5.0), (3.0, 7.5, -1.0, 0.25, 2.0, 0.0)
+    water = (0.1, -0.05, 0.01) if current else (0.0, 0.0, 0.0)
+    lagged, plain = rk4_lagged(dyn.spec, dyn.force_rows), rk4_fused(dyn.spec)
+    of_thrust = compile_derivative_of_thrust(dyn.spec, dyn.force_rows, "f_of_thrust")
+    a = b = x
+    for i in range(200):
+        weight = 0.3 + i * 1e-3
+        mean = tuple(d + (t - d) * weight for d, t in zip(demand, thrust))
+        a = plain(a, 0.001, dyn.force(mean), water)
+        b = lagged(b, 0.001, demand, thrust, weight, water)
+        assert of_thrust(b, thrust, water) == dyn.derivative(b, dyn.force(thrust), water)
     assert a == b
 
 

@@ -20,6 +20,17 @@ def const(value: float) -> str:
     return repr(float(value))
 
 
+def magnitude(name: str) -> str:
+    """|name| as an expression, bit for bit ``abs(name)`` (0.0 - x also maps -0.0 to 0.0), without a call.
+
+    A builtin call costs CPython about as much as three float operations; the drag
+    terms take a magnitude per DOF per RK4 stage. ``name`` must be a plain name (read twice).
+    """
+    if not name.isidentifier():
+        raise ValueError(f"magnitude({name!r}): needs a plain name, it is read twice")
+    return f"({name} if {name} > 0.0 else 0.0 - {name})"
+
+
 def sparse_sum(terms: Sequence[tuple[float, str]]) -> str:
     """``c1*x1 + c2*x2 ...`` over the non-zero coefficients ("0.0" when none); unit factors written bare."""
     parts: list[str] = []
@@ -79,7 +90,9 @@ class DerivativeSpec:
     ``states``: the local names x unpacks to; a name starting with "_" is not read by the
     body (positions, say), so an integrator need not form its stage values. ``prologue``:
     lines that read only the inputs (unpacking them), hoisted out of the stages. ``body``:
-    lines computing temporaries. ``result``: one expression per state.
+    lines computing temporaries. ``result``: one expression per state. ``force``: if given,
+    the names the first input (the generalised force) unpacks to, before the prologue; a
+    caller that forms the force itself (``force_lines``) assigns these names instead.
     """
 
     name: str
@@ -89,10 +102,18 @@ class DerivativeSpec:
     body: tuple[str, ...]
     result: tuple[str, ...]
     namespace: dict = field(default_factory=dict)
+    force: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.result) != len(self.states):
             raise ValueError(f"{self.name}: {len(self.result)} results for {len(self.states)} states")
+        if self.force and not self.inputs:
+            raise ValueError(f"{self.name}: force names {self.force} but no input to unpack them from")
+
+    def head(self) -> list[str]:
+        """The lines that unpack the inputs (the force first, if named)."""
+        return ([f"{', '.join(self.force)}{',' if len(self.force) == 1 else ''} = {self.inputs[0]}"] if self.force else []) \
+            + list(self.prologue)
 
 
 def tuple_of(items: Sequence[str]) -> str:
@@ -100,6 +121,29 @@ def tuple_of(items: Sequence[str]) -> str:
 
 
 def compile_derivative(spec: DerivativeSpec) -> Callable:
-    body = [f"{', '.join(spec.states)}{',' if len(spec.states) == 1 else ''} = x", *spec.prologue, *spec.body,
+    body = [f"{', '.join(spec.states)}{',' if len(spec.states) == 1 else ''} = x", *spec.head(), *spec.body,
             f"return {tuple_of(spec.result)}"]
     return compile_function(spec.name, ["x", *spec.inputs], body, spec.namespace)
+
+
+def force_lines(spec: DerivativeSpec, rows: Sequence[Sequence[float]], thrust: Sequence[str]) -> list[str]:
+    """Lines assigning ``spec.force`` = rows · thrust (the names of the thrust expressions), zero terms left out.
+
+    The same sums as ``linear_map(rows)``, so a function that inlines them computes
+    bit for bit what calling the map and then the derivative computes.
+    """
+    if len(rows) != len(spec.force):
+        raise ValueError(f"{spec.name}: {len(rows)} force rows for the {len(spec.force)} force names {spec.force}")
+    return [f"{name} = {sparse_sum(list(zip(row, thrust)))}" for name, row in zip(spec.force, rows)]
+
+
+def compile_derivative_of_thrust(spec: DerivativeSpec, rows: Sequence[Sequence[float]], name: str) -> Callable:
+    """``f(x, thrust, *other_inputs)``: the derivative with the force rows · thrust formed inside (one call, no τ tuple)."""
+    if not spec.force:
+        raise ValueError(f"{spec.name}: no force names to assign")
+    n = len(rows[0])
+    thrust = [f"_th{j}" for j in range(n)]
+    body = [f"{', '.join(spec.states)}{',' if len(spec.states) == 1 else ''} = x",
+            f"{', '.join(thrust)}{',' if n == 1 else ''} = thrust", *force_lines(spec, rows, thrust), *spec.prologue,
+            *spec.body, f"return {tuple_of(spec.result)}"]
+    return compile_function(name, ["x", "thrust", *spec.inputs[1:]], body, spec.namespace)

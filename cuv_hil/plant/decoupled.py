@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from cuv_hil.plant.codegen import DerivativeSpec, compile_derivative, const, linear_map
+from cuv_hil.plant.codegen import DerivativeSpec, compile_derivative, const, linear_map, magnitude
 from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.state import Vec6
 from cuv_hil.plant.thrusters import configuration_matrix
@@ -46,7 +46,8 @@ class DecoupledDynamics:
         self.params = params
         self.current = current
         b = configuration_matrix(params.thrusters.layout)
-        self.force = linear_map([b[i] for i in _FORCE_ROWS], "decoupled_force")
+        self.force_rows = tuple(b[i] for i in _FORCE_ROWS)
+        self.force = linear_map(self.force_rows, "decoupled_force")
         self.spec = derivative_spec(params, current)
         self.derivative = compile_derivative(self.spec)
 
@@ -57,6 +58,11 @@ class DecoupledDynamics:
     @staticmethod
     def eta_nu(x: State) -> tuple[Vec6, Vec6]:
         return (x[0], x[1], x[2], 0.0, 0.0, x[3]), (x[4], x[5], x[6], 0.0, 0.0, x[7])
+
+    @staticmethod
+    def nu_of(x: State) -> Vec6:
+        """The ν part of ``eta_nu(x)`` (of a state or of its rate)."""
+        return (x[4], x[5], x[6], 0.0, 0.0, x[7])
 
     @staticmethod
     def constrain(x: State) -> State:
@@ -87,22 +93,23 @@ def derivative_spec(params: VehicleParams, current: bool) -> DerivativeSpec:
         "u * s + v * c",
         "w",
         "r",
-        f"(fu - ({lit(h.surge.drag_linear_kg_s)} + {lit(h.surge.drag_quadratic_kg_m)} * abs({ur})) * {ur})"
+        f"(fu - ({lit(h.surge.drag_linear_kg_s)} + {lit(h.surge.drag_quadratic_kg_m)} * {magnitude(ur)}) * {ur})"
         f" * {lit(1 / h.surge.mass_kg)}",
-        f"(fv - ({lit(h.sway.drag_linear_kg_s)} + {lit(h.sway.drag_quadratic_kg_m)} * abs({vr})) * {vr})"
+        f"(fv - ({lit(h.sway.drag_linear_kg_s)} + {lit(h.sway.drag_quadratic_kg_m)} * {magnitude(vr)}) * {vr})"
         f" * {lit(1 / h.sway.mass_kg)}",
         f"(fw + ({weight_minus_buoyancy} if z > 0.0 else 0.0)"
-        f" - ({lit(h.heave.drag_linear_kg_s)} + {lit(h.heave.drag_quadratic_kg_m)} * abs({wr})) * {wr})"
+        f" - ({lit(h.heave.drag_linear_kg_s)} + {lit(h.heave.drag_quadratic_kg_m)} * {magnitude(wr)}) * {wr})"
         f" * {lit(1 / h.heave.mass_kg)}",
-        f"(fn - ({lit(h.yaw.drag_linear_nms)} + {lit(h.yaw.drag_quadratic_nms2)} * abs(r)) * r)"
+        f"(fn - ({lit(h.yaw.drag_linear_nms)} + {lit(h.yaw.drag_quadratic_nms2)} * {magnitude('r')}) * r)"
         f" * {lit(1 / h.yaw.inertia_kgm2)}",
     )
     return DerivativeSpec(
         name="decoupled_derivative",
         states=("_x", "_y", "z", "psi", "u", "v", "w", "r"),
         inputs=("tau", "current_ned"),
-        prologue=("fu, fv, fw, fn = tau", *(("cn, ce, cd = current_ned",) if current else ())),
+        prologue=("cn, ce, cd = current_ned",) if current else (),
         body=tuple(body),
         result=result,
         namespace={"cos": math.cos, "sin": math.sin},
+        force=("fu", "fv", "fw", "fn"),
     )

@@ -3,7 +3,9 @@
 A model holds constants only; every method is a pure function of its arguments:
 
 - ``n_states``; ``state_from(eta, nu)`` / ``eta_nu(x)``: its state tuple <-> η, ν (6 each);
-- ``force(thrust_n)``: the generalised force it uses from the six thrusts (eq. 21 / τ = B·u);
+  ``nu_of(x)``: the ν part alone;
+- ``force(thrust_n)``: the generalised force it uses from the six thrusts (eq. 21 / τ = B·u),
+  the sums of ``force_rows`` (the rows of B it uses), which a generated stepper inlines;
 - ``derivative(x, tau, current_ned_mps)``: dx/dt; a model built with ``current=False``
   (still water) leaves the water-relative terms out and ignores the current argument;
 - ``spec``: that derivative as straight-line code (``codegen.DerivativeSpec``), which the
@@ -33,11 +35,14 @@ class Dynamics(Protocol):
     current: bool
     spec: DerivativeSpec
     force: Callable[[Vec6], tuple[float, ...]]
+    force_rows: tuple[tuple[float, ...], ...]
     derivative: Callable[[State, tuple[float, ...], tuple[float, float, float]], State]
 
     def state_from(self, eta: Vec6, nu: Vec6) -> State: ...
 
     def eta_nu(self, x: State) -> tuple[Vec6, Vec6]: ...
+
+    def nu_of(self, x: State) -> Vec6: ...
 
     def constrain(self, x: State) -> State: ...
 

@@ -14,9 +14,9 @@ tuple packing and zip loops cost more in CPython than the vehicle model's arithm
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Sequence
 
-from cuv_hil.plant.codegen import DerivativeSpec, compile_function, tuple_of
+from cuv_hil.plant.codegen import DerivativeSpec, compile_function, force_lines, tuple_of
 
 State = tuple[float, ...]
 Derivative = Callable[..., State]
@@ -36,11 +36,36 @@ def rk4_step(f: Derivative, x: State, h: float, *inputs: object) -> State:
 
 def rk4_fused(spec: DerivativeSpec) -> Stepper:
     """``step(x, h, *inputs)``: :func:`rk4_step` of ``compile_derivative(spec)``, inlined."""
+    return compile_function(f"rk4_{spec.name}", ["x", "h", *spec.inputs], _rk4_lines(spec, spec.head()), spec.namespace)
+
+
+def rk4_lagged(spec: DerivativeSpec, force_rows: Sequence[Sequence[float]]) -> Stepper:
+    """``step(x, h, demand, thrust, weight, *other_inputs)``: one RK4 step with the force held at
+    τ = force_rows · (demand + (thrust - demand)·weight), formed inside.
+
+    That is the thrust lag's mean over the step (``thrusters.lag_factors``) mapped to the
+    model's generalised force, exactly as ``Vehicle`` would form the mean thrusts, call the
+    force map and then :func:`rk4_fused`'s stepper (bit for bit, test): one call per RK4
+    step instead of three, and no thrust or τ tuple.
+    """
+    if not spec.force:
+        raise ValueError(f"{spec.name}: rk4_lagged needs the spec's force names")
+    n = len(force_rows[0])
+    d, t, m = ([f"_rk_{c}{j}" for j in range(n)] for c in "dtm")
+    one = "," if n == 1 else ""
+    head = [f"{', '.join(d)}{one} = demand", f"{', '.join(t)}{one} = thrust",
+            *(f"{m[j]} = {d[j]} + ({t[j]} - {d[j]}) * weight" for j in range(n)),
+            *force_lines(spec, force_rows, m), *spec.prologue]
+    return compile_function(f"rk4_lagged_{spec.name}", ["x", "h", "demand", "thrust", "weight", *spec.inputs[1:]],
+                            _rk4_lines(spec, head), spec.namespace)
+
+
+def _rk4_lines(spec: DerivativeSpec, head: list[str]) -> list[str]:
     n = len(spec.states)
     x = [f"_rk_x{i}" for i in range(n)]  # the integrator's names cannot collide with a model's
     k = [[f"_rk_k{s}_{i}" for i in range(n)] for s in range(4)]
     read = [i for i, name in enumerate(spec.states) if not name.startswith("_")]
-    lines = [*spec.prologue, f"{', '.join(x)}{',' if n == 1 else ''} = x", "_rk_h2 = 0.5 * h"]
+    lines = [*head, f"{', '.join(x)}{',' if n == 1 else ''} = x", "_rk_h2 = 0.5 * h"]
     for stage, factor in enumerate((None, "_rk_h2", "_rk_h2", "h")):
         # one assignment per name: a k-tuple built and unpacked again costs more than the stores
         # (no value below reads a name assigned beside it, so the order does not matter)
@@ -52,4 +77,4 @@ def rk4_fused(spec: DerivativeSpec) -> Stepper:
     lines.append(
         "return " + tuple_of([f"{x[i]} + _rk_h6 * ({k[0][i]} + 2.0 * ({k[1][i]} + {k[2][i]}) + {k[3][i]})" for i in range(n)])
     )
-    return compile_function(f"rk4_{spec.name}", ["x", "h", *spec.inputs], lines, spec.namespace)
+    return lines

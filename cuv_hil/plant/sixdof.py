@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from cuv_hil.plant.codegen import DerivativeSpec, compile_derivative, const, linear_map, sparse_sum
+from cuv_hil.plant.codegen import DerivativeSpec, compile_derivative, const, linear_map, magnitude, sparse_sum
 from cuv_hil.plant.params import VehicleParams, linear_drag_matrix, mass_matrix, quadratic_drag, rigid_body_mass_matrix
 from cuv_hil.plant.state import Vec6
 from cuv_hil.plant.thrusters import configuration_matrix
@@ -49,7 +49,8 @@ class SixDofDynamics:
         """``current=False``: built for still water; ``derivative`` then ignores its current argument."""
         self.params = params
         self.current = current
-        self.force = linear_map(configuration_matrix(params.thrusters.layout), "sixdof_force")
+        self.force_rows = configuration_matrix(params.thrusters.layout)
+        self.force = linear_map(self.force_rows, "sixdof_force")
         self.spec = derivative_spec(params, current)
         self.derivative = compile_derivative(self.spec)
 
@@ -60,6 +61,11 @@ class SixDofDynamics:
     @staticmethod
     def eta_nu(x: State) -> tuple[Vec6, Vec6]:
         return x[:6], x[6:]
+
+    @staticmethod
+    def nu_of(x: State) -> Vec6:
+        """The ν part of ``eta_nu(x)`` (of a state or of its rate)."""
+        return x[6:]
 
     @staticmethod
     def constrain(x: State) -> State:
@@ -154,7 +160,7 @@ def derivative_spec(params: VehicleParams, current: bool) -> DerivativeSpec:
     rhs = []
     for i in range(6):
         damping = sparse_sum([(d_lin[i, j], _NU_R[j]) for j in range(6)])
-        quad = f" + {const(d_quad[i])} * abs({_NU_R[i]}) * {_NU_R[i]}" if d_quad[i] else ""
+        quad = f" + {const(d_quad[i])} * {magnitude(_NU_R[i])} * {_NU_R[i]}" if d_quad[i] else ""
         terms = [f"f{i}", f"- ({damping}{quad})"]
         if g[i] != "0.0":
             terms.append(f"- ({g[i]})")
@@ -183,11 +189,12 @@ def derivative_spec(params: VehicleParams, current: bool) -> DerivativeSpec:
         name="sixdof_derivative",
         states=("_x", "_y", "z", "phi", "theta", "psi", *_NU),
         inputs=("tau", "current_ned"),
-        prologue=("f0, f1, f2, f3, f4, f5 = tau", *(("cn, ce, cd = current_ned",) if current else ())),
+        prologue=("cn, ce, cd = current_ned",) if current else (),
         body=tuple(body),
         result=(
             "r00 * u + r01 * v + r02 * w", "r10 * u + r11 * v + r12 * w", "r20 * u + r21 * v + r22 * w",
             "p + sq * sth / cth", "cph * q - sph * r", "sq / cth", *nu_dot,
         ),
         namespace={"cos": math.cos, "sin": math.sin},
+        force=("f0", "f1", "f2", "f3", "f4", "f5"),
     )

@@ -6,6 +6,12 @@ lags the thrusts (first order; the step's mean thrust is held, see
 ``thrusters.lag_factors``), maps them to the model's generalised force, integrates the
 injected dynamics model and applies the surface boundary. The current advances once
 per ``step``. ``truth()`` reports the state with ν̇ evaluated at it.
+
+The lag's mean, the force map and the RK4 step are one generated function
+(``integrator.rk4_lagged``), and ``truth()``'s derivative takes the thrusts directly
+(``codegen.compile_derivative_of_thrust``): the same arithmetic as calling the force map,
+then the stepper or the derivative, without the calls and tuples in between, which in
+CPython cost more than the model's own arithmetic.
 """
 
 from __future__ import annotations
@@ -14,7 +20,8 @@ import math
 
 from cuv_hil.plant.dynamics import Dynamics, make_dynamics
 from cuv_hil.plant.environment import Environment
-from cuv_hil.plant.integrator import rk4_fused
+from cuv_hil.plant.codegen import compile_derivative_of_thrust
+from cuv_hil.plant.integrator import rk4_lagged
 from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.state import Truth, Vec6
 from cuv_hil.plant.thrusters import lag_factors, max_thrust_n
@@ -23,7 +30,7 @@ _ZERO6: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 class Vehicle:
-    __slots__ = ("params", "dynamics", "environment", "_t_ns", "_x", "_thrust", "_limit_n", "_rk4", "_f", "_force",
+    __slots__ = ("params", "dynamics", "environment", "_t_ns", "_x", "_thrust", "_limit_n", "_rk4", "_f_of_thrust",
                  "_constrain", "_plans", "_truth")
 
     def __init__(
@@ -50,8 +57,10 @@ class Vehicle:
         self._x = self.dynamics.constrain(self.dynamics.state_from(eta0, nu0))
         self._thrust: Vec6 = _ZERO6
         self._limit_n = max_thrust_n(params.thrusters.fit)
-        self._rk4 = rk4_fused(self.dynamics.spec)
-        self._f, self._force, self._constrain = self.dynamics.derivative, self.dynamics.force, self.dynamics.constrain
+        spec, rows = self.dynamics.spec, self.dynamics.force_rows
+        self._rk4 = rk4_lagged(spec, rows)
+        self._f_of_thrust = compile_derivative_of_thrust(spec, rows, f"{spec.name}_of_thrust")
+        self._constrain = self.dynamics.constrain
         self._plans: dict[int, tuple[int, float, float, float, float]] = {}
         self._truth: Truth | None = None
 
@@ -68,26 +77,20 @@ class Vehicle:
         if not (nlim <= d0 <= lim and nlim <= d1 <= lim and nlim <= d2 <= lim and nlim <= d3 <= lim
                 and nlim <= d4 <= lim and nlim <= d5 <= lim):  # also false for NaN
             d0, d1, d2, d3, d4, d5 = self._saturated(thrust_demand_n)
-        t0, t1, t2, t3, t4, t5 = self._thrust
-        force, constrain, rk4 = self._force, self._constrain, self._rk4
+        demand = (d0, d1, d2, d3, d4, d5)
+        thrust = self._thrust
+        constrain, rk4 = self._constrain, self._rk4
         current = self.environment.current_ned_mps
         x = self._x
         for _ in range(n):
-            tau = force(
-                (
-                    d0 + (t0 - d0) * weight,
-                    d1 + (t1 - d1) * weight,
-                    d2 + (t2 - d2) * weight,
-                    d3 + (t3 - d3) * weight,
-                    d4 + (t4 - d4) * weight,
-                    d5 + (t5 - d5) * weight,
-                )
-            )
-            x = constrain(rk4(x, h, tau, current))
-            t0, t1, t2 = d0 + (t0 - d0) * decay, d1 + (t1 - d1) * decay, d2 + (t2 - d2) * decay
-            t3, t4, t5 = d3 + (t3 - d3) * decay, d4 + (t4 - d4) * decay, d5 + (t5 - d5) * decay
+            x = rk4(x, h, demand, thrust, weight, current)
+            if not x[2] >= 0.0:  # above the surface (each model's constrain returns x unchanged at z >= 0)
+                x = constrain(x)
+            t0, t1, t2, t3, t4, t5 = thrust
+            thrust = (d0 + (t0 - d0) * decay, d1 + (t1 - d1) * decay, d2 + (t2 - d2) * decay,
+                      d3 + (t3 - d3) * decay, d4 + (t4 - d4) * decay, d5 + (t5 - d5) * decay)
         self._x = x
-        self._thrust = (t0, t1, t2, t3, t4, t5)
+        self._thrust = thrust
         self.environment.advance(dt_s)
         self._t_ns += dt_ns
         self._truth = None
@@ -96,9 +99,11 @@ class Vehicle:
         if self._truth is None:
             dyn, x = self.dynamics, self._x
             current = self.environment.current_ned_mps
-            xdot = dyn.constrain_rate(x, self._f(x, self._force(self._thrust), current))
+            xdot = self._f_of_thrust(x, self._thrust, current)
+            if not x[2] > 0.0:  # at the surface (each model's constrain_rate returns xdot unchanged at z > 0)
+                xdot = dyn.constrain_rate(x, xdot)
             eta, nu = dyn.eta_nu(x)
-            self._truth = Truth(self._t_ns, eta, nu, dyn.eta_nu(xdot)[1], self._thrust, current)
+            self._truth = Truth(self._t_ns, eta, nu, dyn.nu_of(xdot), self._thrust, current)
         return self._truth
 
     def _saturated(self, thrust_demand_n: Vec6) -> Vec6:
