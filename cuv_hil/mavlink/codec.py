@@ -13,16 +13,22 @@ What it does exactly as pymavlink: MAVLink 2 framing, the trailing-zero truncati
 payload (at least one byte kept) and zero padding on parse, CRC-16/MCRF4XX (fastcrc, which
 pymavlink itself uses) over header, payload and the message's CRC_EXTRA, the sender's
 sequence number. What it leaves to pymavlink, so behaviour there is unchanged: every
-message not in the table, signing (outgoing or a secret key installed), and any datagram
-holding anything but complete, unsigned, CRC-good MAVLink 2 frames of hot messages
-(garbage, a MAVLink 1 frame, incompat flags, an unknown id, a cut frame, a bad CRC, a
-payload longer than the message): :meth:`FrameCodec.parse` then answers ``None`` and the
-caller hands the whole datagram to pymavlink's parser.
+message not in the table, signing (outgoing or a secret key installed), pymavlink's
+``MAVLINK_IGNORE_CRC`` mode, any message a packer cannot pack (pymavlink then raises its
+own error, or packs what it can), and any datagram holding anything but complete, unsigned,
+CRC-good MAVLink 2 frames of hot messages (garbage, a MAVLink 1 frame, incompat flags, an
+unknown id, a cut frame, a bad CRC, a payload longer than the message):
+:meth:`FrameCodec.parse` then answers ``None`` and the caller hands the whole datagram to
+pymavlink's parser.
+
+Messages with ``char`` fields get no generated code (:func:`spec_for` refuses them): pymavlink
+2.4 keeps such a field twice (``_<name>_raw`` bytes, packed; ``<name>`` a decoded str), and
+how differs between its versions. No hot message has one. ``tests/test_codec_differential.py``
+checks every message of the dialect the generator takes against pymavlink.
 """
 
 from __future__ import annotations
 
-import os
 from typing import Callable, Iterable
 
 import cuv_hil.mavlink  # noqa: F401  (MAVLINK20 before any mavutil import)
@@ -81,11 +87,9 @@ def _generate(cls: type) -> tuple[Packer, Builder]:
     fields: dict[str, str] = {}  # each field's value in the builder, as pymavlink's decode() makes it
     i = 0
     for name, count, is_char in _wire_fields(cls):
-        if is_char:  # one "Ns" item; decode strips the NUL padding
-            values.append(f"m.{name}")
-            fields[name] = f"t[{i}].rstrip(b'\\x00')"
-            i += 1
-        elif count == 1:  # a scalar, or an array of one (pymavlink's decode makes it a scalar too)
+        if is_char:  # pymavlink packs _<name>_raw and decodes <name> to a str (2.4; older: bytes)
+            raise ValueError(f"{cls.msgname}: char field {name!r} is left to pymavlink")
+        if count == 1:  # a scalar, or an array of one (pymavlink's decode makes it a scalar too)
             values.append(f"m.{name}" if cls.array_lengths[cls.ordered_fieldnames.index(name)] == 0 else f"m.{name}[0]")
             fields[name] = f"t[{i}]"
             i += 1
@@ -141,7 +145,9 @@ _SPECS: dict[int, MessageSpec] = {}
 
 
 def spec_for(msg_id: int) -> MessageSpec:
-    """The (cached) spec of a message of the v2 ``common`` dialect (ESC_STATUS included)."""
+    """The (cached) spec of a message of the v2 ``common`` dialect (ESC_STATUS included).
+
+    ValueError for a message with a ``char`` field (pymavlink keeps those); KeyError for an unknown id."""
     spec = _SPECS.get(msg_id)
     if spec is None:
         spec = _SPECS[msg_id] = MessageSpec(mavlink2.mavlink_map[msg_id])
@@ -161,8 +167,9 @@ class FrameCodec:
         specs = [spec_for(i) for i in message_ids]
         self._by_class = {s.cls: s.pack_frame for s in specs}
         self._by_id = {s.msg_id: s for s in specs}
-        # pymavlink skips the CRC check when this is set: leave such a process to pymavlink
-        self._parse_enabled = not os.environ.get("MAV_IGNORE_CRC", 0)
+        # pymavlink skips the CRC check when its flag (MAV_IGNORE_CRC at its import) is set:
+        # leave such a process to pymavlink
+        self._parse_enabled = not mavlink2.MAVLINK_IGNORE_CRC
 
     def pack(self, msg) -> bytes:
         """The frame of ``msg`` with ``mav.seq``, exactly as ``msg.pack(mav)`` (the sequence is the caller's)."""
@@ -170,7 +177,10 @@ class FrameCodec:
         pack_frame = self._by_class.get(type(msg))
         if pack_frame is None or mav.signing.sign_outgoing:
             return msg.pack(mav)
-        return pack_frame(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+        try:
+            return pack_frame(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+        except Exception:  # a value out of range, a short array, an id > 255: pymavlink's own error (or frame)
+            return msg.pack(mav)
 
     def parse(self, data: bytes) -> list | None:
         """The messages of a buffer of whole hot frames, or ``None``: then pymavlink parses it all."""
