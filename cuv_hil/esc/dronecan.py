@@ -284,6 +284,64 @@ def _frame_effect(route: _Route, state: _RxState | None, t_us: int, data: bytes)
 
 
 _new_tuple = tuple.__new__
+_START_MASK = TAIL_START | TAIL_END | TAIL_TOGGLE  # a first frame of several: start, not end, toggle 0
+
+
+def _whole_transfer(route: _Route, frames: Sequence[tuple[int, bytes]], i: int, t_us: int) -> tuple[Transfer, int] | None:
+    """(the transfer, the index after its last frame) that ``frames[i:]`` carries when its frames come
+    in a row, all of them well formed: the multi-frame start ``frames[i]`` (8 bytes, taken with no
+    transfer in progress for its key), then frames of the same identifier, toggling, with its
+    transfer ID, 8 bytes but the last, the CRC right and the payload of a length the type can have.
+    None when anything else happens: then the frames go through ``accept`` one by one, which counts
+    what is wrong where it is.
+
+    For such a run the per-frame rules (``_frame_effect``) bump nothing but ``transfers`` at its
+    end and leave no transfer in progress, which is what the caller does."""
+    can_id, first = frames[i]
+    tid = first[7] & TAIL_TID_MASK
+    # the second and third frames written out (every transfer of a control step has 2 or 3)
+    try:
+        next_id, data = frames[i + 1]
+    except IndexError:
+        return None
+    if next_id != can_id or not data:
+        return None
+    tail = data[-1]
+    if tail == TAIL_END | TAIL_TOGGLE | tid:
+        if len(data) > 8:
+            return None
+        payload = first[2:7] + data[:-1]
+        end = i + 2
+    elif tail != TAIL_TOGGLE | tid or len(data) != 8:
+        return None
+    else:
+        pieces = [first[2:7], data[:7]]
+        want = tid  # the next frame's tail, END aside: toggle 0 again
+        end = i + 2
+        while True:
+            try:
+                next_id, data = frames[end]
+            except IndexError:
+                return None
+            if next_id != can_id or not 0 < len(data) <= 8:
+                return None
+            tail = data[-1]
+            end += 1
+            if tail == TAIL_END | want:
+                pieces.append(data[:-1])
+                break
+            if tail != want or len(data) != 8:  # a start, a wrong toggle or transfer ID, or short
+                return None
+            pieces.append(data[:7])
+            want ^= TAIL_TOGGLE
+            if 5 + 7 * (len(pieces) - 1) > route.data_type.max_payload_bytes:  # what the frames so far hold
+                return None
+        payload = b"".join(pieces)
+    data_type = route.data_type
+    if len(payload) > data_type.max_payload_bytes or len(payload) not in data_type.payload_lengths \
+            or binascii.crc_hqx(payload, data_type.crc_seed) != first[0] | (first[1] << 8):
+        return None
+    return _new_tuple(Transfer, (t_us, route.priority, route.source_node_id, data_type.data_type_id, tid, payload)), end
 
 
 class Receiver:
@@ -324,6 +382,35 @@ class Receiver:
             else:
                 rx[key] = after
         return transfer
+
+    def accept_frames(self, t_us: int, frames: Sequence[tuple[int, bytes]]) -> list[Transfer]:
+        """The transfers ``frames`` (all taken at ``t_us``) complete, in order: exactly what ``accept`` of
+        each frame would give and count, with a multi-frame transfer whose frames come in a row
+        taken whole (:func:`_whole_transfer`)."""
+        out = []
+        routes = self._routes
+        rx = self._rx
+        accept = self.accept
+        i = 0
+        n = len(frames)
+        while i < n:
+            can_id, data = frames[i]
+            route = routes.get(can_id)
+            if route is None:
+                route = self._route(can_id)
+            if len(data) == 8 and data[7] & _START_MASK == TAIL_START and route.data_type is not None \
+                    and route.key not in rx:
+                whole = _whole_transfer(route, frames, i, t_us)
+                if whole is not None:
+                    self.counters["transfers"] += 1
+                    out.append(whole[0])
+                    i = whole[1]
+                    continue
+            transfer = accept(t_us, can_id, data)
+            if transfer is not None:
+                out.append(transfer)
+            i += 1
+        return out
 
     def _apply(self, key: tuple[int, int], state: _RxState | None, effect: _Effect) -> Transfer | None:
         bumps, after, transfer = effect
@@ -391,4 +478,45 @@ def accept_each(receivers: Sequence[Receiver], t_us: int, can_id: int, data: byt
         if last_effect is None or state is not last_state or route != last_route:
             last_route, last_state, last_effect = route, state, _frame_effect(route, state, t_us, data)
         out.append(receiver._apply(key, state, last_effect))
+    return out
+
+
+def accept_frames_each(receivers: Sequence[Receiver], t_us: int, frames: Sequence[tuple[int, bytes]]) -> list[list[Transfer]]:
+    """``[r.accept_frames(t_us, frames) for r in receivers]``, a transfer whose frames come in a row
+    reassembled once for every receiver that routes it to the same type with nothing in progress for
+    it (the others, and every other frame, go through :func:`accept_each`)."""
+    out: list[list[Transfer]] = [[] for _ in receivers]
+    first = receivers[0] if receivers else None
+    i = 0
+    n = len(frames)
+    while i < n:
+        can_id, data = frames[i]
+        whole = None
+        if first is not None and len(data) == 8 and data[7] & _START_MASK == TAIL_START:
+            route = first._routes.get(can_id)
+            if route is None:
+                route = first._route(can_id)
+            if route.data_type is not None:
+                whole = _whole_transfer(route, frames, i, t_us)
+        if whole is None:
+            for got, transfer in zip(out, accept_each(receivers, t_us, can_id, data)):
+                if transfer is not None:
+                    got.append(transfer)
+            i += 1
+            continue
+        transfer, end = whole
+        data_type = route.data_type
+        for receiver, got in zip(receivers, out):
+            own = receiver._routes.get(can_id)
+            if own is None:
+                own = receiver._route(can_id)
+            if own.data_type is data_type and own.key not in receiver._rx:
+                receiver.counters["transfers"] += 1
+                got.append(transfer)
+            else:
+                for can_id_k, data_k in frames[i:end]:
+                    taken = receiver.accept(t_us, can_id_k, data_k)
+                    if taken is not None:
+                        got.append(taken)
+        i = end
     return out

@@ -16,11 +16,11 @@ import can
 
 from cuv_hil.errors import UserError
 from cuv_hil.esc import motor
-from cuv_hil.esc.bus import message_of, receive
-from cuv_hil.esc.dronecan import accept_each
+from cuv_hil.esc.dronecan import accept_frames_each
 from cuv_hil.esc.messages import decode_raw_command
 from cuv_hil.esc.node import DUTY_RAW_MAX, EscNode, EscNodeBackend, EscNodeFactory, ReadTelemetry
 from cuv_hil.esc.params import N_ESC, EscBankParams
+from cuv_hil.esc.port import port_of
 
 DutyToThrust = Callable[[float], float]  # duty_pct -> thrust_n
 
@@ -86,6 +86,7 @@ class EscBank:
         self.params = params
         self.backend = backend
         self._bus = bus
+        self._port = port_of(bus)
         self._thrust_of = duty_to_thrust_n
         self._full_thrust_n = max(abs(duty_to_thrust_n(100.0)), abs(duty_to_thrust_n(-100.0)))
         if not self._full_thrust_n > 0:
@@ -205,9 +206,9 @@ class EscBank:
         """Take every pending frame, advance the nodes to ``now_ns``, send what they publish."""
         now_us = now_ns // 1000
         self._now_ns = now_ns
-        bus = self._bus
         counters = self.counters
-        frames = receive(bus, counters)
+        port = self._port
+        frames = port.receive(counters)
         if frames:
             counters["frames_in"] += len(frames)
             live = [node for node, fault in zip(self.nodes, self._faults) if not fault.dead]
@@ -217,30 +218,26 @@ class EscBank:
                 for can_id, data in frames:
                     for node in live:
                         node.on_frame(now_us, can_id, data)
+        outgoing = []  # every node's frames, in node order, sent in one batch
         for node, fault in zip(self.nodes, self._faults):
             out = node.poll(now_us)
-            if not out or fault.dead:
-                continue
-            for can_id, data in out:
-                try:
-                    bus.send(message_of(can_id, data))
-                    counters["frames_out"] += 1
-                except can.CanError:
-                    counters["send_errors"] += 1
+            if out and not fault.dead:
+                outgoing += out
+        if outgoing:
+            counters["frames_out"] += len(port.send(outgoing, counters))
         self._update_motors()
 
     def _deliver_shared(self, now_us: int, frames: list[tuple[int, bytes]], live: list[EscNode]) -> None:
         """Every frame to every live Python node, as ``on_frame`` would, the common work done once.
 
-        The nodes' receivers reassemble together (``accept_each``: one reassembly while they
-        agree, each keeps its own state and counters) and a RawCommand is decoded once for all.
+        The nodes' receivers reassemble together (``accept_frames_each``: a transfer whose frames
+        come in a row once for all that agree on it, each receiver keeping its own state and
+        counters) and a RawCommand is decoded once for all. A node sees its transfers in order;
+        what one node does with them touches no other node.
         """
-        receivers = [node.receiver for node in live]
-        for can_id, data in frames:
-            decoded = cmd = None
-            for node, transfer in zip(live, accept_each(receivers, now_us, can_id, data)):
-                if transfer is None:
-                    continue
+        decoded = cmd = None
+        for node, transfers in zip(live, accept_frames_each([node.receiver for node in live], now_us, frames)):
+            for transfer in transfers:
                 if transfer is not decoded:
                     decoded, cmd = transfer, decode_raw_command(transfer.payload).cmd
                 node.on_raw_command(now_us, transfer.source_node_id, cmd)

@@ -13,7 +13,6 @@ from typing import NamedTuple, Sequence
 
 import can
 
-from cuv_hil.esc.bus import message_of, receive
 from cuv_hil.esc.dronecan import Receiver, Transmitter
 from cuv_hil.esc.messages import (
     DATA_TYPES,
@@ -27,6 +26,7 @@ from cuv_hil.esc.messages import (
     encode_raw_command,
 )
 from cuv_hil.esc.node import DUTY_RAW_MAX, FRAME_PRIORITY
+from cuv_hil.esc.port import port_of
 from cuv_hil.esc.params import N_ESC, GatewayParams
 
 ESC_STATUS_ID = ESC_STATUS.data_type_id
@@ -38,6 +38,9 @@ class StatusReading(NamedTuple):
     t_ns: int  # when the gateway took it
     source_node_id: int
     status: EscStatus
+
+
+_new_reading = tuple.__new__  # StatusReading(...) without its Python-level __new__: six per control step
 
 
 def pwm_to_fraction(pwm_us: float, params: GatewayParams) -> tuple[float, bool]:
@@ -64,6 +67,7 @@ class EscGateway:
     def __init__(self, params: GatewayParams, bus: can.BusABC) -> None:
         self.params = params
         self._bus = bus
+        self._port = port_of(bus)
         self._raw_command_tx = Transmitter(params.node_id, FRAME_PRIORITY).publisher(RAW_COMMAND)
         self._rx = Receiver([ESC_STATUS, NODE_STATUS], own_node_id=params.node_id, known_type_ids=DATA_TYPES)
         self._counts = dict.fromkeys(GATEWAY_COUNTERS, 0)
@@ -119,23 +123,21 @@ class EscGateway:
     def poll(self, now_ns: int) -> None:
         """Take every pending frame; keep the latest Status per ESC index and NodeStatus per node."""
         now_us = now_ns // 1000
-        frames = receive(self._bus, self._counts)
+        frames = self._port.receive(self._counts)
         if frames:
-            accept = self._rx.accept
             tap = self.tap
-            counts = self._counts
-            for can_id, data in frames:
-                if tap is not None:
+            if tap is not None:
+                for can_id, data in frames:
                     tap.received(can_id, data)
-                transfer = accept(now_us, can_id, data)
-                if transfer is None:
-                    continue
+            counts = self._counts
+            statuses = self.statuses
+            for transfer in self._rx.accept_frames(now_us, frames):
                 if transfer.data_type_id == ESC_STATUS_ID:
                     status = decode_esc_status(transfer.payload)
                     if status.esc_index >= N_ESC:
                         counts["status_bad_index"] += 1
                         continue
-                    self.statuses[status.esc_index] = StatusReading(now_ns, transfer.source_node_id, status)
+                    statuses[status.esc_index] = _new_reading(StatusReading, (now_ns, transfer.source_node_id, status))
                     counts["statuses"] += 1
                 else:
                     self.node_statuses[transfer.source_node_id] = decode_node_status(transfer.payload)
@@ -147,15 +149,10 @@ class EscGateway:
             raise ValueError(f"{N_ESC} actuator channels expected, got {len(values)}")
 
     def _send(self, cmd: tuple[int, ...]) -> tuple[int, ...]:
-        bus = self._bus
+        sent = self._port.send(self._raw_command_tx.frames(encode_raw_command(cmd)), self._counts)
         tap = self.tap
-        for can_id, data in self._raw_command_tx.frames(encode_raw_command(cmd)):
-            try:
-                bus.send(message_of(can_id, data))
-            except can.CanError:
-                self._counts["send_errors"] += 1
-                continue
-            if tap is not None:
+        if tap is not None:
+            for can_id, data in sent:
                 tap.sent(can_id, data)
         self._counts["commands_sent"] += 1
         return cmd

@@ -17,9 +17,11 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from typing import Any
+from typing import Any, Sequence
 
 import can
+
+from cuv_hil.esc.bus import _frame
 
 # channel id -> the buses on it; sending iterates a tuple swapped in whole, so it needs no lock
 _channels: dict[Any, tuple[InProcBus, ...]] = {}
@@ -82,6 +84,38 @@ class InProcBus(can.BusABC):
                     bus._put(_copy(msg, timestamp, self.channel_id, False))
                 continue
             bus._put(shared)
+
+    def send_frames(self, frames: Sequence[tuple[int, bytes]]) -> None:
+        """Send codec frames ``(can_id, data)`` (extended data frames, ``data`` bytes) in order, as
+        ``send(message_of(can_id, data))`` for each would, in one pass: each receiver gets the same
+        shared :class:`~cuv_hil.esc.bus.Frame` per frame (immutable data)."""
+        self._check_if_open()
+        channel = self.channel_id
+        stamps = [0.0 if self.preserve_timestamps else time.time() for _ in frames]  # message_of's timestamp is 0.0
+        shared = [_frame(stamp, can_id & 0x1FFF_FFFF, True, False, False, channel, len(data), data, False, True,
+                         False, False) for stamp, (can_id, data) in zip(stamps, frames)]
+        for bus in _channels.get(channel, ()):
+            if bus is self:
+                if self.receive_own_messages:
+                    bus._put_all([_frame(stamp, can_id & 0x1FFF_FFFF, True, False, False, channel, len(data), data,
+                                         False, False, False, False) for stamp, (can_id, data) in zip(stamps, frames)])
+                continue
+            bus._put_all(shared)
+
+    def _put_all(self, msgs: list[can.Message]) -> None:
+        self._queue.extend(msgs)
+        if self._waiting:
+            with self._ready:
+                self._ready.notify()
+
+    def recv_all(self) -> list[can.Message] | None:
+        """Every message waiting now, without blocking; None when filters are set (``recv`` applies them)."""
+        self._check_if_open()
+        if self._filters is not None:
+            return None
+        q = self._queue
+        pop = q.popleft  # popped one by one: a sender in another thread may append meanwhile
+        return [pop() for _ in range(len(q))]
 
     def _put(self, msg: can.Message) -> None:
         self._queue.append(msg)
