@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cuv_hil.plant.codegen import compile_function, const, linear_map, magnitude, sparse_sum
+import dataclasses
+
+from cuv_hil.plant.codegen import compile_function, const, frozen_constructor, linear_map, magnitude, sparse_sum
+from cuv_hil.plant.samples import DvlSample, GpsSample, ImuSample, MagSample, PressureSample
+from cuv_hil.plant.state import Truth
 
 
 def test_sparse_sum_writes_only_non_zero_terms():
@@ -44,3 +48,28 @@ def test_magnitude_is_abs_bit_for_bit():
     assert f(float("nan")) != f(float("nan"))
     with pytest.raises(ValueError, match="plain name"):
         magnitude("a + b")
+
+
+@pytest.mark.parametrize("cls", [Truth, ImuSample, MagSample, PressureSample, DvlSample, GpsSample])
+def test_frozen_constructor_builds_the_same_frozen_object(cls):
+    values = [i + 0.5 if f.type in ("float",) else (float(i),) * (6 if "Vec6" in str(f.type) else 3)
+              for i, f in enumerate(dataclasses.fields(cls))]
+    values[0] = 7  # t_ns
+    made, built = frozen_constructor(cls)(*values), cls(*values)
+    assert made == built and type(made) is cls and repr(made) == repr(built)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        made.t_ns = 8
+
+
+def test_frozen_constructor_refuses_what_it_cannot_build():
+    @dataclasses.dataclass(slots=True)
+    class Mutable:
+        a: int
+
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class WithDefault:
+        a: int = 0
+
+    for cls in (Mutable, WithDefault):
+        with pytest.raises(TypeError):
+            frozen_constructor(cls)

@@ -147,3 +147,32 @@ def compile_derivative_of_thrust(spec: DerivativeSpec, rows: Sequence[Sequence[f
             f"{', '.join(thrust)}{',' if n == 1 else ''} = thrust", *force_lines(spec, rows, thrust), *spec.prologue,
             *spec.body, f"return {tuple_of(spec.result)}"]
     return compile_function(name, ["x", "thrust", *spec.inputs[1:]], body, spec.namespace)
+
+
+def frozen_constructor(cls: type) -> Callable:
+    """``make(*values)``: an instance of the frozen, slotted dataclass ``cls``, fields in order, without ``__init__``.
+
+    A frozen dataclass's generated ``__init__`` stores each field through
+    ``object.__setattr__`` (looked up per field), which for the six fields of a truth
+    snapshot costs more than the RK4 step's arithmetic. This stores through the slots'
+    own descriptors: the same object (``==``, frozen against assignment, test), for the
+    per-step snapshots and samples. No defaults or ``__post_init__`` (refused).
+    """
+    import dataclasses
+
+    params = getattr(cls, "__dataclass_params__", None)
+    if params is None or not params.frozen or "__slots__" not in cls.__dict__:
+        raise TypeError(f"{cls.__name__}: frozen_constructor needs a frozen dataclass with slots")
+    if hasattr(cls, "__post_init__"):
+        raise TypeError(f"{cls.__name__}: has __post_init__, which this constructor would skip")
+    names = [f.name for f in dataclasses.fields(cls)]
+    if any(f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+           for f in dataclasses.fields(cls)):
+        raise TypeError(f"{cls.__name__}: fields with defaults are not supported")
+    namespace = {"_new": object.__new__, "_cls": cls, **{f"_set_{n}": getattr(cls, n).__set__ for n in names}}
+    body = ["o = _new(_cls)", *(f"_set_{n}(o, {n})" for n in names), "return o"]
+    source = f"def make_{cls.__name__}({', '.join(names)}):\n" + "".join(f"    {line}\n" for line in body)
+    exec(compile(source, f"<cuv_hil generated make_{cls.__name__}>", "exec"), namespace)  # noqa: S102 - our own source
+    make = namespace[f"make_{cls.__name__}"]
+    make.source = source
+    return make

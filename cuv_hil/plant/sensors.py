@@ -29,12 +29,15 @@ import numpy as np
 
 from cuv_hil.errors import UserError
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
+from cuv_hil.plant.codegen import frozen_constructor
 from cuv_hil.plant.noise import NormalBlocks
 from cuv_hil.plant.samples import DvlSample, GpsSample, ImuSample, MagSample, PressureSample, Sample
 from cuv_hil.plant.sensor_params import DvlParams, Fault, GpsParams, ImuParams, MagParams, PressureParams, SensorParams
 from cuv_hil.plant.state import Truth
 
 _PA_PER_HPA = 100.0
+# the samples built without their dataclass __init__ (same objects, about half the cost: codegen.frozen_constructor)
+_IMU, _MAG, _PRESSURE, _DVL, _GPS = map(frozen_constructor, (ImuSample, MagSample, PressureSample, DvlSample, GpsSample))
 _NEVER_NS = 1 << 62  # ns, ~146 years: "never" (a suite with no sensor enabled) and "before anything"
 
 
@@ -187,7 +190,7 @@ class Imu(Sensor):
         b0, b1, b2, b3, b4, b5 = self._bias
         sa = self._accel_sigma * self._scale
         sg = self._gyro_sigma * self._scale
-        return ImuSample(
+        return _IMU(
             truth.t_ns,
             (
                 du + q * w - r * v + g * math.sin(theta) + sa * n0 + b0,
@@ -229,7 +232,7 @@ class Magnetometer(Sensor):
         sin_t, cos_t = math.sin(theta), math.cos(theta)
         sin_p, cos_p = math.sin(phi), math.cos(phi)
         pitched_z = sin_t * level_x + cos_t * down
-        return MagSample(
+        return _MAG(
             truth.t_ns,
             (cos_t * level_x - sin_t * down, cos_p * level_y + sin_p * pitched_z, -sin_p * level_y + cos_p * pitched_z),
         )
@@ -252,7 +255,7 @@ class PressureSensor(Sensor):
         depth_m = truth.eta[2]
         column_hpa = self._hpa_per_m * depth_m if depth_m > 0.0 else 0.0  # above the surface: air only
         (n0,) = self._noise.take()
-        return PressureSample(
+        return _PRESSURE(
             truth.t_ns,
             self._atmosphere_hpa + column_hpa + self._sigma * self._scale * n0 + self._bias[0],
             self._temperature_degc,
@@ -275,7 +278,7 @@ class Dvl(Sensor):
         n0, n1, n2 = self._noise.take()
         b0, b1, b2 = self._bias
         s = self._sigma * self._scale
-        return DvlSample(truth.t_ns, (u + s * n0 + b0, v + s * n1 + b1, w + s * n2 + b2))
+        return _DVL(truth.t_ns, (u + s * n0 + b0, v + s * n1 + b1, w + s * n2 + b2))
 
 
 class Gps(Sensor):
@@ -317,7 +320,7 @@ class Gps(Sensor):
             sp * ct * u + (sp * st * sf + cp * cf) * v + (sp * st * cf - cp * sf) * w + s * n4,
             -st * u + ct * sf * v + ct * cf * w + s * n5,
         )
-        return GpsSample(
+        return _GPS(
             truth.t_ns, lat_deg, lon_deg, -down + self._v_sigma * scale * n2, vel_ned, self._h_sigma, self._satellites
         )
 

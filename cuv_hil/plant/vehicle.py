@@ -20,13 +20,14 @@ import math
 
 from cuv_hil.plant.dynamics import Dynamics, make_dynamics
 from cuv_hil.plant.environment import Environment
-from cuv_hil.plant.codegen import compile_derivative_of_thrust
+from cuv_hil.plant.codegen import compile_derivative_of_thrust, frozen_constructor
 from cuv_hil.plant.integrator import rk4_lagged
 from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.state import Truth, Vec6
 from cuv_hil.plant.thrusters import lag_factors, max_thrust_n
 
 _ZERO6: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+_TRUTH = frozen_constructor(Truth)  # a Truth per step: without the frozen __init__, half the cost
 
 
 class Vehicle:
@@ -103,7 +104,7 @@ class Vehicle:
             if not x[2] > 0.0:  # at the surface (each model's constrain_rate returns xdot unchanged at z > 0)
                 xdot = dyn.constrain_rate(x, xdot)
             eta, nu = dyn.eta_nu(x)
-            self._truth = Truth(self._t_ns, eta, nu, dyn.nu_of(xdot), self._thrust, current)
+            self._truth = _TRUTH(self._t_ns, eta, nu, dyn.nu_of(xdot), self._thrust, current)
         return self._truth
 
     def _saturated(self, thrust_demand_n: Vec6) -> Vec6:
