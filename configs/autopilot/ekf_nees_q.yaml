@@ -8,8 +8,9 @@
 # below that u̇ cannot follow the start of Fig. 3's profile and the filter is over-confident).
 # ekf_tuned_q.yaml's Q is consistent in x, y and u, and too cautious in ψ and ψ̇ (eᵢ²/Pᵢᵢ ≈ 0.5: a
 # random-walk Q on a heading that does not move settles at half the error it claims) and in u̇ (≈ 0.5,
-# the same for every Q that still follows the start of Fig. 3's profile: left so). So this is ekf_tuned_q.yaml with ψ and ψ̇ lowered until the filter's memory outlasts the
-# 30 s run (Q·n ≪ R/n for n = 7500 steps: Q_ψ ≪ 4e-11 rad²).
+# the same for every Q that still follows the start of Fig. 3's profile: left so; it is 1/(2 - K), what
+# any random-walk filter reads on a truth that does not move -- docs/paper.md "Why u̇ reads 0.5"). So this is ekf_tuned_q.yaml with ψ and ψ̇ lowered until the
+# filter's memory outlasts the 30 s run (Q·n ≪ R/n for n = 7500 steps: Q_ψ ≪ 4e-11 rad²).
 #
 # *assumed* and NOT for flying: it is consistent on a straight, open-loop run in still water, in
 # which the heading never moves; with Q_ψ̇ = 1e-14 the filter all but refuses to believe in a turn.
