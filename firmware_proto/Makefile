@@ -42,8 +42,9 @@ $(LIB): $(SRCS) src/codec_api.c $(HDRS) | $(BUILD)
 $(BUILD)/vectors.inc: tools/vectors_to_c.py $(VECTORS) | $(BUILD)
 	$(PYTHON) tools/vectors_to_c.py ../tests/vectors $@
 
-$(BUILD)/test_%: tests/test_main.c tests/check.h $(BUILD)/vectors.inc $(SRCS) $(HDRS)
-	$(CC) -std=$* $(WARN) -O1 -g $(SAN) $(INC) -I$(BUILD) tests/test_main.c $(SRCS) -o $@
+# codec_api.c (the host surface) too: its batch calls are tested against the single ones.
+$(BUILD)/test_%: tests/test_main.c tests/check.h $(BUILD)/vectors.inc $(SRCS) src/codec_api.c $(HDRS)
+	$(CC) -std=$* $(WARN) -O1 -g $(SAN) $(INC) -I$(BUILD) tests/test_main.c $(SRCS) src/codec_api.c -o $@
 
 $(FUZZ): tests/fuzz_frames.c $(SRCS) $(HDRS) | $(BUILD)
 	$(CC) -std=c99 $(WARN) -O1 -g $(SAN) $(INC) tests/fuzz_frames.c $(SRCS) -o $@

@@ -19,7 +19,7 @@ from cuv_hil.esc.dronecan import (
     message_can_id,
     transfer_frames,
 )
-from cuv_hil.esc.firmware import FirmwareEscNode, library
+from cuv_hil.esc.firmware import FirmwareEscNode, FirmwareNodes, library
 from cuv_hil.esc.node import EscNode
 from cuv_hil.esc.params import EscNodeParams
 
@@ -251,6 +251,63 @@ def test_telemetry_errors_surface_from_poll_and_the_node_keeps_working() -> None
         node.poll(0)
     # and the next publication works normally
     assert len(node.poll(100_000)) == 3
+
+
+def test_a_batch_of_nodes_does_what_the_nodes_do_one_by_one() -> None:
+    # GIVEN six firmware nodes on their own and six driven as a batch (one ctypes call per frame batch
+    # and one per poll), some of them "dead" (left out of the frames) now and then
+    def six() -> list[FirmwareEscNode]:
+        return [FirmwareEscNode(CONFIGS["defaults"], i, NODE_ID + i, telemetry, 0) for i in range(6)]
+
+    alone, batched = six(), six()
+    batch = FirmwareNodes(batched)
+    rng = np.random.default_rng(5)
+    events = build_scenario(6, 2, 0, CONFIGS["defaults"].command_timeout_us)
+    pending: list[Frame] = []
+    polls = 0
+    for event in [*events, Poll(events[-1].t_us + 1)]:
+        if isinstance(event, Frame) and (not pending or pending[0].t_us == event.t_us):
+            pending.append(event)
+            continue
+        if pending:  # WHEN the frames taken at one instant go in
+            live = tuple(i for i in range(6) if rng.random() > 0.1)
+            frames = [(f.can_id, f.data) for f in pending]
+            for can_id, data in frames:
+                for i in live:
+                    alone[i].on_frame(pending[0].t_us, can_id, data)
+            if live:
+                batch.on_frames(pending[0].t_us, frames, live)
+            pending = [event] if isinstance(event, Frame) else []
+        if isinstance(event, Poll):  # AND every node is polled
+            want = [node.poll(event.t_us) for node in alone]
+            got, duties = batch.poll(event.t_us)
+            # THEN the same frames and duties, poll by poll
+            assert got == want and duties == tuple(node.duty_raw for node in alone), f"t = {event.t_us} us"
+            polls += 1
+    # AND the same counters
+    assert [n.counters for n in batched] == [n.counters for n in alone]
+    assert polls > 100 and alone[0].counters["bad_length"] > 0 and alone[0].counters["commands"] > 50
+
+
+def test_a_batch_raises_the_first_telemetry_error_after_polling_every_node() -> None:
+    failing = {1, 3}
+
+    def reader(index: int):
+        def read(duty_raw: int) -> tuple[float, float, float, int]:
+            if index in failing:
+                raise RuntimeError(f"motor {index} unreadable")
+            return 14.8, 0.0, 300.0, 0
+        return read
+
+    nodes = [FirmwareEscNode(EscNodeParams(), i, NODE_ID + i, reader(i), 0) for i in range(6)]
+    batch = FirmwareNodes(nodes)
+    with pytest.raises(RuntimeError, match="motor 1 unreadable"):
+        batch.poll(0)
+    failing.clear()
+    frames, _ = batch.poll(100_000)  # every node was polled before: each one's next Status is due now
+    assert [len(f) for f in frames] == [3] * 6
+    with pytest.raises(ValueError, match="a batch holds"):
+        FirmwareNodes([])
 
 
 def test_bad_arguments_are_refused() -> None:

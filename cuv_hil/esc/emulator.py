@@ -106,8 +106,13 @@ class EscBank:
             factory(params.node, index, node_id, self._telemetry_reader(index), start_us)
             for index, node_id in enumerate(params.node_ids)
         ]
-        # The Python nodes take frames together (their reassembly shared while they agree); others one by one.
+        # The Python nodes take frames together (their reassembly shared while they agree); nodes whose
+        # class offers a batch (the C firmware's: one ctypes call for all) go through it; others one by one.
         self._shared_rx = all(type(node) is EscNode for node in self.nodes)
+        kinds = {type(node) for node in self.nodes}
+        batch = getattr(next(iter(kinds)), "batch", None) if len(kinds) == 1 else None
+        self._batch = None if self._shared_rx or batch is None else batch(self.nodes)
+        self._live = tuple(range(N_ESC))  # the indices of the nodes not dead
         self.counters = {"frames_in": 0, "frames_out": 0, "send_errors": 0, "bus_errors": 0}
         self._update_motors(force=True)
 
@@ -116,6 +121,7 @@ class EscBank:
     def inject_fault(self, index: int, fault: EscFault) -> None:
         self._faults[index] = fault
         self._any_fault = any(f != NO_FAULT for f in self._faults)
+        self._live = tuple(i for i, f in enumerate(self._faults) if not f.dead)
         self._update_motors(force=True)
 
     def clear_fault(self, index: int) -> None:
@@ -153,12 +159,15 @@ class EscBank:
     def rpm(self) -> tuple[int, ...]:
         return tuple(motor.rpm(t, d, self._full_thrust_n, self.params.motor) for t, d in zip(self._thrusts_n, self._duties))
 
-    def _update_motors(self, force: bool = False) -> None:
-        """Re-read the duties the motors see; recompute thrust and current if any changed (or a fault)."""
+    def _update_motors(self, force: bool = False, node_duties: tuple[int, ...] | None = None) -> None:
+        """Re-read the duties the motors see (or take ``node_duties``, the nodes' as a batch poll gave them);
+        recompute thrust and current if any changed (or a fault)."""
+        if node_duties is None:
+            node_duties = tuple([node.duty_raw for node in self.nodes])
         if self._any_fault:
-            duties = tuple([self._motor_duty_raw(i, node.duty_raw) for i, node in enumerate(self.nodes)])
+            duties = tuple([self._motor_duty_raw(i, duty) for i, duty in enumerate(node_duties)])
         else:
-            duties = tuple([node.duty_raw for node in self.nodes])
+            duties = node_duties
         if duties == self._duties and not force:
             return
         self._integrate_temperatures(self._now_ns)  # the old currents flowed until now
@@ -209,23 +218,30 @@ class EscBank:
         counters = self.counters
         port = self._port
         frames = port.receive(counters)
+        batch = self._batch
         if frames:
             counters["frames_in"] += len(frames)
-            live = [node for node, fault in zip(self.nodes, self._faults) if not fault.dead]
             if self._shared_rx:
-                self._deliver_shared(now_us, frames, live)
+                self._deliver_shared(now_us, frames, [self.nodes[i] for i in self._live])
+            elif batch is not None:
+                if self._live:
+                    batch.on_frames(now_us, frames, self._live)
             else:
+                live = [self.nodes[i] for i in self._live]
                 for can_id, data in frames:
                     for node in live:
                         node.on_frame(now_us, can_id, data)
         outgoing = []  # every node's frames, in node order, sent in one batch
-        for node, fault in zip(self.nodes, self._faults):
-            out = node.poll(now_us)
+        if batch is not None:
+            per_node, node_duties = batch.poll(now_us)
+        else:
+            per_node, node_duties = [node.poll(now_us) for node in self.nodes], None
+        for out, fault in zip(per_node, self._faults):
             if out and not fault.dead:
                 outgoing += out
         if outgoing:
             counters["frames_out"] += len(port.send(outgoing, counters))
-        self._update_motors()
+        self._update_motors(node_duties=node_duties)
 
     def _deliver_shared(self, now_us: int, frames: list[tuple[int, bytes]], live: list[EscNode]) -> None:
         """Every frame to every live Python node, as ``on_frame`` would, the common work done once.

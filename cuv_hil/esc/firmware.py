@@ -28,7 +28,7 @@ from cuv_hil.esc.params import EscNodeParams
 
 FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware_proto"
 LIBRARY_PATH = FIRMWARE_DIR / "build" / "libescfw.so"
-ABI_VERSION = 5  # escfw_api.h ESCFW_ABI_VERSION: the structs mirrored below
+ABI_VERSION = 6  # escfw_api.h ESCFW_ABI_VERSION: the structs mirrored below
 MAX_FRAMES_PER_POLL = 4  # ESC_NODE_MAX_FRAMES_PER_POLL
 FRAME_DATA_MAX = 8
 RX_PAYLOAD_MAX = 35
@@ -112,6 +112,9 @@ def _declare(lib: ctypes.CDLL) -> None:
         "esc_node_init": (ctypes.c_int, [p, ctypes.POINTER(CConfig), ctypes.POINTER(CHardware), p, u64]),
         "esc_node_poll": (ctypes.c_int, [p, u64, ctypes.POINTER(CFrame), size]),
         "escfw_ignore_duty": (None, [p, ctypes.c_int32]),
+        "escfw_nodes_on_frames": (ctypes.c_int, [ctypes.POINTER(p), size, u64, ctypes.c_char_p, size]),
+        "escfw_nodes_poll": (ctypes.c_int, [ctypes.POINTER(p), size, u64, ctypes.POINTER(CFrame), size,
+                                            ctypes.POINTER(ctypes.c_uint8), ctypes.POINTER(ctypes.c_int32)]),
         "f16_from_f32": (ctypes.c_uint16, [ctypes.c_float]),
     }
     for name, (restype, argtypes) in signatures.items():
@@ -269,6 +272,83 @@ class FirmwareEscNode:
             can_id, length, data = _CFRAME.unpack_from(raw, i * _CFRAME_SIZE)
             out.append((can_id, data[:length]))
         return out
+
+
+BATCH_MAX_NODES = 32  # ESCFW_BATCH_MAX_NODES
+
+
+class FirmwareNodes:
+    """Several :class:`FirmwareEscNode` driven through the library's batch calls: one ctypes call
+    for a poll's frames into every live node, one for every node's poll (escfw_api.h), where the
+    nodes one by one take a call per frame per node and one per poll. Exactly what those single
+    calls do, in the same order (the C tests hold the batch calls to the single ones)."""
+
+    def __init__(self, nodes: list[FirmwareEscNode]) -> None:
+        if not 0 < len(nodes) <= BATCH_MAX_NODES:
+            raise ValueError(f"{len(nodes)} nodes: a batch holds 1…{BATCH_MAX_NODES}")
+        lib = library()
+        self._nodes = tuple(nodes)
+        self._on_frames = lib.escfw_nodes_on_frames
+        self._poll = lib.escfw_nodes_poll
+        self._all = self._pointers(range(len(nodes)))
+        self._live: dict[tuple[int, ...], ctypes.Array] = {}  # which nodes take frames -> their pointer array
+        self._capacity = len(nodes) * MAX_FRAMES_PER_POLL
+        self._out = (CFrame * self._capacity)()
+        self._counts = (ctypes.c_uint8 * len(nodes))()
+        self._duties = (ctypes.c_int32 * len(nodes))()
+
+    def _pointers(self, indices) -> ctypes.Array:
+        addresses = [self._nodes[i]._node_address for i in indices]
+        return (ctypes.c_void_p * max(1, len(addresses)))(*addresses)
+
+    def on_frames(self, now_us: int, frames: list[Frame], live: tuple[int, ...]) -> None:
+        """Each frame in turn to the nodes ``live`` (indices), as their ``on_frame`` would take it."""
+        if not 0 <= now_us <= UINT64_MAX:
+            _check_time(now_us)
+        pointers = self._live.get(live)
+        if pointers is None:
+            pointers = self._live[live] = self._pointers(live)
+        # dc_frames as escfw_node_on_frame builds them: a frame over 8 bytes (CAN FD) keeps only its length
+        packed = b"".join([_CFRAME.pack(can_id & 0xFFFF_FFFF, len(data) if len(data) <= 255 else 255,
+                                        data if len(data) <= FRAME_DATA_MAX else b"") for can_id, data in frames])
+        self._on_frames(pointers, len(live), now_us, packed, len(frames))
+
+    def poll(self, now_us: int) -> tuple[list[list[Frame]], tuple[int, ...]]:
+        """Every node's ``poll`` in turn: (each node's frames, each node's duty afterwards).
+
+        An exception of a node's telemetry callback is raised once every node has been polled
+        (the first one's, in node order)."""
+        if not 0 <= now_us <= UINT64_MAX:
+            _check_time(now_us)
+        total = self._poll(self._all, len(self._nodes), now_us, self._out, self._capacity, self._counts, self._duties)
+        error = None
+        for node in self._nodes:
+            if node._callback_error is not None:
+                error = error or node._callback_error
+                node._callback_error = None
+        if error is not None:
+            raise error
+        duties = tuple(self._duties)
+        if not total:
+            return [[] for _ in self._nodes], duties
+        raw = bytes(self._out)
+        out = []
+        offset = 0
+        for count in self._counts:
+            frames = []
+            for _ in range(count):
+                can_id, length, data = _CFRAME.unpack_from(raw, offset)
+                frames.append((can_id, data[:length]))
+                offset += _CFRAME_SIZE
+            out.append(frames)
+        return out, duties
+
+
+def _batch(nodes: list[FirmwareEscNode]) -> FirmwareNodes:
+    return FirmwareNodes(nodes)
+
+
+FirmwareEscNode.batch = staticmethod(_batch)  # what the ESC bank drives a bank of these through
 
 
 class FirmwareCodec:

@@ -14,7 +14,7 @@
 
 /* Bumped whenever a struct the host mirrors (dc_frame, esc_node_config, esc_telemetry,
  * escfw_transfer) or a signature here changes; the binding refuses a mismatch. */
-#define ESCFW_ABI_VERSION 5u
+#define ESCFW_ABI_VERSION 6u
 
 uint32_t escfw_abi_version(void);
 /* sizeof dc_frame, esc_node_config, esc_telemetry, escfw_transfer, esc_hardware: the host
@@ -44,6 +44,28 @@ int escfw_node_armed(const esc_node *node);
  * passes its buffer without filling a dc_frame: `len` may exceed 8 (CAN FD), then only
  * the length is looked at (bad_length). */
 int escfw_node_on_frame(esc_node *node, uint64_t now_us, uint32_t id, const uint8_t *data, size_t len);
+
+/* Many nodes in one call, for a host whose every call costs far more than the work (ctypes:
+ * ~1 us a call against ~0.1 us a frame). They do exactly what the single calls do, in
+ * the same order; nodes[] must point to distinct initialised nodes.
+ *
+ * escfw_nodes_on_frames: each of frames[0..n_frames) in turn goes to each of
+ * nodes[0..n_nodes) in turn (esc_node_on_frame). A frame's `len` may exceed 8 (CAN FD):
+ * then, as for escfw_node_on_frame, only the length is looked at (bad_length).
+ * Returns ESC_NODE_OK, or ESC_NODE_ERR_ARGUMENT (a NULL array or node, n_nodes above
+ * ESCFW_BATCH_MAX_NODES) with no node touched. Cost: n_frames x n_nodes dc_rx_accept.
+ *
+ * escfw_nodes_poll: esc_node_poll of nodes[0..n_nodes) in turn at now_us, their frames
+ * one after another in out[0..); counts[i] is node i's frame count and duties[i] its duty
+ * after the poll (what escfw_node_duty_raw would read). Returns the total, or
+ * ESC_NODE_ERR_CAPACITY (capacity < n_nodes x ESC_NODE_MAX_FRAMES_PER_POLL) /
+ * ESC_NODE_ERR_ARGUMENT with no node polled. Callbacks as esc_node_poll makes them, node
+ * by node. Cost: n_nodes esc_node_poll. */
+#define ESCFW_BATCH_MAX_NODES 32u
+int escfw_nodes_on_frames(esc_node *const *nodes, size_t n_nodes, uint64_t now_us, const dc_frame *frames,
+                          size_t n_frames);
+int escfw_nodes_poll(esc_node *const *nodes, size_t n_nodes, uint64_t now_us, dc_frame *out, size_t capacity,
+                     uint8_t *counts, int32_t *duties);
 
 /* A set_duty for hosts that read the duty back with escfw_node_duty_raw instead. */
 void escfw_ignore_duty(void *user, int32_t duty_raw);

@@ -58,6 +58,56 @@ int escfw_node_on_frame(esc_node *node, uint64_t now_us, uint32_t id, const uint
     return esc_node_on_frame(node, now_us, &frame);
 }
 
+static int valid_nodes(esc_node *const *nodes, size_t n_nodes)
+{
+    if ((nodes == NULL && n_nodes > 0u) || n_nodes > ESCFW_BATCH_MAX_NODES) {
+        return 0;
+    }
+    for (size_t i = 0; i < n_nodes; i++) {
+        if (nodes[i] == NULL) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+int escfw_nodes_on_frames(esc_node *const *nodes, size_t n_nodes, uint64_t now_us, const dc_frame *frames,
+                          size_t n_frames)
+{
+    if (!valid_nodes(nodes, n_nodes) || (frames == NULL && n_frames > 0u)) {
+        return ESC_NODE_ERR_ARGUMENT;
+    }
+    for (size_t f = 0; f < n_frames; f++) {
+        dc_frame frame = frames[f];
+        if (frame.len > DC_FRAME_DATA_MAX) { /* as frame_of: a length too long for classic CAN carries no data */
+            memset(frame.data, 0, sizeof frame.data);
+        }
+        for (size_t i = 0; i < n_nodes; i++) {
+            (void)esc_node_on_frame(nodes[i], now_us, &frame); /* cannot fail: arguments checked */
+        }
+    }
+    return ESC_NODE_OK;
+}
+
+int escfw_nodes_poll(esc_node *const *nodes, size_t n_nodes, uint64_t now_us, dc_frame *out, size_t capacity,
+                     uint8_t *counts, int32_t *duties)
+{
+    if (!valid_nodes(nodes, n_nodes) || ((out == NULL || counts == NULL || duties == NULL) && n_nodes > 0u)) {
+        return ESC_NODE_ERR_ARGUMENT;
+    }
+    if (capacity / ESC_NODE_MAX_FRAMES_PER_POLL < n_nodes) {
+        return ESC_NODE_ERR_CAPACITY;
+    }
+    size_t total = 0;
+    for (size_t i = 0; i < n_nodes; i++) {
+        const int n = esc_node_poll(nodes[i], now_us, &out[total], capacity - total);
+        counts[i] = (uint8_t)(n > 0 ? n : 0); /* n < 0 cannot happen: capacity and arguments checked */
+        total += (size_t)counts[i];
+        duties[i] = nodes[i]->duty_raw;
+    }
+    return (int)total;
+}
+
 void escfw_ignore_duty(void *user, int32_t duty_raw)
 {
     (void)user;

@@ -8,6 +8,7 @@
 #include "dronecan_frame.h"
 #include "esc_messages.h"
 #include "esc_node.h"
+#include "escfw_api.h"
 #include "f16.h"
 
 /* ---- the generated vectors' shapes ---- */
@@ -647,6 +648,92 @@ static void test_vectors_reassembly(void)
 }
 #endif
 
+
+/* The batch calls of escfw_api.h do what the single calls do: six nodes fed and polled one
+ * call at a time and six fed and polled in batches end in the same state with the same frames. */
+static void test_batch_calls(void)
+{
+    static esc_node alone[6], batched[6];
+    fake_motor motors[2][6];
+    esc_node *ptrs[6];
+    memset(motors, 0, sizeof motors);
+    for (uint8_t i = 0; i < 6u; i++) {
+        const esc_node_config cfg = esc_node_default_config((uint8_t)(NODE_ID + i), i);
+        CHECK_EQ(esc_node_init(&alone[i], &cfg, &motor_hw, &motors[0][i], 0u), ESC_NODE_OK);
+        CHECK_EQ(esc_node_init(&batched[i], &cfg, &motor_hw, &motors[1][i], 0u), ESC_NODE_OK);
+        ptrs[i] = &batched[i];
+    }
+    for (uint32_t step = 0; step < 300u; step++) {
+        const uint64_t now_us = 10000u * step;
+        const int16_t cmd[6] = {(int16_t)(step * 37u % 8000u), -4000, 0, 8191, -8191, (int16_t)step};
+        dc_frame frames[8];
+        esc_raw_command msg;
+        msg.len = 6u;
+        memcpy(msg.cmd, cmd, sizeof cmd);
+        uint8_t payload[ESC_RAW_COMMAND_MAX_BYTES];
+        const int len = esc_raw_command_encode(&msg, payload, sizeof payload);
+        int count = dc_encode_transfer(dc_message_id(16u, 1030u, GATEWAY), (uint8_t)(step % 32u),
+                                       ESC_RAW_COMMAND_SIGNATURE, payload, (size_t)len, frames, 6u);
+        if (step % 7u == 3u) { /* now and then a frame lost, one too long (CAN FD), one from a node itself */
+            count -= 1;
+            frames[count].id = dc_message_id(16u, 1030u, NODE_ID + 2u);
+            frames[count].len = 12u;
+            frames[count + 1] = frames[0];
+            frames[count + 1].id = dc_message_id(16u, 1030u, NODE_ID + 1u);
+            count += 2;
+        }
+        const size_t n_live = step >= 100u && step < 150u ? 5u : 6u; /* the last one "dead" for a while */
+        for (int f = 0; f < count; f++) {
+            for (size_t i = 0; i < n_live; i++) {
+                CHECK_EQ(escfw_node_on_frame(&alone[i], now_us, frames[f].id, frames[f].data,
+                                             frames[f].len), ESC_NODE_OK);
+            }
+        }
+        CHECK_EQ(escfw_nodes_on_frames(ptrs, n_live, now_us, frames, (size_t)count), ESC_NODE_OK);
+        dc_frame want[6 * ESC_NODE_MAX_FRAMES_PER_POLL], got[6 * ESC_NODE_MAX_FRAMES_PER_POLL];
+        uint8_t counts[6];
+        int32_t duties[6];
+        size_t total = 0;
+        for (size_t i = 0; i < 6u; i++) {
+            const int n = esc_node_poll(&alone[i], now_us, &want[total], ESC_NODE_MAX_FRAMES_PER_POLL);
+            CHECK(n >= 0);
+            total += (size_t)n;
+        }
+        CHECK_EQ(escfw_nodes_poll(ptrs, 6u, now_us, got, COUNT(got), counts, duties), (int)total);
+        size_t sum = 0;
+        for (size_t i = 0; i < 6u; i++) {
+            sum += counts[i];
+            CHECK_EQ(duties[i], alone[i].duty_raw);
+        }
+        CHECK_EQ(sum, total);
+        for (size_t k = 0; k < total && k < COUNT(got); k++) { /* the bytes a frame carries (not its unused tail) */
+            CHECK(want[k].id == got[k].id && want[k].len == got[k].len &&
+                  memcmp(want[k].data, got[k].data, want[k].len) == 0);
+        }
+    }
+    for (size_t i = 0; i < 6u; i++) {
+        CHECK(memcmp(&alone[i].counters, &batched[i].counters, sizeof alone[i].counters) == 0);
+        CHECK(memcmp(&alone[i].rx.counters, &batched[i].rx.counters, sizeof alone[i].rx.counters) == 0);
+        CHECK_EQ(alone[i].duty_raw, batched[i].duty_raw);
+        CHECK_EQ(motors[0][i].set_calls, motors[1][i].set_calls);
+    }
+    CHECK(alone[0].rx.counters.bad_length > 0u && alone[0].counters.commands > 250u);
+    /* arguments: nothing touched on a refusal */
+    dc_frame out[ESC_NODE_MAX_FRAMES_PER_POLL * 6];
+    uint8_t counts[6];
+    int32_t duties[6];
+    esc_node *with_null[2] = {&batched[0], NULL};
+    CHECK_EQ(escfw_nodes_on_frames(with_null, 2u, 0u, out, 1u), ESC_NODE_ERR_ARGUMENT);
+    CHECK_EQ(escfw_nodes_on_frames(ptrs, 6u, 0u, NULL, 1u), ESC_NODE_ERR_ARGUMENT);
+    CHECK_EQ(escfw_nodes_on_frames(ptrs, ESCFW_BATCH_MAX_NODES + 1u, 0u, out, 0u), ESC_NODE_ERR_ARGUMENT);
+    CHECK_EQ(escfw_nodes_poll(with_null, 2u, 0u, out, COUNT(out), counts, duties), ESC_NODE_ERR_ARGUMENT);
+    CHECK_EQ(escfw_nodes_poll(ptrs, 6u, 0u, NULL, COUNT(out), counts, duties), ESC_NODE_ERR_ARGUMENT);
+    CHECK_EQ(escfw_nodes_poll(ptrs, 6u, 0u, out, COUNT(out), counts, NULL), ESC_NODE_ERR_ARGUMENT);
+    CHECK_EQ(escfw_nodes_poll(ptrs, 6u, 0u, out, COUNT(out) - 1u, counts, duties), ESC_NODE_ERR_CAPACITY);
+    CHECK_EQ(escfw_nodes_poll(ptrs, 0u, 0u, out, 0u, counts, duties), 0);
+    CHECK_EQ(escfw_nodes_on_frames(NULL, 0u, 0u, NULL, 0u), ESC_NODE_OK);
+}
+
 int main(void)
 {
     test_f16();
@@ -662,6 +749,7 @@ int main(void)
     test_node_command_rules();
     test_node_publication_schedule();
     test_node_status_content();
+    test_batch_calls();
 #if VEC_HAVE_VECTORS
     test_vectors_float16();
     test_vectors_transfers();
