@@ -76,6 +76,25 @@ def test_lagged_stepper_and_derivative_of_thrust_are_the_same_arithmetic(model, 
     assert a == b
 
 
+def test_sway_free_stepper_is_the_full_one_while_v_is_zero():
+    """GIVEN still water and v = 0 WHEN stepped with the sway-free spec THEN the same states as the full one, bit for bit."""
+    dyn = DecoupledDynamics(load_vehicle(), current=False)
+    index, spec = dyn.zero_state_spec
+    assert index == 5 and "v" not in spec.states
+    full, free = rk4_lagged(dyn.spec, dyn.force_rows), rk4_lagged(spec, dyn.force_rows)
+    a = b = dyn.state_from((1.0, -2.0, 0.02, 0.0, 0.0, -0.3), (0.0,) * 6)
+    thrust, surfaced = (0.0,) * 6, 0
+    for i in range(3000):  # from rest: ahead and turning up to the surface, then astern and diving
+        demand = (40.0, 20.0, -30.0, -30.0, -30.0, -30.0) if i < 2000 else (-30.0, -35.0, 5.0, 5.0, 5.0, 5.0)
+        a, b = dyn.constrain(full(a, 0.001, demand, thrust, 0.4, None)), dyn.constrain(free(b, 0.001, demand, thrust, 0.4, None))
+        thrust = demand
+        surfaced += a[2] == 0.0
+        assert a == b
+    assert a[5] == 0.0 and surfaced > 100 and a[4] < 0.0
+    assert DecoupledDynamics(load_vehicle(), current=True).zero_state_spec is None
+    assert SixDofDynamics(load_vehicle(), current=False).zero_state_spec is None
+
+
 def test_fused_stepper_of_one_state():
     spec = DerivativeSpec(name="decay", states=("y",), inputs=(), prologue=(), body=(), result=("-y",))
     h = 0.1

@@ -33,6 +33,7 @@ from cuv_hil.plant.thrusters import configuration_matrix
 
 State = tuple[float, ...]
 _FORCE_ROWS = (0, 1, 2, 5)  # surge, sway, heave, yaw rows of B
+_V = 5  # index of v in the state
 
 
 class DecoupledDynamics:
@@ -50,6 +51,10 @@ class DecoupledDynamics:
         self.force = linear_map(self.force_rows, "decoupled_force")
         self.spec = derivative_spec(params, current)
         self.derivative = compile_derivative(self.spec)
+        # Still water and no thruster driving sway: v = 0 stays exactly 0, and a step from v = 0
+        # needs none of the sway terms (the paper's eq. 22-24 as printed).
+        sway_free = not current and not any(self.force_rows[1])
+        self.zero_state_spec = (_V, derivative_spec(params, current, sway=False)) if sway_free else None
 
     @staticmethod
     def state_from(eta: Vec6, nu: Vec6) -> State:
@@ -79,8 +84,14 @@ class DecoupledDynamics:
         return (*xdot[:6], 0.0, xdot[7])
 
 
-def derivative_spec(params: VehicleParams, current: bool) -> DerivativeSpec:
-    """Straight-line code with the constants written in; without current, ν_r is ν and its terms are left out."""
+def derivative_spec(params: VehicleParams, current: bool, *, sway: bool = True) -> DerivativeSpec:
+    """Straight-line code with the constants written in; without current, ν_r is ν and its terms are left out.
+
+    ``sway=False`` (still water only): the derivative at v = 0 with no sway force, v not read
+    and v̇ = 0; it equals the full one there (v·s, v·c and the sway drag are zeros).
+    """
+    if not sway and current:
+        raise ValueError("the sway-free derivative is for still water only: a current drives sway")
     h = params.hydrodynamics
     lit = const
     ur, vr, wr = ("ur", "vr", "wr") if current else ("u", "v", "w")
@@ -89,14 +100,14 @@ def derivative_spec(params: VehicleParams, current: bool) -> DerivativeSpec:
         body += ["ur = u - c * cn - s * ce", "vr = v - c * ce + s * cn", "wr = w - cd"]
     weight_minus_buoyancy = lit(-params.rigid_body.net_buoyancy_n)
     result = (
-        "u * c - v * s",
-        "u * s + v * c",
+        "u * c - v * s" if sway else "u * c",
+        "u * s + v * c" if sway else "u * s",
         "w",
         "r",
         f"(fu - ({lit(h.surge.drag_linear_kg_s)} + {lit(h.surge.drag_quadratic_kg_m)} * {magnitude(ur)}) * {ur})"
         f" * {lit(1 / h.surge.mass_kg)}",
         f"(fv - ({lit(h.sway.drag_linear_kg_s)} + {lit(h.sway.drag_quadratic_kg_m)} * {magnitude(vr)}) * {vr})"
-        f" * {lit(1 / h.sway.mass_kg)}",
+        f" * {lit(1 / h.sway.mass_kg)}" if sway else "0.0",
         f"(fw + ({weight_minus_buoyancy} if z > 0.0 else 0.0)"
         f" - ({lit(h.heave.drag_linear_kg_s)} + {lit(h.heave.drag_quadratic_kg_m)} * {magnitude(wr)}) * {wr})"
         f" * {lit(1 / h.heave.mass_kg)}",
@@ -104,8 +115,8 @@ def derivative_spec(params: VehicleParams, current: bool) -> DerivativeSpec:
         f" * {lit(1 / h.yaw.inertia_kgm2)}",
     )
     return DerivativeSpec(
-        name="decoupled_derivative",
-        states=("_x", "_y", "z", "psi", "u", "v", "w", "r"),
+        name="decoupled_derivative" if sway else "decoupled_derivative_sway_free",
+        states=("_x", "_y", "z", "psi", "u", "v" if sway else "_v", "w", "r"),
         inputs=("tau", "current_ned"),
         prologue=("cn, ce, cd = current_ned",) if current else (),
         body=tuple(body),

@@ -9,7 +9,9 @@ A model holds constants only; every method is a pure function of its arguments:
 - ``derivative(x, tau, current_ned_mps)``: dx/dt; a model built with ``current=False``
   (still water) leaves the water-relative terms out and ignores the current argument;
 - ``spec``: that derivative as straight-line code (``codegen.DerivativeSpec``), which the
-  vehicle's integrator inlines;
+  vehicle's integrator inlines; ``zero_state_spec``: None, or (i, spec) with a cheaper
+  spec that gives the same step while state component i is exactly 0 (the decoupled
+  model's sway in still water);
 - ``constrain(x)``: the surface boundary (z >= 0, no upward motion at z = 0);
 - ``constrain_rate(x, xdot)``: the same boundary on the rate (for ν̇ while floating).
 """
@@ -34,6 +36,7 @@ class Dynamics(Protocol):
     params: VehicleParams
     current: bool
     spec: DerivativeSpec
+    zero_state_spec: tuple[int, DerivativeSpec] | None
     force: Callable[[Vec6], tuple[float, ...]]
     force_rows: tuple[tuple[float, ...], ...]
     derivative: Callable[[State, tuple[float, ...], tuple[float, float, float]], State]

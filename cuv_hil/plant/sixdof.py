@@ -53,6 +53,7 @@ class SixDofDynamics:
         self.force = linear_map(self.force_rows, "sixdof_force")
         self.spec = derivative_spec(params, current)
         self.derivative = compile_derivative(self.spec)
+        self.zero_state_spec = None  # every DOF is coupled to the others
 
     @staticmethod
     def state_from(eta: Vec6, nu: Vec6) -> State:

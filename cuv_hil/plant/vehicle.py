@@ -31,8 +31,8 @@ _TRUTH = frozen_constructor(Truth)  # a Truth per step: without the frozen __ini
 
 
 class Vehicle:
-    __slots__ = ("params", "dynamics", "environment", "_t_ns", "_x", "_thrust", "_limit_n", "_rk4", "_f_of_thrust",
-                 "_constrain", "_plans", "_truth")
+    __slots__ = ("params", "dynamics", "environment", "_t_ns", "_x", "_thrust", "_limit_n", "_rk4", "_rk4_zero",
+                 "_zero_index", "_f_of_thrust", "_constrain", "_plans", "_truth")
 
     def __init__(
         self,
@@ -60,6 +60,9 @@ class Vehicle:
         self._limit_n = max_thrust_n(params.thrusters.fit)
         spec, rows = self.dynamics.spec, self.dynamics.force_rows
         self._rk4 = rk4_lagged(spec, rows)
+        # while the state's component _zero_index is exactly 0, the cheaper stepper gives the same step
+        self._zero_index, zero_spec = self.dynamics.zero_state_spec or (0, None)
+        self._rk4_zero = rk4_lagged(zero_spec, rows) if zero_spec is not None else None
         self._f_of_thrust = compile_derivative_of_thrust(spec, rows, f"{spec.name}_of_thrust")
         self._constrain = self.dynamics.constrain
         self._plans: dict[int, tuple[int, float, float, float, float]] = {}
@@ -83,6 +86,8 @@ class Vehicle:
         constrain, rk4 = self._constrain, self._rk4
         current = self.environment.current_ned_mps
         x = self._x
+        if self._rk4_zero is not None and x[self._zero_index] == 0.0:  # stays 0: the model keeps it so
+            rk4 = self._rk4_zero
         for _ in range(n):
             x = rk4(x, h, demand, thrust, weight, current)
             if not x[2] >= 0.0:  # above the surface (each model's constrain returns x unchanged at z >= 0)
