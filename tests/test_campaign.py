@@ -14,13 +14,20 @@ from cuv_hil.mission.results import summary, write_plots, write_table
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# 1 s of simulated time: upload, arm, AUTO and the first metre; seeds and draws make every row differ
+# 3 s of simulated time: upload, arm, AUTO and the first half metre towards a waypoint 3 m north.
+# The criterion is "closer than at the start" (3 m): in still water the vehicle heads north and passes
+# (final error measured 2.10-2.37 m over the seeds and the mass draws); seeds and draws make every row
+# differ. Against a current faster than the vehicle can swim it must fail (see HEAD_CURRENT).
 MISSION = """
 name: tiny
-duration_s: 1.0
+duration_s: 3.0
 waypoints: [{north_m: 3.0, east_m: 0.0, depth_m: 0.5}]
-criteria: {max_final_error_m: 2.8}
+criteria: {max_final_error_m: 3.0, no_failsafe: true}
 """
+# A 1 m/s current towards the south: faster than the vehicle's top speed through the water (0.55 m/s
+# at full thrust on both horizontals, Table 2's drag), so it cannot gain a metre of ground to the north:
+# it is carried away and ends farther than it started (measured 4.24-4.47 m).
+HEAD_CURRENT = "  - {kind: current, speed_mps: [0.0, 1.0], direction_deg: [180.0], sigma_mps: 0.0}\n"
 
 
 def _campaign(tmp_path: Path, extra: str = "", seeds: int = 10, draws: int = 2) -> Path:
@@ -77,8 +84,9 @@ def _table(path: Path) -> list[dict]:
 def test_twenty_runs_give_the_same_table_on_the_local_pool_and_on_dask(tmp_path):
     from dask.distributed import LocalCluster
 
-    # GIVEN a 20-run campaign (10 seeds x 2 parameter draws) of a short mission
-    campaign, base = load_campaign(_campaign(tmp_path))
+    # GIVEN a 20-run campaign (5 seeds x 2 parameter draws x still water or a head current) of a short
+    # mission: the still-water runs pass, the runs in the head current fail
+    campaign, base = load_campaign(_campaign(tmp_path, HEAD_CURRENT, seeds=5))
     # WHEN it runs on two local processes and on a Dask cluster of two worker processes on loopback
     local = run_campaign(campaign, base, LocalPool(2), tmp_path / "local")
     with LocalCluster(host="127.0.0.1", n_workers=2, threads_per_worker=1, processes=True,
@@ -95,18 +103,28 @@ def test_twenty_runs_give_the_same_table_on_the_local_pool_and_on_dask(tmp_path)
     assert len(a) == 20 and a == b
     assert all(not row["error"] for row in a), a
     assert len({row["final_error_m"] for row in a}) == 20
+    # AND the verdicts follow the physics: in still water the vehicle gains ground to the north and
+    # passes; in the head current it loses ground (its last north is south of the start) and fails
+    for row in local:
+        in_current = row.labels["current_speed_mps"] > 0.0
+        last_north_m = row.track[-1][1]
+        assert row.passed is not in_current, (row.labels, row.metrics)
+        assert (last_north_m < 0.0) if in_current else (last_north_m > 0.2), (row.labels, row.track[-1])
+    # AND the failed runs' logs are kept, the passed ones' are not
+    assert sorted(Path(r.log).name for r in local if r.log) == sorted(f"run-{r.index:05d}.mcap" for r in local if not r.passed)
     # AND the outputs: a summary with a pass rate and percentiles, plots of errors and worst tracks
     doc = summary(local)
-    assert doc["runs"] == 20 and 0.0 <= doc["pass_rate"] <= 1.0
+    assert doc["runs"] == 20 and doc["pass_rate"] == 0.5
     assert doc["percentiles"]["final_error_m"]["p5"] <= doc["percentiles"]["final_error_m"]["p95"]
     assert [Path(p).name for p in write_plots(local, tmp_path / "local")] == ["distributions.png", "worst_tracks.png"]
 
 
 @pytest.mark.slow
 def test_a_crashed_run_is_recorded_and_a_failed_run_keeps_its_log(tmp_path):
-    # GIVEN a grid cell whose DVL rate is invalid (its runs cannot even be built) and a mission that must fail
+    # GIVEN a grid cell whose DVL rate is invalid (its runs cannot even be built) and a mission that must
+    # fail (within 1 cm of a waypoint 3 m away after 3 s: the top speed alone would take 5.5 s)
     path = _campaign(tmp_path, "  - {kind: values, field: sensors.dvl.rate_hz, values: [10.0, -1.0]}\n", seeds=1, draws=1)
-    (tmp_path / "tiny.yaml").write_text(MISSION.replace("max_final_error_m: 2.8", "max_final_error_m: 0.01"))
+    (tmp_path / "tiny.yaml").write_text(MISSION.replace("max_final_error_m: 3.0", "max_final_error_m: 0.01"))
     campaign, base = load_campaign(path)
     # WHEN the campaign runs
     rows = run_campaign(campaign, base, LocalPool(2), tmp_path / "out")
@@ -166,10 +184,10 @@ def test_cli_campaign_writes_table_summary_and_plots(tmp_path, capsys):
 
     from cuv_hil.cli import main
 
-    path = _campaign(tmp_path, seeds=2, draws=1)
+    path = _campaign(tmp_path, seeds=2, draws=1)  # still water: both runs pass
     code = main(["campaign", str(path), "--workers", "1", "--out", str(tmp_path / "out"), "--json"])
     doc = json.loads(capsys.readouterr().out)
-    assert code == (0 if doc["passed"] == 2 else 1) and doc["runs"] == 2
+    assert doc["runs"] == 2 and doc["passed"] == 2 and code == 0
     assert doc["executor"] == "local process pool, 1 workers"
     assert len(_table(tmp_path / "out/results.csv")) == 2
     assert json.loads((tmp_path / "out/summary.json").read_text())["runs"] == 2
