@@ -17,6 +17,9 @@ from cuv_hil.system import build_plant, close_all, load_run_config
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "configs" / "missions"
+# 1.5 s towards a point 3 m north: "closer than at the start" (3.0 m) passes on the physics (it gains
+# 0.23-0.28 m over seeds 1-5; a 2.8 m limit passed by 3-8 cm only); 1 cm fails (the top speed of 0.55 m/s
+# alone would take 5.5 s)
 TINY = "name: tiny\nduration_s: 1.5\nwaypoints: [{north_m: 3.0, east_m: 0.0, depth_m: 0.5}]\ncriteria: {max_final_error_m: %s}\n"
 
 
@@ -55,7 +58,7 @@ def test_paper_missions_pass(name):
 
 
 def test_cli_exit_code_is_the_verdict_and_outputs_are_written(tmp_path, capsys):
-    for limit, code in (("2.8", 0), ("0.01", 1)):
+    for limit, code in (("3.0", 0), ("0.01", 1)):
         path = tmp_path / f"tiny-{code}.yaml"
         path.write_text(TINY % limit)
         out = tmp_path / f"out-{code}"
