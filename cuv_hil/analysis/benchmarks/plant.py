@@ -109,7 +109,7 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         return f"= {us_value * 1e3 / float_ns:.0f} Python multiply-adds"
 
     progress("reference: Fossen's REMUS 100 step")
-    remus_us, remus_step_us = _remus_us(per_call_ns)
+    remus_us, remus_step_us, remus_cpu_us = _remus_us(per_call_ns, min_time_s)
 
     progress("decoupled model + sensors")
     vehicle = Vehicle(params, "decoupled", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
@@ -121,9 +121,10 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         produced[0] += len(suite.sample(vehicle.truth()))
 
     us = per_call_ns(with_sensors) / 1e3
+    cpu_us = _cpu_per_call_ns(with_sensors, min_time_s) / 1e3
     per_step = produced[0] * _MS / max(1, vehicle.t_ns)
     rows.append(Row("decoupled: 1 ms step + truth + sensors at their rates", us, "us", "<= 10 us", us <= 10.0,
-                    f"{in_floats(us)}; {per_step:.2f} samples per step"))
+                    f"{in_floats(us)}; {per_step:.2f} samples per step; CPU {cpu_us:.2f} us"))
     bare = Vehicle(params, "decoupled", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
     us_bare = per_call_ns(lambda: bare.step(DEMAND, _MS)) / 1e3
     rows.append(Row("decoupled: 1 ms step alone", us_bare, "us", note=f"{in_floats(us_bare)}; RK4 + lag + surface"))
@@ -131,15 +132,18 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     progress("6-DOF model")
     six = Vehicle(params, "sixdof", still_water(), eta0=(0.0, 0.0, 3.0, 0.0, 0.0, 0.0))
     us6 = per_call_ns(lambda: six.step(DEMAND, _MS)) / 1e3
+    cpu6_us = _cpu_per_call_ns(lambda: six.step(DEMAND, _MS), min_time_s) / 1e3
     rows.append(Row("6-DOF: 1 ms step", us6, "us", "<= 30 us", us6 <= 30.0,
-                    f"{in_floats(us6)}; couplings and Coriolis on; Fossen's PVS REMUS 100: ~85 us"))
+                    f"{in_floats(us6)}; couplings and Coriolis on; CPU {cpu6_us:.2f} us"))
     rows.append(Row("reference: Fossen's PVS REMUS 100 dynamics() step, this run", remus_us, "us",
                     note=f"the issue's ~85 us; with attitudeEuler (his main loop's step) {remus_step_us:.1f} us; "
-                         f"{in_floats(remus_us)}"))
+                         f"{in_floats(remus_us)}; CPU {remus_cpu_us:.1f} us"))
     rows.append(Row("decoupled + sensors / REMUS 100 step", us / remus_us, "x", f"<= {10 / _REMUS_US:.3f} (10/85)",
-                    us / remus_us <= 10 / _REMUS_US, f"= {us / remus_us * _REMUS_US:.1f} us on an 85 us host"))
+                    us / remus_us <= 10 / _REMUS_US,
+                    f"= {us / remus_us * _REMUS_US:.1f} us on an 85 us host; in CPU time {cpu_us / remus_cpu_us:.3f}"))
     rows.append(Row("6-DOF step / REMUS 100 step", us6 / remus_us, "x", f"<= {30 / _REMUS_US:.3f} (30/85)",
-                    us6 / remus_us <= 30 / _REMUS_US, f"= {us6 / remus_us * _REMUS_US:.1f} us on an 85 us host"))
+                    us6 / remus_us <= 30 / _REMUS_US,
+                    f"= {us6 / remus_us * _REMUS_US:.1f} us on an 85 us host; in CPU time {cpu6_us / remus_cpu_us:.3f}"))
 
     progress(f"batched, K = {k}")
     eta0 = np.zeros((6, k))
@@ -163,8 +167,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     return rows
 
 
-def _remus_us(per_call_ns) -> tuple[float, float]:
-    """µs per ``dynamics()`` call and per main-loop step (with ``attitudeEuler``) of Fossen's REMUS 100.
+def _remus_us(per_call_ns, min_time_s: float) -> tuple[float, float, float]:
+    """µs per ``dynamics()`` call, per main-loop step (with ``attitudeEuler``), and CPU µs per ``dynamics()``.
 
     A turning, diving run at full propeller speed (his ``stepInput``: rudder 5°, stern
     plane -5°, 1525 rpm) at his default 0.02 s sample time; the state is carried on, so
@@ -180,4 +184,4 @@ def _remus_us(per_call_ns) -> tuple[float, float]:
     def step() -> None:
         state[0], state[1], state[2] = remus.step(state[0], state[1], state[2], control, 0.02)
 
-    return per_call_ns(dynamics) / 1e3, per_call_ns(step) / 1e3
+    return per_call_ns(dynamics) / 1e3, per_call_ns(step) / 1e3, _cpu_per_call_ns(dynamics, min_time_s) / 1e3
