@@ -18,6 +18,7 @@ from cuv_hil.analysis.paper.hil_trace import TUNED_Q, run_traced, scenario, with
 VARIANTS = {"with EKF": ("ekf", False), "without EKF (raw)": ("raw", False), "with EKF, tuned Q": ("ekf", True)}
 START_NE = (0.0, 0.0)
 DURATION_S = 180.0  # s; *assumed*: the ~42 m run at ≤ 0.55 m/s (~80 s) and the settling after it
+OTHER_SEEDS = (2, 3)  # full runs only: the claim is judged on seed 1, and checked on these with and without the EKF
 
 
 def point_run(estimator: str, tuned_q: bool, duration_s: float, seed: int) -> dict:
@@ -38,8 +39,15 @@ def run(out_dir: Path, *, quick: bool = False, progress=lambda s: None, mapper=m
     # 90 s neither run had settled, at 180 s the EKF's has), so the tests judge what the full run does
     duration_s = DURATION_S
     variants = {k: v for k, v in VARIANTS.items() if not (quick and v[1])}
-    progress("fig7: " + ", ".join(variants))
-    runs = dict(zip(variants, mapper(_one, [(*v, duration_s, seed) for v in variants.values()])))
+    pairs = {"with EKF": VARIANTS["with EKF"], "without EKF (raw)": VARIANTS["without EKF (raw)"]}
+    others = [(s, k) for s in (() if quick else OTHER_SEEDS) for k in pairs]
+    progress("fig7: " + ", ".join(variants) + (f"; seeds {', '.join(map(str, OTHER_SEEDS))} too" if others else ""))
+    jobs = [(*v, duration_s, seed) for v in variants.values()] + [(*pairs[k], duration_s, s) for s, k in others]
+    done = list(mapper(_one, jobs))  # one map: every run in the pool at once
+    runs = dict(zip(variants, done[:len(variants)]))
+    other_runs: dict[int, dict] = {}
+    for (s, k), r in zip(others, done[len(variants):]):
+        other_runs.setdefault(s, {})[k] = r["metrics"]
     target = runs["with EKF"]["target_ne"]
     plotting.paths(out_dir / "fig7_paths.png", "Fig. 7: origin → (−30, −30), true paths",
                    {k: r["truth_ne"] for k, r in runs.items()}, target=target)
@@ -48,7 +56,7 @@ def run(out_dir: Path, *, quick: bool = False, progress=lambda s: None, mapper=m
                     {k: (r["t_s"], np.hypot(*(r["truth_ne"] - np.asarray(target)).T)) for k, r in runs.items()},
                     hline=metrics.SETTLE_RADIUS_M)
     parts = metrics.verdict_fig7(runs["with EKF"]["metrics"], runs["without EKF (raw)"]["metrics"])
-    return {
+    out = {
         "seed": seed,
         "duration_s": duration_s,
         "runs": {k: r["metrics"] for k, r in runs.items()},
@@ -56,6 +64,12 @@ def run(out_dir: Path, *, quick: bool = False, progress=lambda s: None, mapper=m
         "verdict": all(parts.values()),
         "figures": ["fig7_paths.png", "fig6_thrusters.png", "fig7_distance.png"],
     }
+    if other_runs:
+        out["other_seeds"] = {}
+        for s, by_name in other_runs.items():
+            p = metrics.verdict_fig7(by_name["with EKF"], by_name["without EKF (raw)"])
+            out["other_seeds"][str(s)] = {"runs": by_name, "verdict_parts": p, "verdict": all(p.values())}
+    return out
 
 
 def _one(args: tuple[str, bool, float, int]) -> dict:

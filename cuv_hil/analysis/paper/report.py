@@ -83,12 +83,16 @@ def verdict_rows(metrics: dict) -> list[tuple[str, str, str]]:
         m = metrics["fig7"]
         e, r = m["runs"]["with EKF"], m["runs"]["without EKF (raw)"]
         parts = ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in m["verdict_parts"].items())
+        others = "".join(
+            f"; seed {s}: {', '.join(k for k, v in o['verdict_parts'].items() if v) or 'none'} of the three"
+            for s, o in m.get("other_seeds", {}).items())
         rows.append((CLAIMS["fig7"],
                      f"TV {e['thrust_total_variation_n']:.0f} vs {r['thrust_total_variation_n']:.0f} N, "
                      f"∫F² {e['thrust_squared_integral_n2s']:.0f} vs {r['thrust_squared_integral_n2s']:.0f} N²s, "
                      f"overshoot {e['overshoot_m']:.2f} vs {r['overshoot_m']:.2f} m, "
-                     f"settling {_fmt([e['settling_time_s']], 1)} vs {_fmt([r['settling_time_s']], 1)} s ({parts})",
-                     _yes(m["verdict"])))
+                     f"settling {_fmt([e['settling_time_s']], 1)} vs {_fmt([r['settling_time_s']], 1)} s ({parts}){others}",
+                     _yes(m["verdict"]) + ("" if "other_seeds" not in m else " on seed 1; on seeds "
+                                           + ", ".join(f"{s}: {_yes(o['verdict'])}" for s, o in m["other_seeds"].items()))))
     return rows
 
 
