@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "paper.md").read_text()
 FULL = json.loads((ROOT / "docs" / "paper_figures" / "metrics.json").read_text())
 # the claims whose quick verdict the page reports to be the full run's too (docs/paper.md, "Verdicts")
-SAME_IN_FULL = ("fig4", "fig7")
+SAME_IN_FULL = ("fig4", "fig5", "fig7")
 
 
 def _fresh_verdicts() -> dict[str, str]:
