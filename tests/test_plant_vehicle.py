@@ -61,6 +61,18 @@ def test_truth_nu_dot_is_the_derivative_at_the_state():
     assert t1.t_ns == t0.t_ns + MS and v.truth() is t1  # cached until the next step
 
 
+def test_still_water_truth_is_the_model_derivative_bit_for_bit():
+    """GIVEN still water and v = 0 (the sway-free stepper and derivative) THEN truth's ν̇ is the full model's, exactly."""
+    v = Vehicle(PARAMS, "decoupled", still_water(), eta0=(0, 0, 0.3, 0, 0, -0.4))
+    dyn = v.dynamics
+    for _ in range(3000):  # turning, rising to the surface and floating there
+        v.step((FULL, 10.0, -20.0, -20.0, -20.0, -20.0), MS)
+        t = v.truth()
+        x = dyn.state_from(t.eta, t.nu)
+        assert t.nu_dot == dyn.nu_of(dyn.constrain_rate(x, dyn.derivative(x, dyn.force(t.thrust_n), t.current_ned_mps)))
+    assert t.eta[2] == 0.0 and t.nu[1] == 0.0
+
+
 def test_dynamics_by_name_or_object_and_start_above_the_surface_clamped():
     by_name = Vehicle(PARAMS, "sixdof", still_water(), eta0=(0, 0, -1.0, 0, 0, 0), nu0=(0, 0, -0.5, 0, 0, 0))
     by_object = Vehicle(PARAMS, SixDofDynamics(PARAMS), still_water(), t0_ns=7)

@@ -32,7 +32,7 @@ _TRUTH = frozen_constructor(Truth)  # a Truth per step: without the frozen __ini
 
 class Vehicle:
     __slots__ = ("params", "dynamics", "environment", "_t_ns", "_x", "_thrust", "_limit_n", "_rk4", "_rk4_zero",
-                 "_zero_index", "_f_of_thrust", "_constrain", "_plans", "_truth")
+                 "_zero_index", "_f_of_thrust", "_f_zero", "_constrain", "_plans", "_truth")
 
     def __init__(
         self,
@@ -64,6 +64,8 @@ class Vehicle:
         self._zero_index, zero_spec = self.dynamics.zero_state_spec or (0, None)
         self._rk4_zero = rk4_lagged(zero_spec, rows) if zero_spec is not None else None
         self._f_of_thrust = compile_derivative_of_thrust(spec, rows, f"{spec.name}_of_thrust")
+        # the same ν̇ there (the rates of the positions, which no truth reports, may differ in the sign of a zero)
+        self._f_zero = compile_derivative_of_thrust(zero_spec, rows, f"{zero_spec.name}_of_thrust") if zero_spec else None
         self._constrain = self.dynamics.constrain
         self._plans: dict[int, tuple[int, float, float, float, float]] = {}
         self._truth: Truth | None = None
@@ -105,7 +107,8 @@ class Vehicle:
         if self._truth is None:
             dyn, x = self.dynamics, self._x
             current = self.environment.current_ned_mps
-            xdot = self._f_of_thrust(x, self._thrust, current)
+            f = self._f_zero if self._f_zero is not None and x[self._zero_index] == 0.0 else self._f_of_thrust
+            xdot = f(x, self._thrust, current)
             if not x[2] > 0.0:  # at the surface (each model's constrain_rate returns xdot unchanged at z > 0)
                 xdot = dyn.constrain_rate(x, xdot)
             eta, nu = dyn.eta_nu(x)
