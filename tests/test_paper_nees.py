@@ -22,7 +22,8 @@ def _per_state(truth: str) -> dict[str, float]:
 
 def test_on_its_own_model_the_filter_is_consistent_in_the_acceleration():
     # the truth's u̇ is a random walk of Q_u̇ per 4 ms tick, as eq. (25) says: a filter that applies Q per
-    # step right reads ~1 (8 seeds × 100 nearly independent samples: ±0.1); Q twice or per second would not
+    # step right reads ~1 (8 seeds × 100 nearly independent samples: ±0.1); a Q c times too large reads
+    # (1 + c)/(2c) for K ≪ 1: per second taken for per step (c = 250 or 1/250) fails this, twice (0.75) only just
     assert _per_state("model truth")["u̇"] == pytest.approx(1.0, abs=0.2)
 
 
