@@ -201,3 +201,16 @@ def test_a_chunk_compressed_as_it_grows_reads_back_with_crc_validation(tmp_path,
     summary = reader.get_summary()
     assert summary.statistics.chunk_count == 3
     assert all(c.compressed_size < c.uncompressed_size / 2 for c in summary.chunk_indexes)
+
+
+def test_append_many_writes_its_records_in_order_and_refuses_a_bad_time(tmp_path):
+    rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=SimClock())
+    a, layout = rec.packed_channel_like("/a", {"x": 1.0})
+    b, _ = rec.packed_channel_like("/b", {"x": 1.0})
+    assert rec.append_many([(a, 5, layout.struct.pack(1.0)), (b, 5, layout.struct.pack(2.0)), (a, 9, layout.struct.pack(3.0))])
+    with pytest.raises(LogSchemaError, match="/b"):
+        rec.append_many([(b, -1, layout.struct.pack(4.0))])
+    stats = rec.close()
+    assert stats.written == {"/a": 2, "/b": 1}
+    got = [(m.topic, m.t_ns, m.data["x"]) for m in open_log(tmp_path / "f.mcap").messages()]
+    assert got == [("/a", 5, 1.0), ("/b", 5, 2.0), ("/a", 9, 3.0)]

@@ -80,7 +80,7 @@ class AutopilotTelemetry:
         self._origin = origin
         self._now = now
         self._steps = 0
-        self._append = recorder.append
+        self._append_many = recorder.append_many
         self._mode_bytes: dict[str, bytes] = {}
         self._output_id: int | None = None
         self._estimate: tuple | None = None  # (channel id, packers: base, with x and P_diag, with P too)
@@ -103,19 +103,20 @@ class AutopilotTelemetry:
         if self._output_id is None:
             self._output_id = declare_packed(self._rec, "/autopilot/output",
                                              {"mode": mode_name, "thrust_n": thrust_n, "duty_pct": duty_pct}, data)
-        self._append(self._output_id, t_ns, data)
+        records = [(self._output_id, t_ns, data)]  # the step's records, appended at once
         estimator = getattr(navigator, "estimator", None)
         estimate = estimator.estimate() if estimator is not None else None
         if estimate is not None:
             pose_step = self._steps % _POSE_EVERY_STEPS == 0
-            self._log_estimate(t_ns, estimate, getattr(estimator, "filter", None), pose_step)
+            records.append(self._estimate_record(t_ns, estimate, getattr(estimator, "filter", None), pose_step))
             if pose_step:
-                self._pose(t_ns, estimate)
+                records += self._pose(t_ns, estimate)
+        self._append_many(records)
         if snapshot:
             self._rec.write("/autopilot/navigation", t_ns, snapshot)
         self._steps += 1
 
-    def _log_estimate(self, t_ns: int, estimate: NavEstimate, ekf, with_p: bool) -> None:
+    def _estimate_record(self, t_ns: int, estimate: NavEstimate, ekf, with_p: bool) -> tuple[int, int, bytes]:
         values = _ESTIMATE_VALUES(estimate)
         if None in values:  # no depth estimate: JSON null, as orjson writes NaN
             values = tuple(_NAN if v is None else v for v in values)
@@ -135,7 +136,7 @@ class AutopilotTelemetry:
             data = with_all.pack(*values, *x, *p[:: n + 1], *p)
         else:
             data = with_x.pack(*values, *x, *p[:: n + 1])
-        self._append(channel_id, t_ns, data)
+        return channel_id, t_ns, data
 
     def _declare_estimate(self, t_ns: int, estimate: NavEstimate, x, p) -> tuple:
         """The estimate's packed channel (its schema as declared), with a layout per shape the
@@ -158,7 +159,7 @@ class AutopilotTelemetry:
             check_packer("/autopilot/estimate", layouts[0], message, structs[0].pack(*values))
         return channel_id, structs[0], structs[1], structs[2], n
 
-    def _pose(self, t_ns: int, est) -> None:
+    def _pose(self, t_ns: int, est) -> list[tuple[int, int, bytes]]:
         depth_m = est.depth_m if est.depth_m is not None else 0.0
         q = hil.quaternion_from_euler(0.0, 0.0, est.heading_rad)  # the EKF estimates heading only
         sec, nsec = divmod(t_ns, 1_000_000_000)
@@ -167,7 +168,7 @@ class AutopilotTelemetry:
             self._pose_id = declare_packed(
                 self._rec, "/autopilot/pose", schemas.pose_in_frame(t_ns, "ned", (est.north_m, est.east_m, depth_m), q),
                 data, schema_name=schemas.POSE_IN_FRAME)
-        self._append(self._pose_id, t_ns, data)
+        pose = (self._pose_id, t_ns, data)
         lat, lon = ned_to_lat_lon(est.north_m, est.east_m, self._origin)
         var = est.position_sigma_m**2 if math.isfinite(est.position_sigma_m) else 0.0
         data = _FIX.pack(sec, nsec, _NED, lat, lon, -depth_m, var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 0.0,
@@ -178,7 +179,7 @@ class AutopilotTelemetry:
                 schemas.location_fix(t_ns, "ned", lat, lon, -depth_m, (var, 0, 0, 0, var, 0, 0, 0, 0),
                                      schemas.COVARIANCE_APPROXIMATED),
                 data, schema_name=schemas.LOCATION_FIX)
-        self._append(self._fix_id, t_ns, data)
+        return [pose, (self._fix_id, t_ns, data)]
 
     def mode(self, t_ns: int, previous: str, mode: str) -> None:
         self._rec.write("/autopilot/mode", t_ns, {"mode": mode, "previous": previous})

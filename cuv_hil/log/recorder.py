@@ -427,6 +427,25 @@ class Recorder:
                 return self._error is None
             return self._queue_one(channel_id, t_ns, data, t_ns, count)
 
+    def append_many(self, records: Sequence[tuple[int, int, bytes]]) -> bool:
+        """:meth:`append` of several ``(channel id, t_ns, data)`` records at once (a
+        component's records of one tick: one lock and one flush check for them all)."""
+        with self._lock:
+            if self._writing:
+                add, size = self._add, 0
+                for channel_id, t_ns, data in records:
+                    if t_ns.__class__ is int and 0 <= t_ns < _TIME_END and self._writing:
+                        size = add(channel_id, t_ns, data, t_ns, 0)
+                    else:  # refused with the topic named (LogSchemaError)
+                        self._queue_one(channel_id, t_ns, data, t_ns)
+                now_ns = self._clock.now_ns()
+                if now_ns >= self._flush_due_ns or size >= self._chunk_size:
+                    self._flush(now_ns)
+                return self._error is None
+            for channel_id, t_ns, data in records:
+                self._queue_one(channel_id, t_ns, data, t_ns)
+            return False
+
     def _queue_one(self, channel_id: int, t_ns: int, data: bytes, publish_ns: int, sequence: int = 0) -> bool:
         if self._error is not None or self._closed:
             self._dropped[self._topic_of[channel_id]] += 1

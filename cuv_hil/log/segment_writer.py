@@ -46,6 +46,7 @@ from cuv_hil.log.scan import MAGIC
 
 _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
 _MESSAGE_FIELDS = 2 + 4 + 8 + 8
+_OP_MESSAGE = int(Opcode.MESSAGE)  # a plain int: struct packs an IntEnum member through __index__, slower
 _MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, records' byte length
 _FOOTER_PREFIX = struct.Struct("<BQQQ")
 
@@ -129,7 +130,7 @@ class SegmentWriter:
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
         # pack first: a bad time (negative, not an int) raises before anything changes
-        header = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
+        header = _MESSAGE.pack(_OP_MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
         chunk = self._chunk
         index = self._message_index.get(channel_id)
         if index is None:
@@ -152,7 +153,7 @@ class SegmentWriter:
         makes message indexes optional, readers fall back to reading the chunk, and the merge
         that finishes a log writes them). Raises ``struct.error`` for a time that does not pack,
         before anything changes. Returns the open chunk's size in bytes."""
-        header = _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
+        header = _MESSAGE.pack(_OP_MESSAGE, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
         chunk = self._chunk
         chunk += header
         chunk += data
@@ -210,7 +211,7 @@ class SegmentWriter:
         if not records:
             return
         pack = _MESSAGE.pack
-        opcode = Opcode.MESSAGE
+        opcode = _OP_MESSAGE
         chunk = self._chunk
         for channel_id, log_time, data, publish_time, sequence in records:
             chunk += pack(opcode, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)

@@ -48,6 +48,7 @@ class PlantTelemetry:
         self._ticks = 0
         self._status_t_ns = [-1] * len(_ESC_NAMES)
         self._append = recorder.append
+        self._append_many = recorder.append_many
         # per sample type: (channel id or None before its first sample, topic, field names, packer)
         self._samples: dict[type, list] = {}
         self._truth_id: int | None = None
@@ -70,14 +71,12 @@ class PlantTelemetry:
                 "eta": truth.eta, "nu": truth.nu, "nu_dot": truth.nu_dot, "thrust_n": truth.thrust_n,
                 "esc_duty_pct": esc_duty_pct, "current_ned_mps": truth.current_ned_mps,
             }, data)
-        append = self._append
-        append(self._truth_id, t_ns, data)
+        records = [(self._truth_id, t_ns, data)]  # the tick's records, appended at once
         for sample in samples:
             known = self._samples.get(sample.__class__)
             if known is None:
                 known = self._first_sample(sample)
-            else:
-                append(known[0], sample.t_ns, known[1](sample))
+            records.append((known[0], sample.t_ns, known[1](sample)))
         if self._ticks % _POSE_EVERY_TICKS == 0:
             x, y, z, phi, theta, psi = truth.eta
             q = hil.quaternion_from_euler(phi, theta, psi)
@@ -86,17 +85,18 @@ class PlantTelemetry:
             if self._pose_id is None:
                 self._pose_id = declare_packed(self._rec, "/plant/pose", schemas.pose_in_frame(t_ns, "ned", (x, y, z), q),
                                                data, schema_name=schemas.POSE_IN_FRAME)
-            append(self._pose_id, t_ns, data)
+            records.append((self._pose_id, t_ns, data))
             lat, lon = ned_to_lat_lon(x, y, self._origin)
             data = _FIX.pack(sec, nsec, _NED, lat, lon, -z, *_ZERO_COVARIANCE, schemas.COVARIANCE_UNKNOWN)
             if self._fix_id is None:
                 self._fix_id = declare_packed(self._rec, "/plant/fix", schemas.location_fix(t_ns, "ned", lat, lon, -z),
                                               data, schema_name=schemas.LOCATION_FIX)
-            append(self._fix_id, t_ns, data)
+            records.append((self._fix_id, t_ns, data))
+        self._append_many(records)
         self._ticks += 1
 
     def _first_sample(self, sample) -> list:
-        """Declare a sample type's topic from its first sample (logged here) and build its packer."""
+        """Declare a sample type's topic from its first sample and build its packer."""
         name = type(sample).__name__
         topic = f"/plant/sensors/{SENSOR_TOPICS.get(name, name.lower())}"
         names = tuple(f.name for f in fields(sample) if f.name != "t_ns")
@@ -104,7 +104,6 @@ class PlantTelemetry:
         pack = _sample_packer(Layout(layout_of(message)), names)
         channel_id = declare_packed(self._rec, topic, message, pack(sample))
         known = self._samples[sample.__class__] = [channel_id, pack]
-        self._append(channel_id, sample.t_ns, pack(sample))
         return known
 
     def command(self, t_ns: int, raw_command: tuple[int, ...] | None, failsafe: bool) -> None:
