@@ -25,6 +25,7 @@ from typing import NamedTuple
 from cuv_hil.autopilot.params import AllocationParams, PwmMapParams, ThrusterFitParams
 
 Thrusts = tuple[float, float, float, float, float, float]  # HL, HR, VFL, VFR, VBL, VBR in N
+_copysign = math.copysign
 
 
 def clip(value: float, lo: float, hi: float) -> float:
@@ -45,10 +46,26 @@ def duty_to_thrust_n(duty_pct: float, fit: ThrusterFitParams) -> float:
 
 def thrust_to_duty_pct(thrust_n: float, fit: ThrusterFitParams) -> float:
     """The duty that gives ``thrust_n`` by the fit (0 below ``min_thrust_n`` and for NaN, clamped at full duty)."""
-    if not abs(thrust_n) >= fit.min_thrust_n or thrust_n == 0.0:  # NaN fails every comparison: off
+    magnitude = abs(thrust_n)
+    if not magnitude >= fit.min_thrust_n or thrust_n == 0.0:  # NaN fails every comparison: off
         return 0.0
-    d = (abs(thrust_n) + fit.offset_n) / fit.slope_n_per_pct
-    return math.copysign(min(d, fit.max_duty_pct), thrust_n)
+    d = (magnitude + fit.offset_n) / fit.slope_n_per_pct
+    full = fit.max_duty_pct
+    return _copysign(full if full < d else d, thrust_n)  # min(d, full)
+
+
+def thrusts_to_duty_pct(thrust_n: Thrusts, fit: ThrusterFitParams) -> tuple[float, ...]:
+    """``thrust_to_duty_pct`` of each thruster (the control step's form: the fit read once for all six)."""
+    floor, offset, slope, full = fit.min_thrust_n, fit.offset_n, fit.slope_n_per_pct, fit.max_duty_pct
+    out = []
+    for t in thrust_n:
+        magnitude = abs(t)
+        if not magnitude >= floor or t == 0.0:
+            out.append(0.0)
+        else:
+            d = (magnitude + offset) / slope
+            out.append(_copysign(full if full < d else d, t))
+    return tuple(out)
 
 
 def duty_pct_to_pwm_us(duty_pct: float, pwm: PwmMapParams, reversed_: bool = False) -> int:

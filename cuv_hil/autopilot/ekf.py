@@ -34,7 +34,7 @@ sigma and trace limits) and the state checked for NaN; ``health()`` says why not
 from __future__ import annotations
 
 import math
-import operator
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,6 +129,80 @@ class _Floats:
         obj.__dict__[self.array], obj.__dict__[self.floats] = value, None
 
 
+class _OfUpdate:
+    """A filterpy attribute of the last scalar update: ``x_post``, ``P_post``, ``K``, ``y``, ``S``, ``SI``,
+    and filterpy's caches of the likelihoods (``_log_likelihood``, ``_likelihood``, ``_mahalanobis``).
+
+    A scalar update stores one record, (x, P, K, y, S, 1/S) as floats, instead of nine attributes
+    (three updates a tick made that a good part of an update). Reading an attribute builds its
+    array from the newest record, once (kept while that record is the newest); a value written
+    (filterpy's own ``update``, a user) stands until the next update's record replaces it, as
+    filterpy's next update rebinds its attributes. The likelihood caches read None after an
+    update: filterpy's properties then compute them from ``y`` and ``S``/``SI``, as after its own.
+    """
+
+    def __init__(self, field: int | None = None, shape: tuple[int, int] | None = None) -> None:
+        self.field, self.shape = field, shape
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.key = f"_{name}_of_update"
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        d = obj.__dict__
+        record = d.get("_update")
+        held = d.get(self.key)
+        if held is not None and held[0] is record:
+            return held[1]
+        if self.field is None or record is None:
+            return None
+        value = record[self.field]
+        a = np.array(value if type(value) is list else [value], dtype=float).reshape(self.shape)
+        d[self.key] = (record, a)
+        return a
+
+    def __set__(self, obj, value) -> None:
+        d = obj.__dict__
+        d[self.key] = (d.get("_update"), value)
+
+
+_RAW_6X6 = struct.Struct("36d")  # a 6×6 float64 array's buffer, row major (F, P in the prediction)
+_cos, _sin, _remainder, _isfinite = math.cos, math.sin, math.remainder, math.isfinite
+_PI, _TAU = math.pi, math.tau
+_dot, _add = np.dot, np.add
+
+
+def unit_row_update(
+    x: list[float], P: list[float], index: int, y: float, s: float
+) -> tuple[list[float], list[float], list[float], float]:
+    """(x, P, K, 1/s) after a scalar measurement of state ``index`` with residual ``y`` and innovation variance ``s``.
+
+    ``x`` (6) and ``P`` (36, row major) as floats, not changed. K = P[:, i]/s (as col·(1/s)),
+    x += K·y, P −= P[:, i]·Kᵀ: written out over the 36 entries because a loop or NumPy costs 2–4×
+    more here; the same operations filterpy-style NumPy code does elementwise, so the same bits.
+    The heading of the new state is wrapped when it is the state measured.
+    """
+    x0, x1, x2, x3, x4, x5 = x
+    (p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17,
+     p18, p19, p20, p21, p22, p23, p24, p25, p26, p27, p28, p29, p30, p31, p32, p33, p34, p35) = P
+    inv = 1.0 / s
+    c0, c1, c2, c3, c4, c5 = P[index::6]
+    g0, g1, g2, g3, g4, g5 = gain = [c0 * inv, c1 * inv, c2 * inv, c3 * inv, c4 * inv, c5 * inv]
+    if index == PSI:
+        wrapped = _remainder(x0 + g0 * y, _TAU)  # wrap_pi
+        x = [_PI if wrapped == -_PI else wrapped, x1 + g1 * y, x2 + g2 * y, x3 + g3 * y, x4 + g4 * y, x5 + g5 * y]
+    else:
+        x = [x0 + g0 * y, x1 + g1 * y, x2 + g2 * y, x3 + g3 * y, x4 + g4 * y, x5 + g5 * y]
+    P = [p0 - c0 * g0, p1 - c0 * g1, p2 - c0 * g2, p3 - c0 * g3, p4 - c0 * g4, p5 - c0 * g5,
+         p6 - c1 * g0, p7 - c1 * g1, p8 - c1 * g2, p9 - c1 * g3, p10 - c1 * g4, p11 - c1 * g5,
+         p12 - c2 * g0, p13 - c2 * g1, p14 - c2 * g2, p15 - c2 * g3, p16 - c2 * g4, p17 - c2 * g5,
+         p18 - c3 * g0, p19 - c3 * g1, p20 - c3 * g2, p21 - c3 * g3, p22 - c3 * g4, p23 - c3 * g5,
+         p24 - c4 * g0, p25 - c4 * g1, p26 - c4 * g2, p27 - c4 * g3, p28 - c4 * g4, p29 - c4 * g5,
+         p30 - c5 * g0, p31 - c5 * g1, p32 - c5 * g2, p33 - c5 * g3, p34 - c5 * g4, p35 - c5 * g5]
+    return x, P, gain, inv
+
+
 class SurgeYawEkf(ExtendedKalmanFilter):
     """filterpy's EKF with eq. (25) as a nonlinear predict and scalar (and 2-D) gated updates.
 
@@ -142,20 +216,23 @@ class SurgeYawEkf(ExtendedKalmanFilter):
     ``Q``, ``x_prior``, ``P_prior``; after ``update_scalar``, ``x``, ``P``, ``x_post``,
     ``P_post``, ``K`` (6×1), ``y``, ``S``, ``SI`` (1×1: the last scalar folded in) and
     ``log_likelihood``/``mahalanobis`` of it; ``R`` is eq. (27)'s diagonal for the four channels.
-    They are held as floats and become arrays only when read (``_Floats``); a step never
-    changes an array it has handed out, it makes new values (as filterpy rebinds its arrays).
+    They are held as floats and become arrays only when read (``_Floats``, ``_OfUpdate``); a step
+    never changes an array it has handed out, it makes new values (as filterpy rebinds its arrays).
     """
 
     x = _Floats((6, 1))
     P = _Floats((6, 6))
     x_prior = _Floats((6, 1))
     P_prior = _Floats((6, 6))
-    x_post = _Floats((6, 1))
-    P_post = _Floats((6, 6))
-    K = _Floats((6, 1))
-    y = _Floats((1, 1))
-    S = _Floats((1, 1))
-    SI = _Floats((1, 1))
+    x_post = _OfUpdate(0, (6, 1))
+    P_post = _OfUpdate(1, (6, 6))
+    K = _OfUpdate(2, (6, 1))
+    y = _OfUpdate(3, (1, 1))
+    S = _OfUpdate(4, (1, 1))
+    SI = _OfUpdate(5, (1, 1))
+    _log_likelihood = _OfUpdate()
+    _likelihood = _OfUpdate()
+    _mahalanobis = _OfUpdate()
 
     def __init__(self, params: EkfParams) -> None:
         super().__init__(dim_x=6, dim_z=4)
@@ -163,8 +240,11 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         self.P = np.diag(np.array(params.initial_covariance_diag, dtype=float))
         self.set_noise(params)
         self._dt_s = 0.0
-        self._P_in = np.empty((6, 6))  # P as an array for the prediction's dot products (never handed out)
-        self._P_in_flat = self._P_in.reshape(36)
+        # The prediction's own arrays, never handed out: F as filterpy made it (and its transposed
+        # view), P in, F·P and F P Fᵀ + Q out (filled and read as raw buffers).
+        F = self.F
+        product = np.empty((6, 6))
+        self._buffers = (F, F.T, np.empty((6, 6)), np.empty((6, 6)), product, product.reshape(36))
 
     def set_noise(self, params: EkfParams) -> None:
         """R of eq. (27) and Q of eq. (28) (per second); Q is rebuilt at the next prediction."""
@@ -200,28 +280,51 @@ class SurgeYawEkf(ExtendedKalmanFilter):
 
         f(x) and the Jacobian of ``process_model``/``fill_process_jacobian``, the same operations
         in the same order (tests hold them equal), sharing cos ψ, sin ψ and the distance run.
+        P = F P Fᵀ + Q is NumPy's ``dot`` twice and an add, as filterpy's predict (BLAS fuses
+        multiply-adds there, which Python floats cannot, so it stays NumPy's for the same bits);
+        on the filter's own F and buffers, P going in and out as raw float64 (``struct``), F
+        written whole (the identity and eq. 25's eight entries) in one call.
         """
-        psi, psi_dot, north, east, u, u_dot = self.state()
-        c, s = math.cos(psi), math.sin(psi)
+        d = self.__dict__
+        xl = d["_x_l"]
+        psi, psi_dot, north, east, u, u_dot = xl if xl is not None else d["_x_a"].ravel().tolist()
+        c, s = _cos(psi), _sin(psi)
         half_dt2 = 0.5 * dt_s * dt_s
         ds = dt_s * u + half_dt2 * u_dot
-        F = self.F
-        _write_jacobian(F, c, s, ds, dt_s)
-        if dt_s != self._q_dt_s:
+        own_F, own_FT, P_in, FP, FPFT, FPFT_flat = self._buffers
+        F = d["F"]
+        if dt_s != d["_q_dt_s"]:
             self.Q = self._q_per_s * dt_s
-            self._q_dt_s = dt_s
-        self._dt_s = dt_s
-        P_in = self._P_a
-        if P_in is None:
-            self._P_in_flat[:] = self._P_l
-            P_in = self._P_in
-        P = np.dot(F, P_in).dot(F.T) + self.Q
-        x = [wrap_pi(psi + dt_s * psi_dot), psi_dot, north + c * ds, east + s * ds, u + dt_s * u_dot, u_dot]
-        self._x_l = self._x_prior_l = x
-        self._x_a = self._x_prior_a = None
-        self._P_l = P.ravel().tolist()
-        self._P_a = None
-        self._P_prior_a, self._P_prior_l = P, None
+            d["_q_dt_s"] = dt_s
+        d["_dt_s"] = dt_s
+        P_a = d["_P_a"]
+        if F is own_F and P_a is None:
+            _RAW_6X6.pack_into(  # _write_jacobian's entries, on the identity
+                F, 0,
+                1.0, dt_s, 0.0, 0.0, 0.0, 0.0,
+                0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
+                -s * ds, 0.0, 1.0, 0.0, dt_s * c, half_dt2 * c,
+                c * ds, 0.0, 0.0, 1.0, dt_s * s, half_dt2 * s,
+                0.0, 0.0, 0.0, 0.0, 1.0, dt_s,
+                0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+            )
+            _RAW_6X6.pack_into(P_in, 0, *d["_P_l"])
+            _dot(F, P_in, FP)
+            _dot(FP, own_FT, FPFT)
+            _add(FPFT, d["Q"], FPFT)
+            P = FPFT_flat.tolist()
+        else:  # an F or a P set from outside: filterpy's expression on them
+            _write_jacobian(F, c, s, ds, dt_s)
+            if P_a is None:
+                _RAW_6X6.pack_into(P_in, 0, *d["_P_l"])
+                P_a = P_in
+            P = (np.dot(F, P_a).dot(F.T) + d["Q"]).ravel().tolist()
+        wrapped = _remainder(psi + dt_s * psi_dot, _TAU)  # wrap_pi
+        x = [_PI if wrapped == -_PI else wrapped, psi_dot, north + c * ds, east + s * ds, u + dt_s * u_dot, u_dot]
+        d["_x_l"] = d["_x_prior_l"] = x
+        d["_x_a"] = d["_x_prior_a"] = None
+        d["_P_l"] = d["_P_prior_l"] = P
+        d["_P_a"] = d["_P_prior_a"] = None
 
     # ---- update
 
@@ -231,34 +334,36 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         return (wrap_pi(y) if angular else y), self.covariance()[index * 7] + variance
 
     def update_scalar(self, index: int, y: float, s: float) -> None:
-        """Fold in a scalar measurement of state ``index`` with residual ``y`` and innovation variance ``s``.
+        """Fold in a scalar measurement of state ``index`` with residual ``y`` and innovation variance ``s``."""
+        self._store_update(*unit_row_update(self.state(), self.covariance(), index, y, s), y, s)
 
-        K = P[:, i]/s (as col·(1/s)), x += K·y, P −= P[:, i]·Kᵀ: written out over the 36 entries
-        because a loop or NumPy costs 2–4× more here; the same operations filterpy-style NumPy
-        code does elementwise, so the same bits.
-        """
-        x0, x1, x2, x3, x4, x5 = self.state()
-        P = self.covariance()
-        (p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16, p17,
-         p18, p19, p20, p21, p22, p23, p24, p25, p26, p27, p28, p29, p30, p31, p32, p33, p34, p35) = P
-        inv = 1.0 / s
-        c0, c1, c2, c3, c4, c5 = P[index::6]
-        g0, g1, g2, g3, g4, g5 = gain = [c0 * inv, c1 * inv, c2 * inv, c3 * inv, c4 * inv, c5 * inv]
-        x = [x0 + g0 * y, x1 + g1 * y, x2 + g2 * y, x3 + g3 * y, x4 + g4 * y, x5 + g5 * y]
-        if index == PSI:
-            x[PSI] = wrap_pi(x[PSI])
-        P = [p0 - c0 * g0, p1 - c0 * g1, p2 - c0 * g2, p3 - c0 * g3, p4 - c0 * g4, p5 - c0 * g5,
-             p6 - c1 * g0, p7 - c1 * g1, p8 - c1 * g2, p9 - c1 * g3, p10 - c1 * g4, p11 - c1 * g5,
-             p12 - c2 * g0, p13 - c2 * g1, p14 - c2 * g2, p15 - c2 * g3, p16 - c2 * g4, p17 - c2 * g5,
-             p18 - c3 * g0, p19 - c3 * g1, p20 - c3 * g2, p21 - c3 * g3, p22 - c3 * g4, p23 - c3 * g5,
-             p24 - c4 * g0, p25 - c4 * g1, p26 - c4 * g2, p27 - c4 * g3, p28 - c4 * g4, p29 - c4 * g5,
-             p30 - c5 * g0, p31 - c5 * g1, p32 - c5 * g2, p33 - c5 * g3, p34 - c5 * g4, p35 - c5 * g5]
+    def update_gated(self, index: int, z: float, variance: float, gate_chi2: float, angular: bool = False) -> bool:
+        """``innovation`` then ``update_scalar`` unless y² > gate·S (then False, nothing changed): a tick's update."""
         d = self.__dict__
-        d["_x_l"] = d["_x_post_l"] = x
-        d["_P_l"] = d["_P_post_l"] = P
-        d["_K_l"], d["_y_l"], d["_S_l"], d["_SI_l"] = gain, [y], [s], [inv]
-        d["_x_a"] = d["_x_post_a"] = d["_P_a"] = d["_P_post_a"] = d["_K_a"] = d["_y_a"] = d["_S_a"] = d["_SI_a"] = None
-        d["_log_likelihood"] = d["_likelihood"] = d["_mahalanobis"] = None
+        x, P = d["_x_l"], d["_P_l"]
+        if x is None:
+            x = d["_x_a"].ravel().tolist()
+        if P is None:
+            P = d["_P_a"].ravel().tolist()
+        y = z - x[index]
+        if angular:
+            y = _remainder(y, _TAU)  # wrap_pi
+            if y == -_PI:
+                y = _PI
+        s = P[index * 7] + variance
+        if y * y > gate_chi2 * s:
+            return False
+        x, P, gain, inv = unit_row_update(x, P, index, y, s)
+        d["_x_l"], d["_P_l"] = x, P
+        d["_x_a"] = d["_P_a"] = None
+        d["_update"] = (x, P, gain, y, s, inv)
+        return True
+
+    def _store_update(self, x: list[float], P: list[float], gain: list[float], inv: float, y: float, s: float) -> None:
+        d = self.__dict__
+        d["_x_l"], d["_P_l"] = x, P
+        d["_x_a"] = d["_P_a"] = None
+        d["_update"] = (x, P, gain, y, s, inv)
 
     def position_innovation(self, north_m: float, east_m: float, variance: float) -> tuple[float, float, float]:
         """(north residual, east residual, squared Mahalanobis distance) of a 2-D fix (2×2 S inverted in closed form)."""
@@ -355,6 +460,7 @@ class _Channel:
 
     params: ChannelParams
     variance: float
+    gate_chi2: float  # params.gate_chi2, read at every update
     rejected: int = 0
     in_a_row: int = 0
     resets: int = 0
@@ -371,13 +477,17 @@ class EkfEstimator:
         self.depth = DepthFilter(depth)
         self._depth_timeout_ns = int(depth.timeout_s * 1e9)
         self._imu_timeout_ns = int(ekf.health.imu_timeout_s * 1e9)
-        self._max_var = [s * s for s in ekf.health.max_sigma]
+        self._max_var = tuple(s * s for s in ekf.health.max_sigma)
+        self._max_trace = ekf.health.max_trace
         ch = ekf.channels
         self._channels = {
-            name: _Channel(c, c.sigma**2)
+            name: _Channel(c, c.sigma**2, c.gate_chi2)
             for name, c in (("heading", ch.heading), ("yaw_rate", ch.yaw_rate), ("surge_velocity", ch.surge_velocity),
                             ("surge_accel", ch.surge_accel), ("position", ch.position))
         }
+        # the channels of the 250 Hz measurements, looked up once
+        self._heading_ch, self._yaw_rate_ch = self._channels["heading"], self._channels["yaw_rate"]
+        self._surge_accel_ch = self._channels["surge_accel"]
         self._depth_invalid = 0
         self._t_ns: int | None = None
         self._last_imu_ns: int | None = None
@@ -414,10 +524,12 @@ class EkfEstimator:
         for name, ch in self._channels.items():
             ch.params = getattr(ekf.channels, name)
             ch.variance = ch.params.sigma**2
+            ch.gate_chi2 = ch.params.gate_chi2
         self.depth.retune(depth)
         self._depth_timeout_ns = int(depth.timeout_s * 1e9)
         self._imu_timeout_ns = int(ekf.health.imu_timeout_s * 1e9)
-        self._max_var = [s * s for s in ekf.health.max_sigma]
+        self._max_var = tuple(s * s for s in ekf.health.max_sigma)
+        self._max_trace = ekf.health.max_trace
         self._version += 1
 
     # ---- input
@@ -427,56 +539,56 @@ class EkfEstimator:
         self._handlers[type(m)](m)
 
     def _advance(self, t_ns: int) -> None:
-        if self._t_ns is None:
+        last = self._t_ns
+        if last is None:
             self._t_ns = t_ns
-            return
-        if t_ns > self._t_ns:
-            self.filter.propagate((t_ns - self._t_ns) * 1e-9)
+        elif t_ns > last:
+            self.filter.propagate((t_ns - last) * 1e-9)
             self._t_ns = t_ns
-        elif t_ns < self._t_ns:
+        elif t_ns < last:
             self.late += 1
 
-    def _scalar(self, name: str, index: int, z: float, angular: bool = False) -> None:
-        ch = self._channels[name]
-        y, s = self.filter.innovation(index, z, ch.variance, angular)
-        if y * y > ch.params.gate_chi2 * s:
-            self._counts_version += 1
-            ch.rejected += 1
-            ch.in_a_row += 1
-            if ch.in_a_row >= ch.params.reset_after_rejections:
-                self.filter.reset_states((index,), (z,), ch.variance)
-                ch.resets += 1
-                ch.in_a_row = 0
+    def _scalar(self, ch: _Channel, index: int, z: float, angular: bool = False) -> None:
+        if self.filter.update_gated(index, z, ch.variance, ch.gate_chi2, angular):
+            ch.in_a_row = 0
+            ch.seen = True
             return
-        ch.in_a_row = 0
-        ch.seen = True
-        self.filter.update_scalar(index, y, s)
+        self._counts_version += 1
+        ch.rejected += 1
+        ch.in_a_row += 1
+        if ch.in_a_row >= ch.params.reset_after_rejections:
+            self.filter.reset_states((index,), (z,), ch.variance)
+            ch.resets += 1
+            ch.in_a_row = 0
 
     def _on_imu(self, m: ImuMeasurement) -> None:
         rate, accel = m.gyro_rads[2], m.accel_mps2[0]
-        rate_ok, accel_ok = math.isfinite(rate), math.isfinite(accel)
+        rate_ok, accel_ok = _isfinite(rate), _isfinite(accel)
         if not (rate_ok and accel_ok):
             self._counts_version += 1
             if not rate_ok:
-                self._channels["yaw_rate"].invalid += 1
+                self._yaw_rate_ch.invalid += 1
             if not accel_ok:
-                self._channels["surge_accel"].invalid += 1
+                self._surge_accel_ch.invalid += 1
             if not (rate_ok or accel_ok):
                 return
-        self._advance(m.t_ns)
-        self._last_imu_ns = m.t_ns if self._last_imu_ns is None else max(self._last_imu_ns, m.t_ns)
+        t_ns = m.t_ns
+        self._advance(t_ns)
+        last_imu = self._last_imu_ns
+        self._last_imu_ns = t_ns if last_imu is None or t_ns > last_imu else last_imu  # the newest IMU time
         if rate_ok:
-            self._scalar("yaw_rate", PSI_DOT, rate)
+            self._scalar(self._yaw_rate_ch, PSI_DOT, rate)
         if accel_ok:
-            self._scalar("surge_accel", U_DOT, accel)
+            self._scalar(self._surge_accel_ch, U_DOT, accel)
 
     def _on_heading(self, m: HeadingMeasurement) -> None:
-        if not math.isfinite(m.heading_rad):
+        heading = m.heading_rad
+        if not _isfinite(heading):
             self._counts_version += 1
-            self._channels["heading"].invalid += 1
+            self._heading_ch.invalid += 1
             return
         self._advance(m.t_ns)
-        self._scalar("heading", PSI, m.heading_rad, angular=True)
+        self._scalar(self._heading_ch, PSI, heading, angular=True)
 
     def _on_velocity(self, m: VelocityMeasurement) -> None:
         u = m.velocity_body_mps[0]
@@ -485,7 +597,7 @@ class EkfEstimator:
             self._channels["surge_velocity"].invalid += 1
             return
         self._advance(m.t_ns)
-        self._scalar("surge_velocity", U, u)
+        self._scalar(self._channels["surge_velocity"], U, u)
 
     def _on_position(self, m: PositionFix) -> None:
         ch = self._channels["position"]
@@ -543,7 +655,7 @@ class EkfEstimator:
         return est
 
     def _has_estimate(self) -> bool:
-        return self._channels["heading"].seen and self._channels["yaw_rate"].seen
+        return self._heading_ch.seen and self._yaw_rate_ch.seen
 
     def health(self, now_ns: int | None = None) -> Health:
         reason = self._problem(now_ns)
@@ -583,15 +695,16 @@ class EkfEstimator:
             return "no estimate yet (needs heading and IMU)"
         x, P = self.filter.state(), self.filter.covariance()
         # a sum is finite only if every term is (or an overflow of huge finite terms: then look closer)
-        if not math.isfinite(sum(x) + sum(P)) and not all(map(math.isfinite, x + P)):
+        if not _isfinite(sum(x) + sum(P)) and not all(map(_isfinite, x + P)):
             return "EKF state or covariance is not finite"
-        var = P[::7]
-        if any(map(operator.gt, var, self._max_var)):
+        var = v0, v1, v2, v3, v4, v5 = P[::7]
+        m0, m1, m2, m3, m4, m5 = self._max_var
+        if v0 > m0 or v1 > m1 or v2 > m2 or v3 > m3 or v4 > m4 or v5 > m5:
             i, v, limit = next((i, v, m) for i, (v, m) in enumerate(zip(var, self._max_var)) if v > m)
             return f"EKF {STATE_NAMES[i]} sigma {math.sqrt(v):.3g} > {math.sqrt(limit):.3g}"
-        trace = sum(var)
-        if trace > self._params.health.max_trace:
-            return f"EKF covariance trace {trace:.4g} > {self._params.health.max_trace:.4g}"
+        trace = v0 + v1 + v2 + v3 + v4 + v5  # sum(var), in its order
+        if trace > self._max_trace:
+            return f"EKF covariance trace {trace:.4g} > {self._max_trace:.4g}"
         return None
 
     def _depth_problem(self, now_ns: int | None) -> str | None:

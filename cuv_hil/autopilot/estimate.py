@@ -7,9 +7,10 @@ Two estimators share this interface, chosen by the object handed to the ``Naviga
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
+from cuv_hil.autopilot.frozen import fast_constructor
 from cuv_hil.autopilot.measurements import Measurement
 
 
@@ -38,26 +39,8 @@ class Health:
     invalid: dict[str, int] = field(default_factory=dict)  # non-finite measurements dropped per channel
 
 
-def _fast_constructor(cls: type) -> Callable[..., object]:
-    """``cls(*fields)`` for a frozen slotted dataclass, fields positional, at half the cost.
-
-    A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__`` (to get
-    past its own guard), a type lookup per field: ~2.5 µs for ``NavEstimate``, made at every
-    control step. The slots' own descriptors set them directly; the instance is the same
-    (same class, same frozen guard afterwards, equal to one made by ``cls(...)``).
-    """
-    names = [f.name for f in fields(cls)]
-    setters = {f"_set_{n}": cls.__dict__[n].__set__ for n in names}
-    args = ", ".join(names)
-    body = "".join(f"\n    _set_{n}(o, {n})" for n in names)
-    source = f"def make({args}):\n    o = _new(_cls){body}\n    return o\n"
-    namespace = {"_new": object.__new__, "_cls": cls, **setters}
-    exec(compile(source, f"<fast constructor of {cls.__name__}>", "exec"), namespace)  # noqa: S102
-    return namespace["make"]
-
-
-new_estimate: Callable[..., NavEstimate] = _fast_constructor(NavEstimate)  # NavEstimate(...), fields in order
-new_health: Callable[..., Health] = _fast_constructor(Health)  # Health(...), fields in order
+new_estimate: Callable[..., NavEstimate] = fast_constructor(NavEstimate)  # NavEstimate(...), fields in order
+new_health: Callable[..., Health] = fast_constructor(Health)  # Health(...), fields in order
 
 
 class Estimator(Protocol):

@@ -53,6 +53,10 @@ class Target(NamedTuple):  # a tuple: built every control step, so it must be ch
     index: int = 0  # which waypoint (for MISSION_CURRENT)
 
 
+_new_tuple = tuple.__new__  # a Target from its five fields without NamedTuple's Python-level __new__ (one per step)
+_cos, _sin, _atan2, _hypot, _PI, _TAU = math.cos, math.sin, math.atan2, math.hypot, math.pi, math.tau
+
+
 class Reference(Protocol):
     def target(self, t_s: float, north_m: float, east_m: float) -> Target:
         """The point to steer for at ``t_s`` seconds, given where the vehicle thinks it is."""
@@ -142,18 +146,28 @@ class EllipseTrajectory:
         self._p = params
         self._start_t_s = start_t_s
         self._depth_m = depth_m
+        # the params as floats: a point is asked for at every control step
+        self._period_s = params.period_s
+        self._end_s = params.period_s * params.laps  # time after the start when the last lap ends
+        self._centre = (params.centre_north_m, params.centre_east_m)
+        self._axes = (params.semi_axis_north_m, params.semi_axis_east_m)
 
     def point(self, t_s: float) -> tuple[float, float]:
-        p = self._p
-        tau = min(max(t_s - self._start_t_s, 0.0), p.period_s * p.laps)
-        angle = math.tau * tau / p.period_s
-        return (p.centre_north_m + p.semi_axis_north_m * math.cos(angle),
-                p.centre_east_m + p.semi_axis_east_m * math.sin(angle))
+        return self._point(t_s - self._start_t_s)
+
+    def _point(self, since_start_s: float) -> tuple[float, float]:
+        tau = since_start_s
+        tau = 0.0 if 0.0 > tau else tau  # max(tau, 0.0)
+        end = self._end_s
+        tau = end if end < tau else tau  # min(tau, end)
+        angle = _TAU * tau / self._period_s
+        (cn, ce), (an, ae) = self._centre, self._axes
+        return cn + an * _cos(angle), ce + ae * _sin(angle)
 
     def target(self, t_s: float, north_m: float, east_m: float) -> Target:
-        n, e = self.point(t_s)
-        done = t_s - self._start_t_s >= self._p.period_s * self._p.laps
-        return Target(n, e, self._depth_m, final=done)
+        since_start = t_s - self._start_t_s
+        n, e = self._point(since_start)
+        return _new_tuple(Target, (n, e, self._depth_m, since_start >= self._end_s, 0))
 
 
 # --------------------------------------------------------------------------- line of sight
@@ -177,6 +191,8 @@ class LineOfSight:
 
     def __init__(self, params: GuidanceParams) -> None:
         self._p = params
+        self._hold_radius_m = params.hold_radius_m
+        self._hold_release_radius_m = params.hold_release_radius_m
         self._held_heading_rad: float | None = None
 
     def reset(self) -> None:
@@ -191,19 +207,19 @@ class LineOfSight:
         """``step`` as a plain tuple (heading demand, distance, along-track error, holding): the control step's form."""
         tn, te, _, final, _ = target
         dn, de = tn - north_m, te - east_m
-        distance = math.hypot(dn, de)
+        distance = _hypot(dn, de)
         held = self._held_heading_rad
-        if not final or distance > self._p.hold_release_radius_m:
+        if not final or distance > self._hold_release_radius_m:
             held = None
-        if held is None and final and distance < self._p.hold_radius_m:
+        if held is None and final and distance < self._hold_radius_m:
             held = heading_rad
         self._held_heading_rad = held
         if held is not None:
             demand = held
         else:  # line_of_sight_rad, written out: atan2 is already in [-π, π], where wrap_pi only maps -π to π
-            demand = math.atan2(te - east_m, tn - north_m)
-            if demand == -math.pi:
-                demand = math.pi
+            demand = _atan2(te - east_m, tn - north_m)
+            if demand == -_PI:
+                demand = _PI
         # the component of the target vector along the body x axis
-        along = dn * math.cos(heading_rad) + de * math.sin(heading_rad)
+        along = dn * _cos(heading_rad) + de * _sin(heading_rad)
         return demand, distance, along, held is not None

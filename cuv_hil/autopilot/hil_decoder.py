@@ -7,6 +7,8 @@ config), never from the plant's config.
 
 from __future__ import annotations
 
+import math
+
 from cuv_hil.autopilot.measurements import (
     DepthMeasurement,
     HeadingMeasurement,
@@ -14,15 +16,21 @@ from cuv_hil.autopilot.measurements import (
     Measurement,
     PositionFix,
     VelocityMeasurement,
+    new_depth,
+    new_heading,
+    new_imu,
+    new_position_fix,
+    new_velocity,
 )
 from cuv_hil.autopilot.process_params import HilDecoderParams
-import math
-
-from cuv_hil.geo import GeoOrigin, heading_from_mag, lat_lon_to_ned
+from cuv_hil.geo import GeoOrigin, lat_lon_to_ned
 from cuv_hil.mavlink import hil
 
 _PA_PER_HPA = 100.0
 _MG_TO_MPS2 = 9.80665 / 1000.0
+_IMU_BITS = hil.ACCEL_BITS | hil.GYRO_BITS  # an IMU sample needs both
+_MAG_BITS, _ABS_PRESSURE_BIT = hil.MAG_BITS, hil.ABS_PRESSURE_BIT
+_atan2, _remainder, _PI, _TAU = math.atan2, math.remainder, math.pi, math.tau
 
 
 class HilDecoder:
@@ -31,29 +39,42 @@ class HilDecoder:
         self._origin = GeoOrigin(params.origin_lat_deg, params.origin_lon_deg)
         self._declination_rad = math.radians(params.declination_deg)
         self._pa_per_m = params.water_density_kgpm3 * params.gravity_mps2
+        self._atmosphere_hpa = params.atmosphere_hpa
 
     def sensor(self, msg) -> list[Measurement]:
-        """HIL_SENSOR → IMU, heading and depth measurements, only for the fields it updated."""
-        frame = hil.parse_hil_sensor(msg)
-        t_ns = hil.usec_to_t_ns(frame.time_usec)
+        """HIL_SENSOR → IMU, heading and depth measurements, only for the fields it updated.
+
+        ``hil.parse_hil_sensor``'s reading of ``fields_updated`` (accel and gyro each need all
+        three bits, the magnetometer too, the pressure its bit), straight from the message's
+        fields: this runs every 250 Hz tick, and the intermediate frame cost as much as the rest.
+        """
+        f = msg.fields_updated
+        t_ns = msg.time_usec * 1000  # hil.usec_to_t_ns
         out: list[Measurement] = []
-        if frame.accel_mps2 is not None and frame.gyro_rads is not None:
-            out.append(ImuMeasurement(t_ns, frame.accel_mps2, frame.gyro_rads))
-        if frame.mag_gauss is not None:
-            out.append(HeadingMeasurement(t_ns, heading_from_mag(frame.mag_gauss, self._declination_rad)))
-        if frame.abs_pressure_hpa is not None:
-            depth_m = (frame.abs_pressure_hpa - self.params.atmosphere_hpa) * _PA_PER_HPA / self._pa_per_m
-            out.append(DepthMeasurement(t_ns, depth_m))
+        if f & _IMU_BITS == _IMU_BITS:
+            out.append(new_imu(t_ns, (msg.xacc, msg.yacc, msg.zacc), (msg.xgyro, msg.ygyro, msg.zgyro)))
+        if f & _MAG_BITS == _MAG_BITS:
+            out.append(new_heading(t_ns, self._level_heading_rad(msg.xmag, msg.ymag, msg.zmag)))
+        if f & _ABS_PRESSURE_BIT:
+            out.append(new_depth(t_ns, (msg.abs_pressure - self._atmosphere_hpa) * _PA_PER_HPA / self._pa_per_m))
         return out
+
+    def _level_heading_rad(self, mx: float, my: float, mz: float) -> float:
+        """``geo.heading_from_mag`` of a level vehicle, the same floats: its roll and pitch terms with
+        sin 0 = 0 and cos 0 = 1 written as constants (kept: they decide the sign of a zero and NaN/inf)."""
+        level_x = mx + 0.0 * (0.0 * my + mz)
+        level_y = my - 0.0 * mz
+        wrapped = _remainder(_atan2(-level_y, level_x) + self._declination_rad, _TAU)  # geo.wrap_pi
+        return _PI if wrapped == -_PI else wrapped
 
     def velocity(self, msg) -> VelocityMeasurement:
         """VISION_SPEED_ESTIMATE: the DVL's velocity over ground in body FRD (see docs/hil.md)."""
-        return VelocityMeasurement(hil.usec_to_t_ns(msg.usec), (msg.x, msg.y, msg.z))
+        return new_velocity(msg.usec * 1000, (msg.x, msg.y, msg.z))
 
     def position(self, msg) -> PositionFix:
         north_m, east_m = lat_lon_to_ned(msg.lat / 1e7, msg.lon / 1e7, self._origin)
         sigma_m = msg.eph / 100.0 if msg.eph != 65535 else self.params.gps_default_sigma_m
-        return PositionFix(hil.usec_to_t_ns(msg.time_usec), north_m, east_m, sigma_m)
+        return new_position_fix(msg.time_usec * 1000, north_m, east_m, sigma_m)
 
     def truth(self, msg) -> list[Measurement]:
         """HIL_STATE_QUATERNION as perfect sensors: heading, depth, position, body velocity, IMU.

@@ -8,6 +8,9 @@ estimator runs behind a real vehicle's sensors.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
+
+from cuv_hil.autopilot.frozen import fast_constructor
 
 Vec3 = tuple[float, float, float]
 
@@ -46,3 +49,10 @@ class PositionFix:
 
 
 Measurement = ImuMeasurement | HeadingMeasurement | DepthMeasurement | VelocityMeasurement | PositionFix
+
+# The decoder makes three of these per 250 Hz tick: built through their slots (``frozen``), the same objects.
+new_imu: Callable[[int, Vec3, Vec3], ImuMeasurement] = fast_constructor(ImuMeasurement)
+new_heading: Callable[[int, float], HeadingMeasurement] = fast_constructor(HeadingMeasurement)
+new_depth: Callable[[int, float], DepthMeasurement] = fast_constructor(DepthMeasurement)
+new_velocity: Callable[[int, Vec3], VelocityMeasurement] = fast_constructor(VelocityMeasurement)
+new_position_fix: Callable[[int, float, float, float], PositionFix] = fast_constructor(PositionFix)

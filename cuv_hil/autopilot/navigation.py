@@ -86,6 +86,8 @@ class Navigator:
     def __init__(self, params: NavigationParams, estimator: Estimator) -> None:
         self.params = params
         self.estimator = estimator
+        # the process loop's ``update`` goes straight to the estimator (a call less per measurement, 750 a second)
+        self.update = self.on_measurement = estimator.on_measurement
         self._tuning = _Tuning(params)
         self._los = LineOfSight(params.guidance)
         self._mode: Mode | None = None

@@ -4,11 +4,20 @@ PWM: ``allocation.duty_pct_to_pwm_us`` (1100…1900 µs ↔ −100…+100 % with
 map, sign flipped on reversed thrusters); HIL_ACTUATOR_CONTROLS: duty/100
 in −1…1 with ``mode`` bit 128 set while armed. Thruster i goes to output channel
 ``channels[i]``; channels not driven are 0 (no pulse) / 0.0.
+
+SERVO_OUTPUT_RAW is the default answer to every 250 Hz tick, so its encoder does the work of
+``duty_pct_to_pwm_us``, ``by_channel`` and ``hil.servo_output_raw`` in one pass on numbers taken
+once per (output, PWM) configuration (``_ServoPlan``), and builds pymavlink's message object the
+way its ``__init__`` does (same class, same attributes in the same order; tests compare both the
+object and its packed bytes with ``hil.servo_output_raw``'s).
 """
 
 from __future__ import annotations
 
 from typing import Callable, Sequence
+
+import cuv_hil.mavlink  # noqa: F401  (MAVLINK20 before pymavlink's dialects are used)
+from pymavlink.dialects.v20 import common as mavlink2
 
 from cuv_hil.autopilot.allocation import duty_pct_to_pwm_us
 from cuv_hil.autopilot.params import PwmMapParams
@@ -23,7 +32,86 @@ def by_channel(values: Sequence, channels: Sequence[int], fill) -> list:
     return out
 
 
+class _ServoPlan:
+    """One (output, PWM) configuration's numbers for the SERVO_OUTPUT_RAW encoder."""
+
+    __slots__ = ("out", "pwm", "neutral_us", "full_scale_us", "routes")
+
+    def __init__(self, out: OutputParams, pwm: PwmMapParams) -> None:
+        self.out, self.pwm = out, pwm  # the configuration it was made for (compared by identity)
+        self.neutral_us, self.full_scale_us = pwm.neutral_us, pwm.full_scale_us
+        # (thruster, 0-based servo field, reversed): six distinct channels in 1..16 (OutputParams checks)
+        self.routes = tuple((i, c - 1, rev) for i, (rev, c) in enumerate(zip(pwm.reversed, out.channels)))
+
+
+_SERVO = mavlink2.MAVLink_servo_output_raw_message
+_SERVO_ID, _SERVO_NAME, _SERVO_FIELDNAMES = _SERVO.id, _SERVO.msgname, _SERVO.fieldnames
+_SERVO_INSTANCE_FIELD, _SERVO_INSTANCE_OFFSET = _SERVO.instance_field, _SERVO.instance_offset
+_new, _Header = object.__new__, mavlink2.MAVLink_header
+_U32 = 1 << 32
+_OFF = (0.0,) * 6
+
+
+def new_servo_output_raw(time_usec: int, pwm_us: Sequence[int]):
+    """``hil.servo_output_raw(time_usec, pwm_us)`` for exactly 16 whole-µs values: the same object.
+
+    pymavlink's ``__init__`` (and its base class's) set, in order: the header, payload, message
+    buffer, CRC, field names, type, signing, link, instances, instance field and offset, then the
+    fields; set here in that order (CPython then keeps them as it keeps a constructed message's).
+    """
+    m = _new(_SERVO)
+    m._header = _Header(_SERVO_ID)
+    m._payload = None
+    m._msgbuf = bytearray(b"")
+    m._crc = None
+    m._fieldnames = _SERVO_FIELDNAMES
+    m._type = _SERVO_NAME
+    m._signed = False
+    m._link_id = None
+    m._instances = None
+    m._instance_field = _SERVO_INSTANCE_FIELD
+    m._instance_offset = _SERVO_INSTANCE_OFFSET
+    m.time_usec = time_usec % _U32
+    m.port = 0
+    (m.servo1_raw, m.servo2_raw, m.servo3_raw, m.servo4_raw, m.servo5_raw, m.servo6_raw, m.servo7_raw,
+     m.servo8_raw, m.servo9_raw, m.servo10_raw, m.servo11_raw, m.servo12_raw, m.servo13_raw, m.servo14_raw,
+     m.servo15_raw, m.servo16_raw) = pwm_us
+    return m
+
+
+class _ServoOutputRaw:
+    """The SERVO_OUTPUT_RAW encoder: ``(time_usec, duty_pct, armed, out, pwm) -> message``.
+
+    Keeps the plan of the configuration it was last called with (a PARAM_SET gives the process
+    new, equal-valued or changed params objects: a new plan is made when they are not the same).
+    """
+
+    def __init__(self) -> None:
+        self._plan: _ServoPlan | None = None
+
+    def __call__(self, time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):
+        plan = self._plan
+        if plan is None or plan.out is not out or plan.pwm is not pwm:
+            plan = self._plan = _ServoPlan(out, pwm)
+        duty = duty_pct if armed else _OFF
+        neutral, full_scale = plan.neutral_us, plan.full_scale_us
+        values = [0] * 16
+        for i, field, rev in plan.routes:  # duty_pct_to_pwm_us, written out
+            d = duty[i]
+            if rev:
+                d = -d
+            if d != d:  # NaN: neutral
+                d = 0.0
+            elif d < -100.0:
+                d = -100.0
+            elif d > 100.0:
+                d = 100.0
+            values[field] = round(neutral + d / 100.0 * full_scale)
+        return new_servo_output_raw(time_usec, values)
+
+
 def _servo_output_raw(time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):
+    """The plain composition the fast encoder stands for (tests hold them equal)."""
     duty = duty_pct if armed else (0.0,) * 6
     values = [duty_pct_to_pwm_us(d, pwm, rev) for d, rev in zip(duty, pwm.reversed)]
     return hil.servo_output_raw(time_usec, by_channel(values, out.channels, 0))
@@ -37,6 +125,6 @@ def _hil_actuator_controls(time_usec: int, duty_pct: Sequence[float], armed: boo
 
 
 ENCODERS: dict[str, Callable] = {
-    "servo_output_raw": _servo_output_raw,
+    "servo_output_raw": _ServoOutputRaw(),
     "hil_actuator_controls": _hil_actuator_controls,
 }
