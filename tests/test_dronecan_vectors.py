@@ -125,3 +125,19 @@ def test_counter_names_are_the_documented_ones() -> None:
 def test_every_error_counter_is_exercised_by_some_case() -> None:
     hit = {k for case in REASSEMBLY["reassembly"] for k, v in case["expect"]["counters"].items() if v}
     assert set(can.COUNTER_NAMES) <= hit
+
+
+def test_a_publisher_cuts_every_payload_as_message_frames_does() -> None:
+    # the publisher writes the 2- and 3-frame cases out; every length up to the longest type, every transfer ID
+    import random
+
+    from cuv_hil.esc.dronecan import Publisher, message_frames
+
+    rng = random.Random(5)
+    for n_bytes in range(36):
+        for tid in range(32):
+            publisher = Publisher(0x9004060A, 0x1234)
+            publisher.next_transfer_id = tid
+            payload = bytes(rng.randrange(256) for _ in range(n_bytes))
+            assert publisher.frames(payload) == message_frames(0x9004060A, payload, 0x1234, tid), (n_bytes, tid)
+            assert publisher.frames(bytearray(payload)) == message_frames(0x9004060A, payload, 0x1234, (tid + 1) % 32)

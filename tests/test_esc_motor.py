@@ -40,3 +40,12 @@ def test_winding_temperature_is_a_first_order_lag() -> None:
         t = motor.winding_temperature_k(t, 21.1, 0.1, P)
     assert (t - P.ambient_temperature_k) / (steady - P.ambient_temperature_k) == pytest.approx(1 - math.exp(-1), rel=1e-9)
     assert motor.winding_temperature_k(steady, 21.1, 5.0, P) == pytest.approx(steady)
+
+
+def test_the_bank_wide_temperature_step_is_each_motors_bit_for_bit() -> None:
+    temperatures = [288.15, 290.0, 301.7, 288.15, 350.25, 289.5]
+    currents = (0.1, 21.1, 7.3, 0.0, 15.25, 3.3)
+    for dt_s in (0.004, 0.1, 1e-9, 7.0):
+        want = [motor.winding_temperature_k(t, i, dt_s, P) for t, i in zip(temperatures, currents)]
+        assert motor.winding_temperatures_k(temperatures, currents, dt_s, P) == want
+        temperatures = want

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, Sequence
 
 import can
 
@@ -111,6 +111,30 @@ def _frame(timestamp: float, arbitration_id: int, is_extended_id: bool, is_remot
     out.is_rx = is_rx
     out.bitrate_switch = bitrate_switch
     out.error_state_indicator = error_state_indicator
+    return out
+
+
+def messages_of(frames: Sequence[tuple[int, bytes]], timestamp: float, channel: Any, is_rx: bool) -> list[Frame]:
+    """One :class:`Frame` per codec frame ``(can_id, data bytes)``, all with this timestamp, channel and
+    ``is_rx`` (what a bus stamps on the copies it delivers); ``_frame``'s body inlined: a batch
+    of a control step makes twenty."""
+    out = []
+    append = out.append
+    for can_id, data in frames:
+        m = _new_frame(Frame)
+        m.timestamp = timestamp
+        m.arbitration_id = can_id & CAN_EFF_MASK
+        m.is_extended_id = True
+        m.is_remote_frame = False
+        m.is_error_frame = False
+        m.channel = channel
+        m.dlc = len(data)
+        m.data = data
+        m.is_fd = False
+        m.is_rx = is_rx
+        m.bitrate_switch = False
+        m.error_state_indicator = False
+        append(m)
     return out
 
 

@@ -160,6 +160,15 @@ class Publisher:
     def frames(self, payload: bytes) -> list[tuple[int, bytes]]:
         tid = self.next_transfer_id
         self.next_transfer_id = (tid + 1) & TAIL_TID_MASK
+        n_bytes = len(payload)
+        if 7 < n_bytes <= 19 and type(payload) is bytes:  # message_frames' 2- and 3-frame cases, without the call
+            can_id = self.can_id
+            stream = _CRC_LE.pack(binascii.crc_hqx(payload, self.crc_seed)) + payload
+            if n_bytes <= 12:
+                first, last = _MULTI_FRAME_TAILS[2][tid]
+                return [(can_id, stream[:7] + first), (can_id, stream[7:] + last)]
+            first, middle, last = _MULTI_FRAME_TAILS[3][tid]
+            return [(can_id, stream[:7] + first), (can_id, stream[7:14] + middle), (can_id, stream[14:] + last)]
         return message_frames(self.can_id, payload, self.crc_seed, tid)
 
 

@@ -187,10 +187,8 @@ class EscBank:
         if dt_s <= 0:
             return
         self._thermal_ns = now_ns
-        params = self.params.motor
-        temperatures = self._temperature_k
-        for i, current in enumerate(self._currents_a):
-            temperatures[i] = motor.winding_temperature_k(temperatures[i], current, dt_s, params)
+        self._temperature_k[:] = motor.winding_temperatures_k(self._temperature_k, self._currents_a, dt_s,
+                                                              self.params.motor)
 
     def _telemetry_reader(self, index: int) -> ReadTelemetry:
         def read(duty_raw: int) -> tuple[float, float, float, int]:

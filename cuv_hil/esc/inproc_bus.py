@@ -21,7 +21,7 @@ from typing import Any, Sequence
 
 import can
 
-from cuv_hil.esc.bus import _frame
+from cuv_hil.esc.bus import messages_of
 
 # channel id -> the buses on it; sending iterates a tuple swapped in whole, so it needs no lock
 _channels: dict[Any, tuple[InProcBus, ...]] = {}
@@ -87,18 +87,16 @@ class InProcBus(can.BusABC):
 
     def send_frames(self, frames: Sequence[tuple[int, bytes]]) -> None:
         """Send codec frames ``(can_id, data)`` (extended data frames, ``data`` bytes) in order, as
-        ``send(message_of(can_id, data))`` for each would, in one pass: each receiver gets the same
-        shared :class:`~cuv_hil.esc.bus.Frame` per frame (immutable data)."""
+        ``send(message_of(can_id, data))`` for each would, in one pass stamped with one send time:
+        each receiver gets the same shared :class:`~cuv_hil.esc.bus.Frame` per frame (immutable data)."""
         self._check_if_open()
         channel = self.channel_id
-        stamps = [0.0 if self.preserve_timestamps else time.time() for _ in frames]  # message_of's timestamp is 0.0
-        shared = [_frame(stamp, can_id & 0x1FFF_FFFF, True, False, False, channel, len(data), data, False, True,
-                         False, False) for stamp, (can_id, data) in zip(stamps, frames)]
+        stamp = 0.0 if self.preserve_timestamps else time.time()  # the batch's send time; message_of's is 0.0
+        shared = messages_of(frames, stamp, channel, True)
         for bus in _channels.get(channel, ()):
             if bus is self:
                 if self.receive_own_messages:
-                    bus._put_all([_frame(stamp, can_id & 0x1FFF_FFFF, True, False, False, channel, len(data), data,
-                                         False, False, False, False) for stamp, (can_id, data) in zip(stamps, frames)])
+                    bus._put_all(messages_of(frames, stamp, channel, False))
                 continue
             bus._put_all(shared)
 

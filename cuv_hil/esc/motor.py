@@ -44,3 +44,16 @@ def winding_temperature_k(temperature_k: float, current: float, dt_s: float, par
     """The winding temperature after ``dt_s`` at ``current`` (exact step of the first-order lag)."""
     steady_k = params.ambient_temperature_k + params.thermal_resistance_k_per_w * current**2 * params.winding_resistance_ohm
     return steady_k + (temperature_k - steady_k) * math.exp(-dt_s / params.thermal_time_constant_s)
+
+
+def winding_temperatures_k(temperatures_k: list[float], currents: tuple[float, ...], dt_s: float,
+                           params: MotorParams) -> list[float]:
+    """:func:`winding_temperature_k` of each motor over the same ``dt_s``, bit for bit: the same
+    expressions, the lag's factor computed once for all."""
+    decay = math.exp(-dt_s / params.thermal_time_constant_s)
+    ambient_k, r_th, r_w = params.ambient_temperature_k, params.thermal_resistance_k_per_w, params.winding_resistance_ohm
+    out = []
+    for temperature_k, current in zip(temperatures_k, currents):
+        steady_k = ambient_k + r_th * current**2 * r_w
+        out.append(steady_k + (temperature_k - steady_k) * decay)
+    return out

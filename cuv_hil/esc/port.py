@@ -10,9 +10,9 @@ and an exception for every empty poll: ~7 µs a frame against ~1 µs of work), t
 the same thing the bus would do for the batch at once:
 
 - ``virtual`` (python-can's ``VirtualBus``): each other bus on the channel (and this one
-  with ``receive_own_messages``) gets its own message per frame, stamped with the send
-  time (or the frame's, with ``preserve_timestamps``), its channel and ``is_rx`` as
-  ``VirtualBus.send`` sets them, appended to its queue in order under the queue's lock;
+  with ``receive_own_messages``) gets its own message per frame, stamped with the batch's
+  send time (or the frame's, 0.0, with ``preserve_timestamps``), its channel and ``is_rx``
+  as ``VirtualBus.send`` sets them, appended to its queue in order under the queue's lock;
   ``receive`` empties this bus's queue under its lock. Whenever the plain path could
   behave differently it is taken instead: a bounded receive queue (``rx_queue_size``: a
   full one blocks or fails per frame), filters set on the bus, python-can's receive
@@ -33,7 +33,7 @@ from typing import Sequence
 
 import can
 
-from cuv_hil.esc.bus import _frame, can_id_of, message_of
+from cuv_hil.esc.bus import can_id_of, message_of, messages_of
 from cuv_hil.esc.dronecan import CAN_EFF_FLAG
 from cuv_hil.esc.inproc_bus import InProcBus
 
@@ -135,13 +135,11 @@ class VirtualBusPort(BusPort):
             return BusPort.send(self, frames, counters)
         channel = bus.channel_id
         own_too = bus.receive_own_messages
-        stamps = [0.0 if bus.preserve_timestamps else time.time() for _ in frames]  # message_of's timestamp is 0.0
+        stamp = 0.0 if bus.preserve_timestamps else time.time()  # the batch's send time; message_of's timestamp is 0.0
         for q in queues:
             if q is own and not own_too:
                 continue
-            is_rx = q is not own
-            copies = [_frame(stamp, can_id & 0x1FFF_FFFF, True, False, False, channel, len(data), data, False, is_rx,
-                             False, False) for stamp, (can_id, data) in zip(stamps, frames)]
+            copies = messages_of(frames, stamp, channel, q is not own)
             with q.mutex:  # what Queue.put does per item: append, count, wake a reader
                 q.queue.extend(copies)
                 q.unfinished_tasks += len(copies)
@@ -157,10 +155,11 @@ class VirtualBusPort(BusPort):
             return BusPort.receive(self, counters)  # raises, counted, as recv would
         if bus._filters is not None or not bus._open or _BUS_LOG.isEnabledFor(bus.RECV_LOGGING_LEVEL):
             return BusPort.receive(self, counters)
-        with q.mutex:  # what Queue.get does per item: take, wake a writer
+        with q.mutex:  # what Queue.get does per item: take (and wake a writer: none ever waits on an unbounded queue)
             messages = list(q.queue)
             q.queue.clear()
-            q.not_full.notify(len(messages))
+            if q.maxsize > 0:
+                q.not_full.notify(len(messages))
         return _codec_frames(messages)
 
 

@@ -25,6 +25,7 @@ from cuv_hil.esc.emulator import EscBank
 from cuv_hil.esc.gateway import EscGateway
 from cuv_hil.esc.node import EscNode
 from cuv_hil.esc.params import BusParams, EscBankParams, EscNodeParams, GatewayParams
+from cuv_hil.esc.port import port_of
 
 HELP = "DroneCAN: RawCommand encode/decode (Python, C), frames/s through one ESC, one control step's CAN path"
 
@@ -130,6 +131,7 @@ def _node_rows(progress: Progress) -> list[Row]:
 def _step_rows(progress: Progress, firmware: bool) -> list[Row]:
     progress("one control step on the virtual and the inproc bus: RawCommand out, six statuses in")
     floors = {interface: _frame_floor_ns(interface) for interface in INTERFACES}
+    port_floors = {interface: _port_floor_ns(interface) for interface in INTERFACES}
     every_step = EscNodeParams(status_period_us=_STEP_US, node_status_period_us=1_000_000_000)
     backends = ("python", "firmware") if firmware else ("python",)
     rows = []
@@ -146,6 +148,9 @@ def _step_rows(progress: Progress, firmware: bool) -> list[Row]:
                      f"of which the bus floor 20 x {floor_cpu_ns / 1e3:.1f} us"))
         rows.append(Row(f"{interface} bus floor: send + recv of one frame", floor_ns / 1e3, "us",
                         note=f"our Frame (CPU {floor_cpu_ns / 1e3:.1f} us); a plain can.Message {message_floor_ns / 1e3:.1f} us"))
+        port_ns, port_cpu_ns = port_floors[interface]
+        rows.append(Row(f"{interface} bus through our ports: one frame of a 20-frame batch sent and received",
+                        port_ns / 1e3, "us", note=f"CPU {port_cpu_ns / 1e3:.2f} us (cuv_hil/esc/port.py)"))
     (typical_ns, _), statuses = _step_ns(EscNodeParams(), "python", DEFAULT_INTERFACE)
     rows.append(Row(f"average control step at default rates (Status 10 Hz, steps 100 Hz), {DEFAULT_INTERFACE} bus",
                     typical_ns / 1e3, "us", note=f"Python nodes; {statuses:.2f} statuses per step"))
@@ -188,6 +193,21 @@ def _step_ns(node: EscNodeParams, backend: str, interface: str) -> tuple[tuple[f
     finally:
         esc_bus.shutdown()
         gw_bus.shutdown()
+
+
+def _port_floor_ns(interface: str) -> tuple[float, float]:
+    """(wall, CPU) ns per frame of 20 codec frames sent through one port and received through another."""
+    a = can.Bus(interface=interface, channel="bench-esc-port-floor")
+    b = can.Bus(interface=interface, channel="bench-esc-port-floor")
+    frames = [(0x1004060A | CAN_EFF_FLAG, bytes(8))] * 20
+    counters = {"send_errors": 0, "bus_errors": 0}
+    sender, receiver = port_of(a), port_of(b)
+    try:
+        wall_ns, cpu_ns = _wall_and_cpu_ns(lambda: (sender.send(frames, counters), receiver.receive(counters)))
+        return wall_ns / len(frames), cpu_ns / len(frames)
+    finally:
+        a.shutdown()
+        b.shutdown()
 
 
 def _frame_floor_ns(interface: str) -> tuple[tuple[float, float], tuple[float, float]]:
