@@ -14,19 +14,19 @@ from cuv_hil.mission.results import summary, write_plots, write_table
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# 3 s of simulated time: upload, arm, AUTO and the first half metre towards a waypoint 3 m north.
+# 2 s of simulated time: upload, arm, AUTO and the first 0.35-0.5 m towards a waypoint 3 m north.
 # The criterion is "closer than at the start" (3 m): in still water the vehicle heads north and passes
-# (final error measured 2.10-2.37 m over the seeds and the mass draws); seeds and draws make every row
-# differ. Against a current faster than the vehicle can swim it must fail (see HEAD_CURRENT).
+# (final error measured 2.47-2.65 m over seeds 1-5 and surge masses x0.8, 1, 1.2); seeds and draws make
+# every row differ. Against a current faster than the vehicle can swim it must fail (see HEAD_CURRENT).
 MISSION = """
 name: tiny
-duration_s: 3.0
+duration_s: 2.0
 waypoints: [{north_m: 3.0, east_m: 0.0, depth_m: 0.5}]
 criteria: {max_final_error_m: 3.0, no_failsafe: true}
 """
 # A 1 m/s current towards the south: faster than the vehicle's top speed through the water (0.55 m/s
-# at full thrust on both horizontals, Table 2's drag), so it cannot gain a metre of ground to the north:
-# it is carried away and ends farther than it started (measured 4.24-4.47 m).
+# at full thrust on both horizontals, Table 2's drag), so it cannot gain any ground to the north:
+# it is carried away and ends farther than it started (measured 3.75-3.91 m).
 HEAD_CURRENT = "  - {kind: current, speed_mps: [0.0, 1.0], direction_deg: [180.0], sigma_mps: 0.0}\n"
 
 
@@ -122,7 +122,7 @@ def test_twenty_runs_give_the_same_table_on_the_local_pool_and_on_dask(tmp_path)
 @pytest.mark.slow
 def test_a_crashed_run_is_recorded_and_a_failed_run_keeps_its_log(tmp_path):
     # GIVEN a grid cell whose DVL rate is invalid (its runs cannot even be built) and a mission that must
-    # fail (within 1 cm of a waypoint 3 m away after 3 s: the top speed alone would take 5.5 s)
+    # fail (within 1 cm of a waypoint 3 m away after 2 s: the top speed alone would take 5.5 s)
     path = _campaign(tmp_path, "  - {kind: values, field: sensors.dvl.rate_hz, values: [10.0, -1.0]}\n", seeds=1, draws=1)
     (tmp_path / "tiny.yaml").write_text(MISSION.replace("max_final_error_m: 3.0", "max_final_error_m: 0.01"))
     campaign, base = load_campaign(path)
