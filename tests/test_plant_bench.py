@@ -24,7 +24,8 @@ def test_bench_plant_reports_every_row():
                                                     "<= 60 ns"]
     by_name = {r.name: r for r in rows}
     remus = by_name["reference: Fossen's PVS REMUS 100 dynamics() step, this run"].value
-    assert by_name["6-DOF step / REMUS 100 step"].value == next(r.value for r in rows if r.name.startswith("6-DOF:")) / remus
+    assert remus > 0 and by_name["6-DOF step / REMUS 100 step, CPU time"].value > 0
+    assert "decoupled + sensors / REMUS 100 step, CPU time" in by_name
     assert seen  # progress was reported
 
 

@@ -13,7 +13,9 @@ a loaded host the wall figure counts the time other jobs held the core, the CPU 
 The host's speed swings by 1.5x between sessions, so the issue's scale is measured too:
 one step of Fossen's REMUS 100 model (``_fossen_remus100``, his ``dynamics()`` computed as
 his simulator does) is timed in the same run, and the two single-vehicle figures are also
-given as a ratio to it, against the targets scaled the same way (10/85 and 30/85).
+given as a ratio to it, against the targets scaled the same way (10/85 and 30/85). The
+ratios are taken in CPU time (wall-time ratio in the note): the figures are measured
+seconds apart, and other jobs on the host move wall time far more than CPU time.
 """
 
 from __future__ import annotations
@@ -138,12 +140,13 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     rows.append(Row("reference: Fossen's PVS REMUS 100 dynamics() step, this run", remus_us, "us",
                     note=f"the issue's ~85 us; with attitudeEuler (his main loop's step) {remus_step_us:.1f} us; "
                          f"{in_floats(remus_us)}; CPU {remus_cpu_us:.1f} us"))
-    rows.append(Row("decoupled + sensors / REMUS 100 step", us / remus_us, "x", f"<= {10 / _REMUS_US:.3f} (10/85)",
-                    us / remus_us <= 10 / _REMUS_US,
-                    f"= {us / remus_us * _REMUS_US:.1f} us on an 85 us host; in CPU time {cpu_us / remus_cpu_us:.3f}"))
-    rows.append(Row("6-DOF step / REMUS 100 step", us6 / remus_us, "x", f"<= {30 / _REMUS_US:.3f} (30/85)",
-                    us6 / remus_us <= 30 / _REMUS_US,
-                    f"= {us6 / remus_us * _REMUS_US:.1f} us on an 85 us host; in CPU time {cpu6_us / remus_cpu_us:.3f}"))
+    # in CPU time: the two figures are taken seconds apart, and on a shared host the wall
+    # time of each swings with the other jobs far more than the CPU time does
+    for label, cpu, wall, target_us in (("decoupled + sensors", cpu_us, us, 10.0), ("6-DOF step", cpu6_us, us6, 30.0)):
+        ratio = cpu / remus_cpu_us
+        rows.append(Row(f"{label} / REMUS 100 step, CPU time", ratio, "x", f"<= {target_us / _REMUS_US:.3f} "
+                        f"({target_us:.0f}/85)", ratio <= target_us / _REMUS_US,
+                        f"= {ratio * _REMUS_US:.1f} us on an 85 us host; in wall time {wall / remus_us:.3f}"))
 
     progress(f"batched, K = {k}")
     eta0 = np.zeros((6, k))
