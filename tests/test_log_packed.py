@@ -214,3 +214,45 @@ def test_append_many_writes_its_records_in_order_and_refuses_a_bad_time(tmp_path
     assert stats.written == {"/a": 2, "/b": 1}
     got = [(m.topic, m.t_ns, m.data["x"]) for m in open_log(tmp_path / "f.mcap").messages()]
     assert got == [("/a", 5, 1.0), ("/b", 5, 2.0), ("/a", 9, 3.0)]
+
+
+def test_staged_records_keep_call_order_and_a_stage_only_recorder_still_flushes_each_period(tmp_path):
+    clock = SimClock()
+    rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=clock, finalize=False)
+    a, layout = rec.packed_channel_like("/a", {"i": 0})
+    for i in range(600):  # 2.4 s at 250 Hz, stage only but every tenth record
+        clock.set(i * STEP_NS)
+        (rec.append if i % 10 == 0 else rec.stage)(a, i * STEP_NS, layout.struct.pack(i))
+        if i == 251:
+            # the flush at 1.0 s came from stage itself: the first second is in the file already
+            assert rec.stats().chunks_flushed == 1 and rec.stats().written == {"/a": 251}
+    stats = rec.close()
+    rec.stage(a, 0, layout.struct.pack(-1))  # after the close: dropped, counted
+    assert stats.written == {"/a": 600} and rec.stats().dropped == {"/a": 1}
+    assert [m.data["i"] for m in open_log(tmp_path / "f.mcap").messages()] == list(range(600))
+
+
+def test_threads_staging_and_appending_at_once_lose_nothing(tmp_path):
+    import threading
+
+    rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=SimClock(), chunk_size=8192)
+    ids = [rec.packed_channel_like(f"/t{k}", {"i": 0})[0] for k in range(4)]
+    pack = struct.Struct("<q").pack
+
+    def run(k: int) -> None:
+        for i in range(5000):
+            if k % 2:
+                rec.stage(ids[k], i, pack(i))
+            else:
+                rec.append_many([(ids[k], i, pack(i))])
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    stats = rec.close()
+    assert stats.written == {f"/t{k}": 5000 for k in range(4)} and not stats.dropped
+    log = open_log(tmp_path / "f.mcap")
+    for k in range(4):
+        assert sorted(m.data["i"] for m in log.messages(f"/t{k}")) == list(range(5000))

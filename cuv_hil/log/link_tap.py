@@ -45,6 +45,7 @@ class RecorderLike(Protocol):
     def link_channel(self, topic: str, *, protocol: str, link: str, direction: str, payload: str) -> int: ...
     def append(self, channel_id: int, t_ns: int, data: bytes) -> object: ...
     def append_many(self, records: Sequence[tuple[int, int, bytes]]) -> object: ...
+    def stage(self, channel_id: int, t_ns: int, data: bytes, count: int = 0) -> None: ...
     def packed_channel(self, topic: str, schema_name: str, json_schema: dict | None, layouts: Sequence) -> int: ...
     def packed_channel_like(self, topic: str, message: dict, *, schema_name: str | None = None) -> tuple: ...
 
@@ -72,7 +73,7 @@ class MavlinkTap:
         rx_time: Callable[[Sequence], int | None] | None = None,
     ) -> None:
         self._rec = recorder
-        self._append = recorder.append
+        self._append = recorder.stage  # the lock-free path: put in the chunk with the tick's telemetry
         self._prefix = prefix
         self._link = link
         self._now = now
@@ -151,7 +152,7 @@ class CanTap:
     with the identifier in ``ids`` in the finished log)."""
 
     def __init__(self, recorder: RecorderLike, topic: str, link: str, now: Now) -> None:
-        self._append = recorder.append
+        self._append = recorder.stage
         self._now = now
         self._tx = recorder.link_channel(topic, protocol="can", link=link, direction="tx", payload="can")
         self._rx = recorder.link_channel(topic, protocol="can", link=link, direction="rx", payload="can")

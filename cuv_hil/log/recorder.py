@@ -34,7 +34,7 @@ import operator
 import os
 import platform
 import threading
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -57,6 +57,7 @@ _VERSIONED = ("cuv-hil", "numpy", "pymavlink", "python-can", "mcap", "zstandard"
 _PROTOCOLS = frozenset({"mavlink", "can"})
 _DIRECTIONS = frozenset({"rx", "tx"})
 _TIME_END = 1 << 64
+_STAGED_MAX = 64  # staged records that make stage() put them in the chunk itself
 #: Message encoding of the compact link channels of a segment (expanded by merge/recover/close).
 COMPACT_LINK_ENCODING = "cuv-hil.link"
 COMPACT_PAYLOADS = frozenset({"mavlink", "mavlink-listed", "bytes", "can"})
@@ -192,6 +193,8 @@ class Recorder:
         self._topic_of: dict[int, str] = {}  # channel id -> topic
         self._schemas: dict[str, tuple[int, bytes]] = {}  # name -> (id, schema JSON)
         self._packed: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema name) of a packed channel
+        # records of stage(), not yet in the chunk: put there, in order, before anything else is
+        self._staged: deque[tuple[int, int, bytes, int]] = deque()
         self._written: Counter[str] = Counter()  # flushed to the file
         self._dropped: Counter[str] = Counter()
         self._chunks_flushed = 0
@@ -360,6 +363,8 @@ class Recorder:
         the message was dropped (degraded recorder).
         """
         with self._lock:
+            if self._staged:
+                self._drain()
             channel = self._channels.get(topic)
             if channel is None:
                 if any(key[0] == topic for key in self._link_channels):
@@ -408,6 +413,8 @@ class Recorder:
             raise LogSchemaError(f"write_raw: protocol must be one of {sorted(_PROTOCOLS)}, direction rx|tx")
         message = link_bytes(protocol, link, direction, data, ids)
         with self._lock:
+            if self._staged:
+                self._drain()
             channel = self._channels.get(topic) or self._declare(topic, LINK_BYTES, None)
             if channel.schema_name != LINK_BYTES:
                 raise LogSchemaError(f"topic {topic!r} has schema {channel.schema_name!r}, not {LINK_BYTES!r}")
@@ -419,6 +426,8 @@ class Recorder:
         it (kept in the record's MCAP sequence field, so the expansion can check it decoded
         exactly that many; 0 for a packed record)."""
         with self._lock:  # _queue_one inlined for the common case: this runs ~14 times a tick
+            if self._staged:
+                self._drain()
             if self._writing and t_ns.__class__ is int and 0 <= t_ns < _TIME_END:
                 size = self._add(channel_id, t_ns, data, t_ns, count)
                 now_ns = self._clock.now_ns()
@@ -427,10 +436,39 @@ class Recorder:
                 return self._error is None
             return self._queue_one(channel_id, t_ns, data, t_ns, count)
 
+    def stage(self, channel_id: int, t_ns: int, data: bytes, count: int = 0) -> None:
+        """:meth:`append` without taking the lock (the link taps' path, ~7 records a tick): the
+        record waits in an atomic deque and goes into the chunk, in call order, at the next
+        call that takes the lock -- the component's telemetry of the tick, a flush, a poll,
+        the close -- or here, once a flush is due or many records wait. Its time is not checked
+        here: a record whose time does not pack (not integer ns in [0, 2**64)) is counted as
+        dropped when it is put in the chunk, not raised (the caller may be another thread's)."""
+        staged = self._staged
+        staged.append((channel_id, t_ns, data, count))
+        if len(staged) >= _STAGED_MAX or self._clock.now_ns() >= self._flush_due_ns:
+            with self._lock:
+                self._drain()
+                now_ns = self._clock.now_ns()
+                if self._writing and (now_ns >= self._flush_due_ns or self._writer.pending_bytes >= self._chunk_size):
+                    self._flush(now_ns)
+
+    def _drain(self) -> None:
+        """Put the staged records into the open chunk (under the lock; only drainers pop)."""
+        staged, add = self._staged, self._add
+        pop = staged.popleft
+        while staged:
+            channel_id, t_ns, data, count = pop()
+            if self._writing and t_ns.__class__ is int and 0 <= t_ns < _TIME_END:
+                add(channel_id, t_ns, data, t_ns, count)
+            else:
+                self._dropped[self._topic_of[channel_id]] += 1
+
     def append_many(self, records: Sequence[tuple[int, int, bytes]]) -> bool:
         """:meth:`append` of several ``(channel id, t_ns, data)`` records at once (a
         component's records of one tick: one lock and one flush check for them all)."""
         with self._lock:
+            if self._staged:
+                self._drain()
             if self._writing:
                 add, size = self._add, 0
                 for channel_id, t_ns, data in records:
@@ -490,6 +528,8 @@ class Recorder:
     def poll(self) -> None:
         """Flush if a period has passed; call it from a loop that may stop writing for a while."""
         with self._lock:
+            if self._staged:
+                self._drain()
             now_ns = self._clock.now_ns()
             if self._error is None and not self._closed and now_ns - self._last_flush_ns >= self._flush_period_ns:
                 self._flush(now_ns)
@@ -497,6 +537,8 @@ class Recorder:
     def flush(self) -> None:
         """Close the chunk in progress and push it to the kernel now."""
         with self._lock:
+            if self._staged:
+                self._drain()
             if self._error is None and not self._closed:
                 self._flush(self._clock.now_ns())
 
@@ -548,6 +590,8 @@ class Recorder:
 
     def stats(self) -> RecorderStats:
         with self._lock:
+            if self._staged:
+                self._drain()
             warnings = tuple(self._warnings) if self.warning is None else (self.warning, *self._warnings)
             return RecorderStats(
                 written=dict(self._written),
@@ -563,6 +607,8 @@ class Recorder:
         ``finalize`` is set, expand it in place into the flight log's JSON channels;
         idempotent. Never raises on I/O errors."""
         with self._lock:
+            if self._staged:
+                self._drain()
             if not self._closed:
                 if self._error is None:
                     durable = self._file.tell()

@@ -47,7 +47,7 @@ class PlantTelemetry:
         self._now = now
         self._ticks = 0
         self._status_t_ns = [-1] * len(_ESC_NAMES)
-        self._append = recorder.append
+        self._stage = recorder.stage  # the command and statuses: put in the chunk with the next tick's records
         self._append_many = recorder.append_many
         # per sample type: (channel id or None before its first sample, topic, field names, packer)
         self._samples: dict[type, list] = {}
@@ -113,7 +113,7 @@ class PlantTelemetry:
         if self._command_id is None:
             self._command_id = declare_packed(self._rec, "/plant/esc/command", {
                 "raw": raw_command if sent else _NO_COMMAND, "sent": sent, "failsafe": failsafe}, data)
-        self._append(self._command_id, t_ns, data)
+        self._stage(self._command_id, t_ns, data)
 
     def statuses(self, readings) -> None:
         """Each ESC status the gateway took since the last call, on ``/esc/<index>/status``."""
@@ -131,7 +131,7 @@ class PlantTelemetry:
                     "voltage_v": s.voltage, "current_a": s.current, "temperature_k": s.temperature, "rpm": s.rpm,
                     "power_rating_pct": s.power_rating_pct,
                 }, data)
-            self._append(channel_id, reading.t_ns, data)
+            self._stage(channel_id, reading.t_ns, data)
 
     def event(self, t_ns: int, kind: str) -> None:
         self._rec.write("/plant/events", t_ns, {"event": kind})
