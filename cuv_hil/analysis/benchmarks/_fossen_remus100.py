@@ -5,8 +5,10 @@ Issue #2 gives our plant's targets next to "Fossen's Python Vehicle Simulator ta
 swings between sessions, so the benchmark times that step itself, in the same run, and
 reports our figures also as a ratio to it (targets 10/85 and 30/85).
 
-Source of the model and of the way it is computed: T. I. Fossen, Python Vehicle Simulator,
-https://github.com/cybergalactic/PythonVehicleSimulator (MIT licence, (c) Thor I. Fossen),
+Source of the model and of the way it is computed: T. I. Fossen (author), Python Vehicle
+Simulator, https://github.com/cybergalactic/PythonVehicleSimulator, under the MIT licence
+(its LICENSE file, whose copyright line reads "Copyright (c) 2018 The Python Packaging
+Authority", kept from the packaging template; its notice is repeated at the end here),
 ``src/python_vehicle_simulator/vehicles/remus100.py`` (``remus100.__init__`` and
 ``remus100.dynamics``, at commit 7e1db8ed) and ``lib/gnc.py`` (``Smtrx``, ``Hmtrx``, ``m2c``,
 ``Hoerner``, ``crossFlowDrag``, ``forceLiftDrag``, ``gvect``, ``Rzyx``, ``Tzyx``,
@@ -19,6 +21,21 @@ form (small numpy arrays and matrix products, the 21-strip cross-flow loop, the 
 table interpolated on every call, the lift/drag coefficients recomputed on every call,
 forward Euler). Nothing of it is used outside the benchmark. His main loop steps a vehicle
 with ``dynamics`` followed by ``attitudeEuler``; :meth:`Remus100.step` is that pair.
+
+The MIT licence notice of the Python Vehicle Simulator:
+
+    Permission is hereby granted, free of charge, to any person obtaining a copy of this
+    software and associated documentation files (the "Software"), to deal in the Software
+    without restriction, including without limitation the rights to use, copy, modify,
+    merge, publish, distribute, sublicense, and/or sell copies of the Software, and to
+    permit persons to whom the Software is furnished to do so, subject to the following
+    conditions: The above copyright notice and this permission notice shall be included in
+    all copies or substantial portions of the Software. THE SOFTWARE IS PROVIDED "AS IS",
+    WITHOUT WARRANTY OF ANY KIND, EXPRESS OR IMPLIED, INCLUDING BUT NOT LIMITED TO THE
+    WARRANTIES OF MERCHANTABILITY, FITNESS FOR A PARTICULAR PURPOSE AND NONINFRINGEMENT. IN
+    NO EVENT SHALL THE AUTHORS OR COPYRIGHT HOLDERS BE LIABLE FOR ANY CLAIM, DAMAGES OR OTHER
+    LIABILITY, WHETHER IN AN ACTION OF CONTRACT, TORT OR OTHERWISE, ARISING FROM, OUT OF OR
+    IN CONNECTION WITH THE SOFTWARE OR THE USE OR OTHER DEALINGS IN THE SOFTWARE.
 """
 
 from __future__ import annotations
