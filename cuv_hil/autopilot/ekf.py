@@ -167,8 +167,8 @@ class _OfUpdate:
         d[self.key] = (d.get("_update"), value)
 
 
-_RAW_6X6 = struct.Struct("36d")  # a 6×6 float64 array's buffer, row major (F, P in the prediction)
-_cos, _sin, _remainder, _isfinite = math.cos, math.sin, math.remainder, math.isfinite
+_RAW_6X6 = struct.Struct("36d")  # a 6×6 float64 array's buffer, row major (P into the prediction)
+_cos, _sin, _remainder, _isfinite, _sqrt = math.cos, math.sin, math.remainder, math.isfinite, math.sqrt
 _PI, _TAU = math.pi, math.tau
 _dot, _add = np.dot, np.add
 
@@ -244,7 +244,7 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         # view), P in, F·P and F P Fᵀ + Q out (filled and read as raw buffers).
         F = self.F
         product = np.empty((6, 6))
-        self._buffers = (F, F.T, np.empty((6, 6)), np.empty((6, 6)), product, product.reshape(36))
+        self._buffers = (F, F.T, F.reshape(36), np.empty((6, 6)), np.empty((6, 6)), product, product.reshape(36))
 
     def set_noise(self, params: EkfParams) -> None:
         """R of eq. (27) and Q of eq. (28) (per second); Q is rebuilt at the next prediction."""
@@ -282,8 +282,7 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         in the same order (tests hold them equal), sharing cos ψ, sin ψ and the distance run.
         P = F P Fᵀ + Q is NumPy's ``dot`` twice and an add, as filterpy's predict (BLAS fuses
         multiply-adds there, which Python floats cannot, so it stays NumPy's for the same bits);
-        on the filter's own F and buffers, P going in and out as raw float64 (``struct``), F
-        written whole (the identity and eq. 25's eight entries) in one call.
+        on the filter's own F and buffers, P going in as raw float64 (``struct``) and out as a list.
         """
         d = self.__dict__
         xl = d["_x_l"]
@@ -291,7 +290,7 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         c, s = _cos(psi), _sin(psi)
         half_dt2 = 0.5 * dt_s * dt_s
         ds = dt_s * u + half_dt2 * u_dot
-        own_F, own_FT, P_in, FP, FPFT, FPFT_flat = self._buffers
+        own_F, own_FT, F_flat, P_in, FP, FPFT, FPFT_flat = self._buffers
         F = d["F"]
         if dt_s != d["_q_dt_s"]:
             self.Q = self._q_per_s * dt_s
@@ -299,15 +298,10 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         d["_dt_s"] = dt_s
         P_a = d["_P_a"]
         if F is own_F and P_a is None:
-            _RAW_6X6.pack_into(  # _write_jacobian's entries, on the identity
-                F, 0,
-                1.0, dt_s, 0.0, 0.0, 0.0, 0.0,
-                0.0, 1.0, 0.0, 0.0, 0.0, 0.0,
-                -s * ds, 0.0, 1.0, 0.0, dt_s * c, half_dt2 * c,
-                c * ds, 0.0, 0.0, 1.0, dt_s * s, half_dt2 * s,
-                0.0, 0.0, 0.0, 0.0, 1.0, dt_s,
-                0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
-            )
+            # _write_jacobian's entries, through the flat view (a 1-D index is the cheapest NumPy write)
+            F_flat[1] = F_flat[29] = dt_s  # [PSI, PSI_DOT], [U, U_DOT]
+            F_flat[12], F_flat[16], F_flat[17] = -s * ds, dt_s * c, half_dt2 * c  # row X
+            F_flat[18], F_flat[22], F_flat[23] = c * ds, dt_s * s, half_dt2 * s  # row Y
             _RAW_6X6.pack_into(P_in, 0, *d["_P_l"])
             _dot(F, P_in, FP)
             _dot(FP, own_FT, FPFT)
@@ -419,17 +413,20 @@ class DepthFilter:
 
     def update(self, t_ns: int, depth_m: float) -> bool:
         """Predict to ``t_ns`` and fold in ``depth_m``; False when the gate rejected it."""
-        if self.t_ns is None:
+        last = self.t_ns
+        if last is None:
             self._initialise(t_ns, depth_m)
             return True
-        dt = max(0.0, (t_ns - self.t_ns) * 1e-9)
-        self.t_ns = max(self.t_ns, t_ns)
-        q = self._q
-        self.depth_m += dt * self.rate_mps
-        p11 = self._p11 + dt * (2.0 * self._p12 + dt * self._p22) + q * dt**3 / 3.0
-        p12 = self._p12 + dt * self._p22 + q * dt * dt / 2.0
-        p22 = self._p22 + q * dt
-        y = depth_m - self.depth_m
+        dt = (t_ns - last) * 1e-9
+        dt = dt if dt > 0.0 else 0.0  # max(0.0, dt)
+        if t_ns > last:
+            self.t_ns = t_ns
+        q, p12_, p22_ = self._q, self._p12, self._p22
+        depth = self.depth_m = self.depth_m + dt * self.rate_mps
+        p11 = self._p11 + dt * (2.0 * p12_ + dt * p22_) + q * dt**3 / 3.0
+        p12 = p12_ + dt * p22_ + q * dt * dt / 2.0
+        p22 = p22_ + q * dt
+        y = depth_m - depth
         s = p11 + self._r
         if y * y / s > self._p.gate_chi2:
             self._p11, self._p12, self._p22 = p11, p12, p22
@@ -638,16 +635,20 @@ class EkfEstimator:
         f = self.filter
         if self._estimate_at == self._version and f.held_as_floats:
             return self._estimate
-        if not self._has_estimate():
+        if not (self._heading_ch.seen and self._yaw_rate_ch.seen):  # _has_estimate
             est = None
         else:
-            x, P = f.state(), f.covariance()
+            psi, psi_dot, north, east, u, u_dot = f.state()
+            P = f.covariance()
+            var_n, var_e = P[X * 7], P[Y * 7]
+            var = var_e if var_e > var_n else var_n  # max(var_n, var_e, 0.0), in max's order
+            var = 0.0 if 0.0 > var else var
             depth = self.depth
             have_depth = depth.t_ns is not None
+            t_ns = self._t_ns
             est = new_estimate(  # NavEstimate's fields in order
-                self._t_ns if self._t_ns is not None else 0,
-                x[PSI], x[PSI_DOT], x[X], x[Y], x[U], x[U_DOT],
-                math.sqrt(max(P[X * 7], P[Y * 7], 0.0)),  # position_sigma_m
+                t_ns if t_ns is not None else 0, psi, psi_dot, north, east, u, u_dot,
+                _sqrt(var),  # position_sigma_m
                 depth.depth_m if have_depth else None,
                 depth.rate_mps if have_depth else None,
             )
@@ -680,18 +681,20 @@ class EkfEstimator:
         return self._health
 
     def _problem(self, now_ns: int | None) -> str | None:
-        if self._state_problem_at != self._version or not self.filter.held_as_floats:
+        version = self._version
+        if self._state_problem_at != version or not self.filter.held_as_floats:
             self._state_problem_text = self._state_problem()
-            self._state_problem_at = self._version
+            self._state_problem_at = version
         if self._state_problem_text is not None:
             return self._state_problem_text
-        if now_ns is not None and self._last_imu_ns is not None and now_ns - self._last_imu_ns > self._imu_timeout_ns:
-            return f"no IMU for {(now_ns - self._last_imu_ns) * 1e-9:.3g} s"
+        last_imu = self._last_imu_ns
+        if now_ns is not None and last_imu is not None and now_ns - last_imu > self._imu_timeout_ns:
+            return f"no IMU for {(now_ns - last_imu) * 1e-9:.3g} s"
         return None
 
     def _state_problem(self) -> str | None:
         """What is wrong with the filter whatever the time: no estimate, non-finite, covariance bounds."""
-        if self._t_ns is None or not self._has_estimate():
+        if self._t_ns is None or not (self._heading_ch.seen and self._yaw_rate_ch.seen):  # _has_estimate
             return "no estimate yet (needs heading and IMU)"
         x, P = self.filter.state(), self.filter.covariance()
         # a sum is finite only if every term is (or an overflow of huge finite terms: then look closer)

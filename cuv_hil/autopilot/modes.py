@@ -21,7 +21,10 @@ class Mode(IntEnum):
 
     @property
     def armed(self) -> bool:
-        return self is not Mode.DISARMED
+        return self is not _DISARMED  # (``Mode.DISARMED`` is a lookup through the enum's metaclass: ~0.2 µs)
+
+
+_DISARMED = Mode.DISARMED
 
 
 @dataclass(frozen=True, slots=True)
