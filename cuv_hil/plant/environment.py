@@ -23,7 +23,8 @@ Vec3 = tuple[float, float, float]
 class Environment:
     """``current_ned_mps`` now; ``advance(dt_s)`` moves the current on by dt."""
 
-    __slots__ = ("params", "_mean", "_sigma", "_tau_s", "_varies", "_b", "_noise", "_dt_s", "_decay", "_gain", "current_ned_mps")
+    __slots__ = ("params", "_mean", "_sigma", "_tau_s", "_varies", "_b", "_noise", "_dt_s", "_decay", "_gain", "current_ned_mps",
+                 "varies")
 
     def __init__(self, params: EnvironmentParams, rng: np.random.Generator) -> None:
         self.params = params
@@ -32,6 +33,7 @@ class Environment:
         self._sigma = c.sigma_ned_mps
         self._tau_s = c.time_constant_s
         self._varies = any(self._sigma)
+        self.varies = self._varies  # read-only by convention: False means advance() never changes anything
         self._noise = NormalBlocks(rng, 3)
         self._b = (0.0, 0.0, 0.0)
         if self._varies:

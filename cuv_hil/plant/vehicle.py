@@ -99,7 +99,9 @@ class Vehicle:
                       d3 + (t3 - d3) * decay, d4 + (t4 - d4) * decay, d5 + (t5 - d5) * decay)
         self._x = x
         self._thrust = thrust
-        self.environment.advance(dt_s)
+        environment = self.environment
+        if environment.varies:  # a call that returns at once costs as much as a fifth of the lag's arithmetic
+            environment.advance(dt_s)
         self._t_ns += dt_ns
         self._truth = None
 
