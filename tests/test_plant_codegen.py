@@ -7,7 +7,11 @@ import pytest
 
 import dataclasses
 
-from cuv_hil.plant.codegen import compile_function, const, frozen_constructor, linear_map, magnitude, sparse_sum
+from cuv_hil.plant.codegen import (compile_derivative_of_thrust, compile_function, compile_truth_parts, const,
+                                  frozen_constructor, linear_map, live_lines, magnitude, sparse_sum)
+from cuv_hil.plant.decoupled import DecoupledDynamics
+from cuv_hil.plant.params import load_vehicle
+from cuv_hil.plant.sixdof import SixDofDynamics
 from cuv_hil.plant.samples import DvlSample, GpsSample, ImuSample, MagSample, PressureSample
 from cuv_hil.plant.state import Truth
 
@@ -73,3 +77,25 @@ def test_frozen_constructor_refuses_what_it_cannot_build():
     for cls in (Mutable, WithDefault):
         with pytest.raises(TypeError):
             frozen_constructor(cls)
+
+
+def test_live_lines_drop_what_nothing_reads():
+    lines = ["a = x * 2", "b = y; c = a + 1", "d, e = c, b", "f = 3"]
+    assert live_lines(lines, "return d") == ["a = x * 2", "b = y; c = a + 1", "d, e = c, b"]  # d, e read c and b
+    assert live_lines(lines, "return b") == ["b = y"]
+    assert live_lines(lines, "return f + c") == ["a = x * 2", "c = a + 1", "f = 3"]
+    assert live_lines(lines, "return 0") == []
+
+
+@pytest.mark.parametrize("model", [DecoupledDynamics, SixDofDynamics])
+@pytest.mark.parametrize("current", [True, False])
+def test_truth_parts_are_eta_nu_and_the_rate_of_nu(model, current):
+    dyn = model(load_vehicle(), current=current)
+    specs = [dyn.spec] + ([dyn.zero_state_spec[1]] if dyn.zero_state_spec else [])
+    nu0 = (0.3, 0.0 if dyn.zero_state_spec else 0.02, 0.05, 0.01, -0.02, 0.1)
+    x = dyn.state_from((1.0, -2.0, 3.0, 0.05, -0.03, 0.2), nu0)
+    thrust, water = (42.55, -10.0, 5.0, 4.0, -6.0, 5.0), ((0.1, -0.05, 0.01) if current else (0.0, 0.0, 0.0))
+    for spec in specs:
+        parts = compile_truth_parts(spec, dyn.force_rows, dyn.ETA_INDEX, dyn.NU_INDEX, "parts")
+        xdot = compile_derivative_of_thrust(dyn.spec, dyn.force_rows, "f")(x, thrust, water)
+        assert parts(x, thrust, water) == (*dyn.eta_nu(x), dyn.nu_of(xdot))

@@ -10,6 +10,7 @@ out, instead of multiplying by zero on every step. The source stays readable
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Callable, Sequence
@@ -147,6 +148,53 @@ def compile_derivative_of_thrust(spec: DerivativeSpec, rows: Sequence[Sequence[f
             f"{', '.join(thrust)}{',' if n == 1 else ''} = thrust", *force_lines(spec, rows, thrust), *spec.prologue,
             *spec.body, f"return {tuple_of(spec.result)}"]
     return compile_function(name, ["x", "thrust", *spec.inputs[1:]], body, spec.namespace)
+
+
+def compile_truth_parts(spec: DerivativeSpec, rows: Sequence[Sequence[float]], eta_index: Sequence[int | None],
+                        nu_index: Sequence[int | None], name: str) -> Callable:
+    """``f(x, thrust, *other_inputs) -> (eta, nu, nu_dot)``: the state as η and ν and the rate of ν, in one call.
+
+    ``eta_index`` / ``nu_index``: for each of the six components, the state index it is, or
+    None for a component the model holds at 0.0. The same values as ``eta_nu(x)`` and the
+    ν part of ``compile_derivative_of_thrust(spec, rows)(x, thrust, ...)`` (test).
+    """
+    if not spec.force:
+        raise ValueError(f"{spec.name}: no force names to assign")
+    n = len(rows[0])
+    thrust = [f"_th{j}" for j in range(n)]
+    states = [f"_s{i}" for i in range(len(spec.states))]
+    body = [f"{', '.join(states)}{',' if len(states) == 1 else ''} = x",
+            *(f"{name_} = {s_}" for name_, s_ in zip(spec.states, states) if not name_.startswith("_")),
+            f"{', '.join(thrust)}{',' if n == 1 else ''} = thrust", *force_lines(spec, rows, thrust), *spec.prologue,
+            *spec.body, *(f"_d{i} = {spec.result[i]}" for i in nu_index if i is not None)]
+
+    def pick(prefix: str, index: Sequence[int | None]) -> str:
+        return tuple_of(["0.0" if i is None else f"{prefix}{i}" for i in index])
+
+    result = f"return {pick('_s', eta_index)}, {pick('_s', nu_index)}, {pick('_d', nu_index)}"
+    return compile_function(name, ["x", "thrust", *spec.inputs[1:]], [*live_lines(body, result), result], spec.namespace)
+
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z_0-9]*")
+
+
+def live_lines(lines: Sequence[str], *uses: str) -> list[str]:
+    """``lines`` (assignments ``a, b = expr``, several per line with "; ") without the
+    assignments no later line nor ``uses`` reads: the rates of the positions, say, which a
+    truth snapshot does not report, and the trigonometry only they need."""
+    needed = set(_NAME.findall(" ".join(uses)))
+    kept: list[str] = []
+    for line in reversed(lines):
+        statements = []
+        for statement in reversed(line.split("; ")):
+            target, _, value = statement.partition(" = ")
+            names = [t.strip() for t in target.split(",") if t.strip()]
+            if not value or any(t in needed for t in names):
+                statements.append(statement)
+                needed.update(_NAME.findall(value or statement))
+        if statements:
+            kept.append("; ".join(reversed(statements)))
+    return kept[::-1]
 
 
 def frozen_constructor(cls: type) -> Callable:

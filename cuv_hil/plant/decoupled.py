@@ -41,6 +41,8 @@ class DecoupledDynamics:
 
     name = "decoupled"
     n_states = 8
+    ETA_INDEX = (0, 1, 2, None, None, 3)  # η and ν as state indices (None: held at 0), as eta_nu reads them
+    NU_INDEX = (4, 5, 6, None, None, 7)
 
     def __init__(self, params: VehicleParams, *, current: bool = True) -> None:
         """``current=False``: built for still water; ``derivative`` then ignores its current argument."""

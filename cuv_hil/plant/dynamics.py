@@ -3,7 +3,8 @@
 A model holds constants only; every method is a pure function of its arguments:
 
 - ``n_states``; ``state_from(eta, nu)`` / ``eta_nu(x)``: its state tuple <-> η, ν (6 each);
-  ``nu_of(x)``: the ν part alone;
+  ``nu_of(x)``: the ν part alone; ``ETA_INDEX``, ``NU_INDEX``: the state index of each
+  component of η and ν (None: held at 0), for generated code;
 - ``force(thrust_n)``: the generalised force it uses from the six thrusts (eq. 21 / τ = B·u),
   the sums of ``force_rows`` (the rows of B it uses), which a generated stepper inlines;
 - ``derivative(x, tau, current_ned_mps)``: dx/dt; a model built with ``current=False``
@@ -33,6 +34,8 @@ State = tuple[float, ...]
 class Dynamics(Protocol):
     name: str
     n_states: int
+    ETA_INDEX: tuple[int | None, ...]
+    NU_INDEX: tuple[int | None, ...]
     params: VehicleParams
     current: bool
     spec: DerivativeSpec

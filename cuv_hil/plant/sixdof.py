@@ -44,6 +44,8 @@ _NU_R = ("ur", "vr", "wr", "p", "q", "r")
 class SixDofDynamics:
     name = "sixdof"
     n_states = 12
+    ETA_INDEX = (0, 1, 2, 3, 4, 5)  # η and ν as state indices (None: held at 0), as eta_nu reads them
+    NU_INDEX = (6, 7, 8, 9, 10, 11)
 
     def __init__(self, params: VehicleParams, *, current: bool = True) -> None:
         """``current=False``: built for still water; ``derivative`` then ignores its current argument."""

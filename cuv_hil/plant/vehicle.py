@@ -20,7 +20,7 @@ import math
 
 from cuv_hil.plant.dynamics import Dynamics, make_dynamics
 from cuv_hil.plant.environment import Environment
-from cuv_hil.plant.codegen import compile_derivative_of_thrust, frozen_constructor
+from cuv_hil.plant.codegen import compile_derivative_of_thrust, compile_truth_parts, frozen_constructor
 from cuv_hil.plant.integrator import rk4_lagged
 from cuv_hil.plant.params import VehicleParams
 from cuv_hil.plant.state import Truth, Vec6
@@ -32,7 +32,7 @@ _TRUTH = frozen_constructor(Truth)  # a Truth per step: without the frozen __ini
 
 class Vehicle:
     __slots__ = ("params", "dynamics", "environment", "_t_ns", "_x", "_thrust", "_limit_n", "_rk4", "_rk4_zero",
-                 "_zero_index", "_f_of_thrust", "_f_zero", "_constrain", "_plans", "_truth")
+                 "_zero_index", "_f_of_thrust", "_f_zero", "_parts", "_parts_zero", "_constrain", "_plans", "_truth")
 
     def __init__(
         self,
@@ -66,6 +66,11 @@ class Vehicle:
         self._f_of_thrust = compile_derivative_of_thrust(spec, rows, f"{spec.name}_of_thrust")
         # the same ν̇ there (the rates of the positions, which no truth reports, may differ in the sign of a zero)
         self._f_zero = compile_derivative_of_thrust(zero_spec, rows, f"{zero_spec.name}_of_thrust") if zero_spec else None
+        # below the surface (no rate constraint) truth() takes η, ν and ν̇ from one generated call
+        eta_index, nu_index = self.dynamics.ETA_INDEX, self.dynamics.NU_INDEX
+        self._parts = compile_truth_parts(spec, rows, eta_index, nu_index, f"{spec.name}_truth")
+        self._parts_zero = (compile_truth_parts(zero_spec, rows, eta_index, nu_index, f"{zero_spec.name}_truth")
+                            if zero_spec else None)
         self._constrain = self.dynamics.constrain
         self._plans: dict[int, tuple[int, float, float, float, float]] = {}
         self._truth: Truth | None = None
@@ -107,14 +112,18 @@ class Vehicle:
 
     def truth(self) -> Truth:
         if self._truth is None:
-            dyn, x = self.dynamics, self._x
+            x = self._x
             current = self.environment.current_ned_mps
-            f = self._f_zero if self._f_zero is not None and x[self._zero_index] == 0.0 else self._f_of_thrust
-            xdot = f(x, self._thrust, current)
-            if not x[2] > 0.0:  # at the surface (each model's constrain_rate returns xdot unchanged at z > 0)
+            zero = self._f_zero is not None and x[self._zero_index] == 0.0
+            if x[2] > 0.0:  # under water: no rate constraint (each model's constrain_rate returns xdot unchanged)
+                eta, nu, nu_dot = (self._parts_zero if zero else self._parts)(x, self._thrust, current)
+            else:
+                dyn = self.dynamics
+                xdot = (self._f_zero if zero else self._f_of_thrust)(x, self._thrust, current)
                 xdot = dyn.constrain_rate(x, xdot)
-            eta, nu = dyn.eta_nu(x)
-            self._truth = _TRUTH(self._t_ns, eta, nu, dyn.nu_of(xdot), self._thrust, current)
+                eta, nu = dyn.eta_nu(x)
+                nu_dot = dyn.nu_of(xdot)
+            self._truth = _TRUTH(self._t_ns, eta, nu, nu_dot, self._thrust, current)
         return self._truth
 
     def _saturated(self, thrust_demand_n: Vec6) -> Vec6:
