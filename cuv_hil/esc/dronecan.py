@@ -323,6 +323,10 @@ def _whole_transfer(route: _Route, frames: Sequence[tuple[int, bytes]], i: int, 
         end = i + 2
     elif tail != TAIL_TOGGLE | tid or len(data) != 8:
         return None
+    elif i + 2 < len(frames) and frames[i + 2][0] == can_id and 0 < len(frames[i + 2][1]) <= 8 \
+            and frames[i + 2][1][-1] == TAIL_END | tid:  # a third frame that ends it (esc.Status)
+        payload = first[2:7] + data[:7] + frames[i + 2][1][:-1]
+        end = i + 3
     else:
         pieces = [first[2:7], data[:7]]
         want = tid  # the next frame's tail, END aside: toggle 0 again

@@ -16,7 +16,7 @@ import can
 
 from cuv_hil.errors import UserError
 from cuv_hil.esc import motor
-from cuv_hil.esc.dronecan import accept_frames_each
+from cuv_hil.esc.dronecan import Receiver, accept_frames_each
 from cuv_hil.esc.messages import decode_raw_command
 from cuv_hil.esc.node import DUTY_RAW_MAX, EscNode, EscNodeBackend, EscNodeFactory, ReadTelemetry
 from cuv_hil.esc.params import N_ESC, EscBankParams
@@ -112,7 +112,7 @@ class EscBank:
         kinds = {type(node) for node in self.nodes}
         batch = getattr(next(iter(kinds)), "batch", None) if len(kinds) == 1 else None
         self._batch = None if self._shared_rx or batch is None else batch(self.nodes)
-        self._live = tuple(range(N_ESC))  # the indices of the nodes not dead
+        self._set_live()
         self.counters = {"frames_in": 0, "frames_out": 0, "send_errors": 0, "bus_errors": 0}
         self._update_motors(force=True)
 
@@ -121,8 +121,13 @@ class EscBank:
     def inject_fault(self, index: int, fault: EscFault) -> None:
         self._faults[index] = fault
         self._any_fault = any(f != NO_FAULT for f in self._faults)
-        self._live = tuple(i for i, f in enumerate(self._faults) if not f.dead)
+        self._set_live()
         self._update_motors(force=True)
+
+    def _set_live(self) -> None:
+        """Which nodes take frames (the dead do not): their indices, and the Python nodes' receivers."""
+        self._live = tuple(i for i, f in enumerate(self._faults) if not f.dead)
+        self._live_receivers = [self.nodes[i].receiver for i in self._live] if self._shared_rx else []
 
     def clear_fault(self, index: int) -> None:
         self.inject_fault(index, NO_FAULT)
@@ -220,7 +225,7 @@ class EscBank:
         if frames:
             counters["frames_in"] += len(frames)
             if self._shared_rx:
-                self._deliver_shared(now_us, frames, [self.nodes[i] for i in self._live])
+                self._deliver_shared(now_us, frames, [self.nodes[i] for i in self._live], self._live_receivers)
             elif batch is not None:
                 if self._live:
                     batch.on_frames(now_us, frames, self._live)
@@ -241,7 +246,8 @@ class EscBank:
             counters["frames_out"] += len(port.send(outgoing, counters))
         self._update_motors(node_duties=node_duties)
 
-    def _deliver_shared(self, now_us: int, frames: list[tuple[int, bytes]], live: list[EscNode]) -> None:
+    def _deliver_shared(self, now_us: int, frames: list[tuple[int, bytes]], live: list[EscNode],
+                        receivers: list[Receiver]) -> None:
         """Every frame to every live Python node, as ``on_frame`` would, the common work done once.
 
         The nodes' receivers reassemble together (``accept_frames_each``: a transfer whose frames
@@ -250,7 +256,7 @@ class EscBank:
         what one node does with them touches no other node.
         """
         decoded = cmd = None
-        for node, transfers in zip(live, accept_frames_each([node.receiver for node in live], now_us, frames)):
+        for node, transfers in zip(live, accept_frames_each(receivers, now_us, frames)):
             for transfer in transfers:
                 if transfer is not decoded:
                     decoded, cmd = transfer, decode_raw_command(transfer.payload).cmd
