@@ -18,6 +18,7 @@ decoded MAVLink topics exist only once the segment is expanded (close, merge, re
 from __future__ import annotations
 
 import heapq
+import operator
 import os
 import struct
 from collections.abc import Iterable, Iterator
@@ -202,7 +203,7 @@ class FlightLog:
         order = 0
         push, pop = heapq.heappush, heapq.heappop
         with open(self.path, "rb") as f:
-            for block in blocks:
+            for k, block in enumerate(blocks):
                 # nothing in this or a later block is earlier than block.start_ns
                 while pending and pending[0][0] <= block.start_ns:
                     message = pop(pending)[2]
@@ -215,10 +216,17 @@ class FlightLog:
                     # indexed from its message indexes (open_log(check_chunks=False)): damage found now
                     self._index.damage.append(Damage(block.offset - RECORD_HEADER_BYTES, f"bad chunk record: {exc}"))
                     continue
+                if block.start_ns < lo or block.end_ns >= hi:
+                    messages = [m for m in messages if lo <= m.log_time < hi]
+                later = blocks[k + 1].start_ns if k + 1 < len(blocks) else hi
+                if not pending and later >= block.end_ns and _in_time_order(messages):
+                    # alone in its time span (one topic group's chunks follow each other): as it is
+                    for message in messages:
+                        yield channels[message.channel_id], message
+                    continue
                 for message in messages:
-                    if lo <= message.log_time < hi:
-                        push(pending, (message.log_time, order, message))
-                        order += 1
+                    push(pending, (message.log_time, order, message))
+                    order += 1
             while pending:
                 message = pop(pending)[2]
                 yield channels[message.channel_id], message
@@ -262,6 +270,11 @@ class FlightLog:
                     offset=-1,
                 ) from exc
             yield LogMessage(channel.topic, raw.log_time, raw.publish_time, names[raw.channel_id], data)
+
+
+def _in_time_order(messages: list[RawMessage]) -> bool:
+    times = [m.log_time for m in messages]
+    return all(map(operator.le, times, times[1:]))
 
 
 def open_log(path: str | os.PathLike, progress: Progress | None = None, *, check_chunks: bool = True) -> FlightLog:

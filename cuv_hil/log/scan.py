@@ -18,6 +18,7 @@ import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import zstandard
 from mcap.data_stream import ReadDataStream
@@ -31,6 +32,7 @@ MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
 RECORD_HEADER_BYTES = _RECORD_HEADER.size  # opcode and length before each record's body
 _MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_MESSAGE_BYTES = _MESSAGE_HEADER.size
 _CHANNEL_ID = struct.Struct("<H")
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size and CRC, compression's length
 _INDEX_HEAD = struct.Struct("<HI")  # message index: channel id, entries' byte length
@@ -72,8 +74,7 @@ class Block:
     checked: bool = True  # False: indexed from its message indexes, decompressed and checked when read
 
 
-@dataclass(frozen=True)
-class RawMessage:
+class RawMessage(NamedTuple):  # a tuple: built per message read, ~4x cheaper than a frozen dataclass
     channel_id: int
     sequence: int
     log_time: int
@@ -355,6 +356,8 @@ def _index_chunk(index: Index, chunk: Chunk, body_at: int, length: int) -> None:
     schemas, channels, times = [], [], []
     for opcode, start, stop in _iter_chunk(data):
         if opcode == Opcode.MESSAGE:
+            if stop - start < _MESSAGE_BYTES:  # read_block refuses it too
+                raise ValueError(f"message record of {stop - start} bytes")
             channel_id, _, log_time, _ = _MESSAGE_HEADER.unpack_from(data, start)
             times.append((channel_id, log_time))
         elif opcode == Opcode.SCHEMA:
@@ -393,17 +396,22 @@ def read_block(f: io.BufferedReader, block: Block, channel_ids: frozenset[int] |
     if not block.is_chunk:
         return [_message(body, 0, len(body))]
     data = chunk_records(Chunk.read(ReadDataStream(io.BytesIO(body))))
-    unpack_head, unpack_channel, message_op = _RECORD_HEADER.unpack_from, _CHANNEL_ID.unpack_from, Opcode.MESSAGE
-    header_size, end, pos = _RECORD_HEADER.size, len(data), 0
+    unpack_head, unpack_message, message_op = _RECORD_HEADER.unpack_from, _MESSAGE_HEADER.unpack_from, Opcode.MESSAGE
+    header_size, message_size, end, pos = _RECORD_HEADER.size, _MESSAGE_BYTES, len(data), 0
     out = []
+    append = out.append
     while pos < end:
         opcode, length = unpack_head(data, pos)
         start = pos + header_size
         pos = start + length
         if pos > end:
             raise ValueError("record runs past the end of its chunk")
-        if opcode == message_op and (channel_ids is None or unpack_channel(data, start)[0] in channel_ids):
-            out.append(_message(data, start, pos))
+        if opcode == message_op:
+            if length < message_size:
+                raise ValueError(f"message record of {length} bytes")
+            channel_id, sequence, log_time, publish_time = unpack_message(data, start)
+            if channel_ids is None or channel_id in channel_ids:
+                append(RawMessage(channel_id, sequence, log_time, publish_time, data[start + message_size : pos]))
     return out
 
 

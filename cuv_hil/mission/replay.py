@@ -16,7 +16,7 @@ in the effort, on exactly the inputs of the flight.
 
 from __future__ import annotations
 
-import base64
+import binascii
 import json
 import math
 import struct
@@ -77,7 +77,7 @@ def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = No
     total = sum(t.count for t in log.summary().topics if t.topic in wanted)
     every = max(1, total // 100)
     rx, tx, estimates, thrusts, truth = flight.rx, flight.tx, flight.estimates, flight.thrusts, flight.truth
-    loads, b64decode = orjson.loads, base64.b64decode
+    loads, b64decode = orjson.loads, binascii.a2b_base64  # base64.b64decode's checks cost more than the decoding
     for i, (channel, raw) in enumerate(log.raw_messages(wanted, allow_damaged=True)):
         if progress is not None and i % every == 0:
             progress(i, total)
