@@ -5,11 +5,22 @@ is shared and noisy: only the ratio is trusted). Its predict is linear (F·x) an
 one 4-D vector update with a 4×4 inverse; ours is eq. (25)'s nonlinear predict with its
 Jacobian, and eq. (26)'s four measurements as sequential gated scalar updates, through the
 estimator's public ``on_measurement`` (dispatch, NaN checks, gates and counters included).
+
+The autopilot's step per 250 Hz tick (``--step-flight-s``): a Fig. 5 ellipse flight is flown in
+lockstep (one process) with a flight log, and its logged HIL input is replayed through a fresh
+autopilot (``mission.replay``'s link, no socket), its parts timed at their seams: the decoder,
+the estimator fed each measurement (predict and updates), the navigator's step (estimate and
+health, guidance, control, allocation), the actuator message's encoder, and the link's packing
+(not the autopilot's); and the CPU time of all of it with the process loop's glue. The parts are timed in the flow of a real flight, where the caches
+hold the rest of the tick's code: a part timed alone in a loop comes out 2–3× cheaper.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +47,8 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "configs" / "autopilot" /
 _RATIO = 1.5  # target: ours <= 1.5x the bare filter
 _ROUNDS = 3  # bare and ours measured alternately, best of each: a load change hits both
 _NAV_STEP_US = 10.0  # the Navigator's share of a 40 us autopilot step (replay at 100x real time)
+_STEP_US = 40.0  # the autopilot's step per 4 ms tick for a replay at 100x real time (issue #7)
+_STEP_ROUNDS = 3  # replays of the flight; the median per part is reported
 
 
 def _paired_ns(bare, ours, min_time_s: float) -> tuple[float, float]:
@@ -50,6 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--navigation", default=str(DEFAULT_CONFIG), help="navigation config (default: %(default)s)")
     parser.add_argument("--min-time", type=_positive_seconds, default=0.15, metavar="S",
                         help="seconds of calls per measurement round (default: %(default)s)")
+    parser.add_argument("--step-flight-s", type=_flight_seconds, default=20.0, metavar="S",
+                        help="simulated seconds of the ellipse flight whose replay times the autopilot's step "
+                             "per part (0: skip; default: %(default)s)")
 
 
 def _positive_seconds(text: str) -> float:
@@ -57,6 +73,92 @@ def _positive_seconds(text: str) -> float:
     if not (value > 0.0 and value <= 60.0):
         raise argparse.ArgumentTypeError(f"--min-time {text}: must be between 0 and 60 s")
     return value
+
+
+def _flight_seconds(text: str) -> float:
+    value = float(text)
+    if not (value >= 0.0 and value <= 600.0):
+        raise argparse.ArgumentTypeError(f"--step-flight-s {text}: must be between 0 and 600 s")
+    return value
+
+
+class _Seams:
+    """Wall time spent in each part of the autopilot's step, measured at the seams between the parts.
+
+    The process calls its decoder, its navigator and its encoder through attributes; each is
+    wrapped (on the instance, for this measurement only) in a timer. The timer's own cost,
+    measured here, is taken off each call.
+    """
+
+    def __init__(self, process, link) -> None:
+        self.ns = dict.fromkeys(("decode", "estimator", "navigator", "outputs", "link"), 0)
+        self.calls = dict.fromkeys(self.ns, 0)
+        now = time.perf_counter_ns
+        t0 = now()
+        for _ in range(1000):
+            now()
+        self._timer_ns = (now() - t0) / 1001
+        nav = process.navigator
+        process.decoder.sensor = self._timed("decode", process.decoder.sensor)
+        nav.update = self._timed("estimator", nav.update)
+        nav.thrust_demand_n = self._timed("navigator", nav.thrust_demand_n)
+        process._encode = self._timed("outputs", process._encode)
+        link.send = self._timed("link", link.send)
+
+    def _timed(self, part: str, fn):
+        ns, calls, now = self.ns, self.calls, time.perf_counter_ns
+
+        def timed(*a):
+            t0 = now()
+            out = fn(*a)
+            ns[part] += now() - t0
+            calls[part] += 1
+            return out
+
+        return timed
+
+    def per_tick_us(self, ticks: int) -> dict[str, float]:
+        return {k: (v - self.calls[k] * self._timer_ns) / ticks / 1e3 for k, v in self.ns.items()}
+
+
+def step_parts_us(flight_s: float, progress: Progress) -> tuple[dict[str, float], float, int]:
+    """Median µs per tick of each part of the autopilot's step over a replayed ellipse flight (the
+    duties, computed by the process loop between the navigator and the encoder, are its glue, not
+    a part); the CPU µs per tick of the whole handling (all messages, glue included); the ticks."""
+    from cuv_hil.analysis.paper.hil_trace import scenario
+    from cuv_hil.config import with_overrides
+    from cuv_hil.launch import run_single_process
+    from cuv_hil.log import open_log
+    from cuv_hil.mission.replay import build_replay_autopilot, read_flight, replay_config
+
+    with tempfile.TemporaryDirectory(prefix="cuv-hil-bench-ekf-") as tmp:
+        path = str(Path(tmp) / "ellipse.mcap")
+        progress(f"an ellipse flight of {flight_s:g} s in lockstep, logged, for the step's input")
+        summary = run_single_process(scenario("paper_fig5", {"duration_s": flight_s}), should_stop=lambda: False,
+                                     log_path=path)
+        if not summary.get("ok"):
+            raise RuntimeError(f"ellipse flight failed: {summary.get('failed')}")
+        flight = read_flight(open_log(path))
+    config = with_overrides(replay_config(flight), {"autopilot.gcs": None})
+    progress(f"the autopilot's step per part, replaying the flight {_STEP_ROUNDS} times")
+    rounds, cpu = [], []
+    for _ in range(_STEP_ROUNDS):
+        process, link = build_replay_autopilot(config)
+        received = [link.feed(data) for _, data in flight.rx]  # parsing is the link's, not timed
+        fresh, fresh_link = build_replay_autopilot(config)
+        t0 = time.thread_time_ns()
+        for msgs in received:
+            for msg in msgs:
+                fresh.handle(msg)
+        ticks = fresh.counters.steps
+        cpu.append((time.thread_time_ns() - t0) / ticks / 1e3)
+        seams = _Seams(process, link)
+        for msgs in received:
+            for msg in msgs:
+                process.handle(msg)
+        rounds.append(seams.per_tick_us(process.counters.steps))
+    parts = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
+    return parts, statistics.median(cpu), ticks
 
 
 def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
@@ -114,7 +216,7 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     step_ns = time_per_call_ns(lambda: nav.thrust_demand_n(Mode.AUTO, t_ns), min_time_s=min_s)
     command_ns = time_per_call_ns(lambda: nav.command(t_ns, Mode.AUTO), min_time_s=min_s)
 
-    return [
+    rows = [
         Row("bare filterpy predict", bare_predict_ns / 1000, "us", note="linear F·x, P = F P F' + Q"),
         Row("bare filterpy update (dim_z=4)", bare_update_ns / 1000, "us", note="4x4 inverse"),
         Row("ours: predict", predict_ns / 1000, "us", f"<= {_RATIO}x bare", predict_ns <= _RATIO * bare_predict_ns,
@@ -130,3 +232,19 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         Row("Navigator.command (AUTO), snapshot built", command_ns / 1000, "us",
             note="the step plus the flight log's snapshot dict (built only when a log asks)"),
     ]
+    if args.step_flight_s > 0:
+        parts, cpu_us, ticks = step_parts_us(args.step_flight_s, progress)
+        step_us = parts["decode"] + parts["estimator"] + parts["navigator"] + parts["outputs"]
+        rows += [
+            Row(f"step part: {name}", parts[key], "us", note=f"per tick, median of {_STEP_ROUNDS} replays of {ticks} ticks")
+            for key, name in (("decode", "decode HIL_SENSOR"), ("estimator", "EKF and depth filter (predict, updates)"),
+                              ("navigator", "navigator (estimate, health, guidance, control, allocation)"),
+                              ("outputs", "SERVO_OUTPUT_RAW encoder"), ("link", "link packing (not the step's)"))
+        ]
+        rows += [
+            Row("autopilot step per tick (decode .. outputs)", step_us, "us", f"<= {_STEP_US:g} us", step_us <= _STEP_US,
+                note="wall time in the flow of a replayed ellipse flight; the process loop's glue not included"),
+            Row("autopilot handling per tick, CPU time", cpu_us, "us",
+                note="every message of the replayed flight through AutopilotProcess.handle, glue and packing included"),
+        ]
+    return rows
