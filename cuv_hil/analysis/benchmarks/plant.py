@@ -65,7 +65,10 @@ def _measure_seconds(text: str) -> float:
     return value
 
 
-def _cpu_per_call_ns(fn, min_time_s: float, repeats: int = 5) -> float:
+_REPEATS = 30  # windows per figure, the best kept: on a shared host most 10 ms windows are disturbed
+
+
+def _cpu_per_call_ns(fn, min_time_s: float, repeats: int = _REPEATS) -> float:
     """Best-of-``repeats`` CPU time of this thread per call of ``fn`` [ns]."""
     n, spent = 1, 0
     while spent < min_time_s * 1e9 / repeats and n < 1 << 24:
@@ -94,7 +97,7 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     min_time_s = getattr(args, "min_time_s", 0.3)
 
     def per_call_ns(fn) -> float:
-        return time_per_call_ns(fn, min_time_s=min_time_s)
+        return time_per_call_ns(fn, min_time_s=min_time_s, repeats=_REPEATS)
 
     params = load_vehicle()
     rows = []
