@@ -207,13 +207,13 @@ def test_append_many_writes_its_records_in_order_and_refuses_a_bad_time(tmp_path
     rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=SimClock())
     a, layout = rec.packed_channel_like("/a", {"x": 1.0})
     b, _ = rec.packed_channel_like("/b", {"x": 1.0})
-    assert rec.append_many([(a, 5, layout.struct.pack(1.0)), (b, 5, layout.struct.pack(2.0)), (a, 9, layout.struct.pack(3.0))])
+    assert rec.append_many([(a, 5, layout.struct.pack(1.0), 0), (b, 5, layout.struct.pack(2.0), 0), (a, 9, layout.struct.pack(3.0), 0)])
     with pytest.raises(LogSchemaError, match="/b"):
-        rec.append_many([(b, -1, layout.struct.pack(4.0))])
+        rec.append_many([(a, 10, layout.struct.pack(4.0), 0), (b, -1, layout.struct.pack(5.0), 0), (a, 11, layout.struct.pack(6.0), 0)])
     stats = rec.close()
-    assert stats.written == {"/a": 2, "/b": 1}
+    assert stats.written == {"/a": 3, "/b": 1}  # the records before the refused one are in
     got = [(m.topic, m.t_ns, m.data["x"]) for m in open_log(tmp_path / "f.mcap").messages()]
-    assert got == [("/a", 5, 1.0), ("/b", 5, 2.0), ("/a", 9, 3.0)]
+    assert got == [("/a", 5, 1.0), ("/b", 5, 2.0), ("/a", 9, 3.0), ("/a", 10, 4.0)]
 
 
 def test_staged_records_keep_call_order_and_a_stage_only_recorder_still_flushes_each_period(tmp_path):
@@ -244,7 +244,7 @@ def test_threads_staging_and_appending_at_once_lose_nothing(tmp_path):
             if k % 2:
                 rec.stage(ids[k], i, pack(i))
             else:
-                rec.append_many([(ids[k], i, pack(i))])
+                rec.append_many([(ids[k], i, pack(i), 0)])
 
     threads = [threading.Thread(target=run, args=(k,)) for k in range(4)]
     for t in threads:

@@ -103,7 +103,7 @@ class AutopilotTelemetry:
         if self._output_id is None:
             self._output_id = declare_packed(self._rec, "/autopilot/output",
                                              {"mode": mode_name, "thrust_n": thrust_n, "duty_pct": duty_pct}, data)
-        records = [(self._output_id, t_ns, data)]  # the step's records, appended at once
+        records = [(self._output_id, t_ns, data, 0)]  # the step's records, appended at once
         estimator = getattr(navigator, "estimator", None)
         estimate = estimator.estimate() if estimator is not None else None
         if estimate is not None:
@@ -116,7 +116,7 @@ class AutopilotTelemetry:
             self._rec.write("/autopilot/navigation", t_ns, snapshot)
         self._steps += 1
 
-    def _estimate_record(self, t_ns: int, estimate: NavEstimate, ekf, with_p: bool) -> tuple[int, int, bytes]:
+    def _estimate_record(self, t_ns: int, estimate: NavEstimate, ekf, with_p: bool) -> tuple[int, int, bytes, int]:
         values = _ESTIMATE_VALUES(estimate)
         if None in values:  # no depth estimate: JSON null, as orjson writes NaN
             values = tuple(_NAN if v is None else v for v in values)
@@ -136,7 +136,7 @@ class AutopilotTelemetry:
             data = with_all.pack(*values, *x, *p[:: n + 1], *p)
         else:
             data = with_x.pack(*values, *x, *p[:: n + 1])
-        return channel_id, t_ns, data
+        return channel_id, t_ns, data, 0
 
     def _declare_estimate(self, t_ns: int, estimate: NavEstimate, x, p) -> tuple:
         """The estimate's packed channel (its schema as declared), with a layout per shape the
@@ -159,7 +159,7 @@ class AutopilotTelemetry:
             check_packer("/autopilot/estimate", layouts[0], message, structs[0].pack(*values))
         return channel_id, structs[0], structs[1], structs[2], n
 
-    def _pose(self, t_ns: int, est) -> list[tuple[int, int, bytes]]:
+    def _pose(self, t_ns: int, est) -> list[tuple[int, int, bytes, int]]:
         depth_m = est.depth_m if est.depth_m is not None else 0.0
         q = hil.quaternion_from_euler(0.0, 0.0, est.heading_rad)  # the EKF estimates heading only
         sec, nsec = divmod(t_ns, 1_000_000_000)
@@ -168,7 +168,7 @@ class AutopilotTelemetry:
             self._pose_id = declare_packed(
                 self._rec, "/autopilot/pose", schemas.pose_in_frame(t_ns, "ned", (est.north_m, est.east_m, depth_m), q),
                 data, schema_name=schemas.POSE_IN_FRAME)
-        pose = (self._pose_id, t_ns, data)
+        pose = (self._pose_id, t_ns, data, 0)
         lat, lon = ned_to_lat_lon(est.north_m, est.east_m, self._origin)
         var = est.position_sigma_m**2 if math.isfinite(est.position_sigma_m) else 0.0
         data = _FIX.pack(sec, nsec, _NED, lat, lon, -depth_m, var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 0.0,
@@ -179,7 +179,7 @@ class AutopilotTelemetry:
                 schemas.location_fix(t_ns, "ned", lat, lon, -depth_m, (var, 0, 0, 0, var, 0, 0, 0, 0),
                                      schemas.COVARIANCE_APPROXIMATED),
                 data, schema_name=schemas.LOCATION_FIX)
-        return [pose, (self._fix_id, t_ns, data)]
+        return [pose, (self._fix_id, t_ns, data, 0)]
 
     def mode(self, t_ns: int, previous: str, mode: str) -> None:
         self._rec.write("/autopilot/mode", t_ns, {"mode": mode, "previous": previous})

@@ -30,6 +30,7 @@ every message it drops from then on, including those of the unflushed chunk.
 from __future__ import annotations
 
 import base64
+import struct
 import operator
 import os
 import platform
@@ -207,6 +208,7 @@ class Recorder:
             raise UserError(f"cannot create flight log {self.path}: {exc.strerror or exc}") from exc
         self._writer = SegmentWriter(self._file, zstd_level=zstd_level, feed_bytes=FEED_BYTES)
         self._add = self._writer.add_unindexed
+        self._add_many = self._writer.add_unindexed_many
         self._last_flush_ns = clock.now_ns()
         self._flush_due_ns = self._last_flush_ns + self._flush_period_ns
         self._writing = True  # neither degraded nor closed: the hot path's one test
@@ -454,35 +456,43 @@ class Recorder:
 
     def _drain(self) -> None:
         """Put the staged records into the open chunk (under the lock; only drainers pop)."""
-        staged, add = self._staged, self._add
+        staged = self._staged
         pop = staged.popleft
-        while staged:
-            channel_id, t_ns, data, count = pop()
-            if self._writing and t_ns.__class__ is int and 0 <= t_ns < _TIME_END:
-                add(channel_id, t_ns, data, t_ns, count)
-            else:
-                self._dropped[self._topic_of[channel_id]] += 1
+        records = [pop() for _ in range(len(staged))]
+        if not self._writing:
+            for record in records:
+                self._dropped[self._topic_of[record[0]]] += 1
+            return
+        for record in records:
+            t_ns = record[1]
+            if t_ns.__class__ is not int or not 0 <= t_ns < _TIME_END:  # rare: sort them out
+                good = [r for r in records if r[1].__class__ is int and 0 <= r[1] < _TIME_END]
+                for bad in records:
+                    if bad not in good:
+                        self._dropped[self._topic_of[bad[0]]] += 1
+                records = good
+                break
+        self._add_many(records)
 
-    def append_many(self, records: Sequence[tuple[int, int, bytes]]) -> bool:
-        """:meth:`append` of several ``(channel id, t_ns, data)`` records at once (a
+    def append_many(self, records: Sequence[tuple[int, int, bytes, int]]) -> bool:
+        """:meth:`append` of several ``(channel id, t_ns, data, count)`` records at once (a
         component's records of one tick: one lock and one flush check for them all)."""
         with self._lock:
             if self._staged:
                 self._drain()
-            if self._writing:
-                add, size = self._add, 0
-                for channel_id, t_ns, data in records:
-                    if t_ns.__class__ is int and 0 <= t_ns < _TIME_END and self._writing:
-                        size = add(channel_id, t_ns, data, t_ns, 0)
-                    else:  # refused with the topic named (LogSchemaError)
-                        self._queue_one(channel_id, t_ns, data, t_ns)
-                now_ns = self._clock.now_ns()
-                if now_ns >= self._flush_due_ns or size >= self._chunk_size:
-                    self._flush(now_ns)
-                return self._error is None
-            for channel_id, t_ns, data in records:
-                self._queue_one(channel_id, t_ns, data, t_ns)
-            return False
+            if not self._writing:
+                for channel_id, t_ns, data, count in records:
+                    self._queue_one(channel_id, t_ns, data, t_ns, count)
+                return False
+            try:
+                size = self._add_many(records)
+            except struct.error:  # a time that does not pack: the records before it are in
+                self._queue_one(*next(r for r in records if not (r[1].__class__ is int and 0 <= r[1] < _TIME_END))[:3], 0)
+                raise  # not reached: _queue_one raised the LogSchemaError naming the topic
+            now_ns = self._clock.now_ns()
+            if now_ns >= self._flush_due_ns or size >= self._chunk_size:
+                self._flush(now_ns)
+            return self._error is None
 
     def _queue_one(self, channel_id: int, t_ns: int, data: bytes, publish_ns: int, sequence: int = 0) -> bool:
         if self._error is not None or self._closed:

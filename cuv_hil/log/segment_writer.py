@@ -170,6 +170,36 @@ class SegmentWriter:
             self._feed()
         return size
 
+    def add_unindexed_many(self, records) -> int:
+        """:meth:`add_unindexed` of ``(channel id, log time, data, sequence)`` records (publish
+        time = log time), in one loop. A time that does not pack raises ``struct.error`` at
+        its record; the records before it are in the chunk, counted. Returns the chunk's size."""
+        pack, opcode, fields = _MESSAGE.pack, _OP_MESSAGE, _MESSAGE_FIELDS
+        chunk, counts = self._chunk, self.open_counts
+        if self._chunk_messages:
+            lo, hi = self._chunk_start_ns, self._chunk_end_ns
+        else:
+            lo, hi = 1 << 64, -1
+        n = 0
+        try:
+            for channel_id, log_time, data, sequence in records:
+                chunk += pack(opcode, fields + len(data), channel_id, sequence, log_time, log_time)
+                chunk += data
+                counts[channel_id] += 1
+                n += 1
+                if log_time < lo:
+                    lo = log_time
+                if log_time > hi:
+                    hi = log_time
+        finally:
+            if n:
+                self._chunk_start_ns, self._chunk_end_ns = lo, hi
+                self._chunk_messages += n
+        size = len(chunk)
+        if size >= self._feed_at:
+            self._feed()
+        return size
+
     def _feed(self) -> None:
         """Give the chunk's new bytes to the stream compressor (zstd runs without the GIL)."""
         piece = bytes(memoryview(self._chunk)[self._fed :])

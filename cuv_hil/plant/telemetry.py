@@ -71,12 +71,12 @@ class PlantTelemetry:
                 "eta": truth.eta, "nu": truth.nu, "nu_dot": truth.nu_dot, "thrust_n": truth.thrust_n,
                 "esc_duty_pct": esc_duty_pct, "current_ned_mps": truth.current_ned_mps,
             }, data)
-        records = [(self._truth_id, t_ns, data)]  # the tick's records, appended at once
+        records = [(self._truth_id, t_ns, data, 0)]  # the tick's records, appended at once
         for sample in samples:
             known = self._samples.get(sample.__class__)
             if known is None:
                 known = self._first_sample(sample)
-            records.append((known[0], sample.t_ns, known[1](sample)))
+            records.append((known[0], sample.t_ns, known[1](sample), 0))
         if self._ticks % _POSE_EVERY_TICKS == 0:
             x, y, z, phi, theta, psi = truth.eta
             q = hil.quaternion_from_euler(phi, theta, psi)
@@ -85,13 +85,13 @@ class PlantTelemetry:
             if self._pose_id is None:
                 self._pose_id = declare_packed(self._rec, "/plant/pose", schemas.pose_in_frame(t_ns, "ned", (x, y, z), q),
                                                data, schema_name=schemas.POSE_IN_FRAME)
-            records.append((self._pose_id, t_ns, data))
+            records.append((self._pose_id, t_ns, data, 0))
             lat, lon = ned_to_lat_lon(x, y, self._origin)
             data = _FIX.pack(sec, nsec, _NED, lat, lon, -z, *_ZERO_COVARIANCE, schemas.COVARIANCE_UNKNOWN)
             if self._fix_id is None:
                 self._fix_id = declare_packed(self._rec, "/plant/fix", schemas.location_fix(t_ns, "ned", lat, lon, -z),
                                               data, schema_name=schemas.LOCATION_FIX)
-            records.append((self._fix_id, t_ns, data))
+            records.append((self._fix_id, t_ns, data, 0))
         self._append_many(records)
         self._ticks += 1
 
