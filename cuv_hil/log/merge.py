@@ -15,6 +15,7 @@ import os
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from operator import itemgetter
 from pathlib import Path
 
 import orjson
@@ -147,7 +148,7 @@ def _tagged(i: int, log: FlightLog) -> Iterator[tuple[int, int, Channel, RawMess
 def _ordered(logs: Sequence[FlightLog]) -> Iterator[tuple[int, int, Channel, RawMessage]]:
     streams = [_tagged(i, log) for i, log in enumerate(logs)]
     # ties: the earlier segment first (keys never reach the Channel, the pair is unique)
-    return heapq.merge(*streams, key=lambda item: (item[0], item[1]))
+    return heapq.merge(*streams, key=itemgetter(0, 1))
 
 
 def write_combined(
