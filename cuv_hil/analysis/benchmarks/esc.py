@@ -137,6 +137,7 @@ def _step_rows(progress: Progress, firmware: bool) -> list[Row]:
     rows = []
     for interface in INTERFACES:
         (floor_ns, floor_cpu_ns), (message_floor_ns, _) = floors[interface]
+        port_cpu_ns = port_floors[interface][1]
         for backend in backends:
             (wall_ns, cpu_ns), statuses = _step_ns(every_step, backend, interface)
             nodes = "Python nodes" if backend == "python" else "C firmware nodes"
@@ -144,16 +145,18 @@ def _step_rows(progress: Progress, firmware: bool) -> list[Row]:
             rows.append(Row(
                 f"CAN path of one control step (1 RawCommand out, 6 Status in), {nodes}, {interface} bus{default}",
                 wall_ns / 1e3, "us", target=f"<= {STEP_BUDGET_US:.0f} us", ok=wall_ns / 1e3 <= STEP_BUDGET_US,
-                note=f"{statuses:.2f} statuses per step, 20 frames; CPU time {cpu_ns / 1e3:.0f} us, "
-                     f"of which the bus floor 20 x {floor_cpu_ns / 1e3:.1f} us"))
+                note=f"{statuses:.2f} statuses per step, 20 frames; CPU time {cpu_ns / 1e3:.0f} us, of which the bus "
+                     f"through our ports 20 x {port_cpu_ns / 1e3:.2f} us (python-can's own send + recv would be "
+                     f"20 x {floor_cpu_ns / 1e3:.1f} us)"))
         rows.append(Row(f"{interface} bus floor: send + recv of one frame", floor_ns / 1e3, "us",
                         note=f"our Frame (CPU {floor_cpu_ns / 1e3:.1f} us); a plain can.Message {message_floor_ns / 1e3:.1f} us"))
         port_ns, port_cpu_ns = port_floors[interface]
         rows.append(Row(f"{interface} bus through our ports: one frame of a 20-frame batch sent and received",
                         port_ns / 1e3, "us", note=f"CPU {port_cpu_ns / 1e3:.2f} us (cuv_hil/esc/port.py)"))
-    (typical_ns, _), statuses = _step_ns(EscNodeParams(), "python", DEFAULT_INTERFACE)
+    (typical_ns, typical_cpu_ns), statuses = _step_ns(EscNodeParams(), "python", DEFAULT_INTERFACE)
     rows.append(Row(f"average control step at default rates (Status 10 Hz, steps 100 Hz), {DEFAULT_INTERFACE} bus",
-                    typical_ns / 1e3, "us", note=f"Python nodes; {statuses:.2f} statuses per step"))
+                    typical_ns / 1e3, "us",
+                    note=f"Python nodes; {statuses:.2f} statuses per step; CPU time {typical_cpu_ns / 1e3:.0f} us"))
     return rows
 
 
