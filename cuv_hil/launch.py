@@ -45,10 +45,15 @@ _PR_SET_PDEATHSIG = 1
 _POLL_S = 0.05
 _INTERRUPTED = 130  # the CLI's exit code after Ctrl-C
 _GRACE_S = 5.0  # after SIGTERM, a child gets this long to write its summary before SIGKILL
-# A real-time run's flight log is written in 0.2 s chunks: flushing a 1 s chunk (pack, zstd,
+# A real-time run's flight log is written in ~0.2 s chunks: flushing a 1 s chunk (pack, zstd,
 # message indexes: 4-7 ms of CPU in the tick that crossed the second) ran over the 4 ms
 # tick, a missed deadline every second (tools/soak_stalls.py); a fifth of it fits a tick's slack.
-_REALTIME_FLUSH_NS = 200_000_000
+# 196 ms = 49 ticks at 250 Hz, not 50: the sensors refill their noise 1024 draws at a time,
+# every 1024 x (1, 5, 25) ticks at 250 / 50 / 10 Hz, all together every 102.4 s (1.0-1.3 ms of
+# CPU in that tick), and a 50-tick flush fell on every one of those ticks: the misses at
+# 102.4, 204.8, 307.2 s of the soaks. 49 shares no factor with 2 or 5, so a flush meets the IMU's
+# refill once in 200 s and the 102.4 s one once in 84 minutes.
+_REALTIME_FLUSH_NS = 196_000_000
 
 
 # ---------------------------------------------------------------- one side alone

@@ -122,13 +122,14 @@ def test_a_short_soak_checks_every_figure(tmp_path):
     assert (done.returncode == 0) == all(report["targets"].values())
 
 
-def test_a_real_time_run_writes_its_log_in_fifth_of_a_second_chunks(tmp_path):
+def test_a_real_time_run_writes_its_log_in_49_tick_chunks(tmp_path):
     # GIVEN the recorders a real-time and a lockstep run open, fed one message per 4 ms tick for 1 s
     from cuv_hil.config import with_overrides
     from cuv_hil.launch import FollowClock, open_recorder
     from cuv_hil.system import load_run_config
 
     flushed = {}
+    flush_ticks = []
     for timing in ("realtime", "lockstep"):
         config = with_overrides(load_run_config(), {"timing": timing})
         clock = FollowClock()
@@ -137,11 +138,15 @@ def test_a_real_time_run_writes_its_log_in_fifth_of_a_second_chunks(tmp_path):
         recorder = open_recorder(str(tmp_path / f"{timing}.mcap"), config, "plant", clock)
         for tick in range(251):
             t[0] = tick * TICK_NS
+            before = recorder.stats().chunks_flushed
             recorder.write("/plant/x", t[0], {"v": float(tick)})
+            if timing == "realtime" and recorder.stats().chunks_flushed > before:
+                flush_ticks.append(tick)
         flushed[timing] = recorder.stats().chunks_flushed
         recorder.close()
-    # THEN real time flushed a chunk every 0.2 s (a 1 s chunk's flush overran a tick), lockstep once
-    assert flushed["realtime"] == 5
+    # THEN real time flushed a chunk every 49 ticks, ~0.2 s (a 1 s chunk's flush overran a tick;
+    # every 50 ticks, it fell on each tick where the sensors refill their noise), lockstep once
+    assert flushed["realtime"] == 5 and flush_ticks == [49, 98, 147, 196, 245]
     assert flushed["lockstep"] == 1
 
 
