@@ -23,8 +23,10 @@ pytestmark = pytest.mark.timeout(1800)  # the quick runs, once, in the first tes
 ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "paper.md").read_text()
 FULL = json.loads((ROOT / "docs" / "paper_figures" / "metrics.json").read_text())
-# the claims whose quick verdict the page reports to be the full run's too (docs/paper.md, "Verdicts")
-SAME_IN_FULL = ("fig4", "fig5", "fig7")
+# the claims whose quick verdict the page reports to be the full run's too (docs/paper.md, "Verdicts");
+# Fig. 6/7's full run has seeds 2 and 3 besides, with their own verdicts: its seed-1 runs are the
+# quick ones, number for number (the last test)
+SAME_IN_FULL = ("fig4", "fig5")
 
 
 def _fresh_verdicts() -> dict[str, str]:

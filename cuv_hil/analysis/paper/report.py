@@ -91,8 +91,8 @@ def verdict_rows(metrics: dict) -> list[tuple[str, str, str]]:
                      f"∫F² {e['thrust_squared_integral_n2s']:.0f} vs {r['thrust_squared_integral_n2s']:.0f} N²s, "
                      f"overshoot {e['overshoot_m']:.2f} vs {r['overshoot_m']:.2f} m, "
                      f"settling {_fmt([e['settling_time_s']], 1)} vs {_fmt([r['settling_time_s']], 1)} s ({parts}){others}",
-                     _yes(m["verdict"]) + ("" if "other_seeds" not in m else " on seed 1; on seeds "
-                                           + ", ".join(f"{s}: {_yes(o['verdict'])}" for s, o in m["other_seeds"].items()))))
+                     _yes(m["verdict"]) + ("" if "other_seeds" not in m else f" on seed {m['seed']}" + "".join(
+                         f"; {_yes(o['verdict'])} on seed {s}" for s, o in m["other_seeds"].items()))))
     return rows
 
 
