@@ -549,7 +549,11 @@ class EkfEstimator:
         if self.filter.update_gated(index, z, ch.variance, ch.gate_chi2, angular):
             ch.in_a_row = 0
             ch.seen = True
-            return
+        else:
+            self._rejected(ch, index, z)
+
+    def _rejected(self, ch: _Channel, index: int, z: float) -> None:
+        """A scalar the gate turned away: counted; a run of them re-initialises the state from it."""
         self._counts_version += 1
         ch.rejected += 1
         ch.in_a_row += 1
@@ -569,14 +573,32 @@ class EkfEstimator:
                 self._surge_accel_ch.invalid += 1
             if not (rate_ok or accel_ok):
                 return
-        t_ns = m.t_ns
-        self._advance(t_ns)
+        # _advance and _scalar written out: two calls less per update at 750 updates a second
+        t_ns, last = m.t_ns, self._t_ns
+        if last is None:
+            self._t_ns = t_ns
+        elif t_ns > last:
+            self.filter.propagate((t_ns - last) * 1e-9)
+            self._t_ns = t_ns
+        elif t_ns < last:
+            self.late += 1
         last_imu = self._last_imu_ns
         self._last_imu_ns = t_ns if last_imu is None or t_ns > last_imu else last_imu  # the newest IMU time
+        update = self.filter.update_gated
         if rate_ok:
-            self._scalar(self._yaw_rate_ch, PSI_DOT, rate)
+            ch = self._yaw_rate_ch
+            if update(PSI_DOT, rate, ch.variance, ch.gate_chi2):
+                ch.in_a_row = 0
+                ch.seen = True
+            else:
+                self._rejected(ch, PSI_DOT, rate)
         if accel_ok:
-            self._scalar(self._surge_accel_ch, U_DOT, accel)
+            ch = self._surge_accel_ch
+            if update(U_DOT, accel, ch.variance, ch.gate_chi2):
+                ch.in_a_row = 0
+                ch.seen = True
+            else:
+                self._rejected(ch, U_DOT, accel)
 
     def _on_heading(self, m: HeadingMeasurement) -> None:
         heading = m.heading_rad
@@ -584,8 +606,20 @@ class EkfEstimator:
             self._counts_version += 1
             self._heading_ch.invalid += 1
             return
-        self._advance(m.t_ns)
-        self._scalar(self._heading_ch, PSI, heading, angular=True)
+        t_ns, last = m.t_ns, self._t_ns  # _advance and _scalar written out, as for the IMU
+        if last is None:
+            self._t_ns = t_ns
+        elif t_ns > last:
+            self.filter.propagate((t_ns - last) * 1e-9)
+            self._t_ns = t_ns
+        elif t_ns < last:
+            self.late += 1
+        ch = self._heading_ch
+        if self.filter.update_gated(PSI, heading, ch.variance, ch.gate_chi2, True):
+            ch.in_a_row = 0
+            ch.seen = True
+        else:
+            self._rejected(ch, PSI, heading)
 
     def _on_velocity(self, m: VelocityMeasurement) -> None:
         u = m.velocity_body_mps[0]
@@ -659,8 +693,22 @@ class EkfEstimator:
         return self._heading_ch.seen and self._yaw_rate_ch.seen
 
     def health(self, now_ns: int | None = None) -> Health:
-        reason = self._problem(now_ns)
-        depth_reason = self._depth_problem(now_ns)
+        # _problem and _depth_problem written out (the navigator asks at every step)
+        version = self._version
+        if self._state_problem_at != version or not self.filter.held_as_floats:
+            self._state_problem_text = self._state_problem()
+            self._state_problem_at = version
+        reason = self._state_problem_text
+        last_imu = self._last_imu_ns
+        if reason is None and now_ns is not None and last_imu is not None and now_ns - last_imu > self._imu_timeout_ns:
+            reason = f"no IMU for {(now_ns - last_imu) * 1e-9:.3g} s"
+        depth_t_ns = self.depth.t_ns
+        if depth_t_ns is None:
+            depth_reason: str | None = "no depth reading yet"
+        elif now_ns is not None and now_ns - depth_t_ns > self._depth_timeout_ns:
+            depth_reason = f"no depth reading for {(now_ns - depth_t_ns) * 1e-9:.3g} s"
+        else:
+            depth_reason = None
         # the same verdict and counters as the last answer: the same (immutable) answer
         key = (reason, depth_reason, self._counts_version)
         if key == self._health_key:
@@ -680,18 +728,6 @@ class EkfEstimator:
         )
         return self._health
 
-    def _problem(self, now_ns: int | None) -> str | None:
-        version = self._version
-        if self._state_problem_at != version or not self.filter.held_as_floats:
-            self._state_problem_text = self._state_problem()
-            self._state_problem_at = version
-        if self._state_problem_text is not None:
-            return self._state_problem_text
-        last_imu = self._last_imu_ns
-        if now_ns is not None and last_imu is not None and now_ns - last_imu > self._imu_timeout_ns:
-            return f"no IMU for {(now_ns - last_imu) * 1e-9:.3g} s"
-        return None
-
     def _state_problem(self) -> str | None:
         """What is wrong with the filter whatever the time: no estimate, non-finite, covariance bounds."""
         if self._t_ns is None or not (self._heading_ch.seen and self._yaw_rate_ch.seen):  # _has_estimate
@@ -708,11 +744,4 @@ class EkfEstimator:
         trace = v0 + v1 + v2 + v3 + v4 + v5  # sum(var), in its order
         if trace > self._max_trace:
             return f"EKF covariance trace {trace:.4g} > {self._max_trace:.4g}"
-        return None
-
-    def _depth_problem(self, now_ns: int | None) -> str | None:
-        if self.depth.t_ns is None:
-            return "no depth reading yet"
-        if now_ns is not None and now_ns - self.depth.t_ns > self._depth_timeout_ns:
-            return f"no depth reading for {(now_ns - self.depth.t_ns) * 1e-9:.3g} s"
         return None
