@@ -24,9 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "paper.md").read_text()
 FULL = json.loads((ROOT / "docs" / "paper_figures" / "metrics.json").read_text())
 # the claims whose quick verdict the page reports to be the full run's too (docs/paper.md, "Verdicts");
-# Fig. 6/7's full run has seeds 2 and 3 besides, with their own verdicts: its seed-1 runs are the
-# quick ones, number for number (the last test)
-SAME_IN_FULL = ("fig4", "fig5")
+# where the full run has other seeds besides, with their own verdicts, seed 1's is the one compared
+SAME_IN_FULL = ("fig4", "fig5", "fig7")
 
 
 def _fresh_verdicts() -> dict[str, str]:
@@ -42,7 +41,8 @@ def test_the_quick_verdict_is_the_one_the_page_reports(name):
 @pytest.mark.parametrize("name", SAME_IN_FULL)
 def test_where_the_page_says_quick_and_full_agree_they_do(name):
     claim = CLAIMS[name]
-    assert _fresh_verdicts()[claim] == report.doc_verdicts(DOC, "verdicts")[claim]
+    fresh, full = _fresh_verdicts()[claim], report.doc_verdicts(DOC, "verdicts")[claim]
+    assert full == fresh or full.startswith(f"{fresh} on seed 1; "), (fresh, full)
 
 
 def test_the_quick_fig7_runs_are_the_full_runs():

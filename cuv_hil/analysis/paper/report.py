@@ -75,10 +75,13 @@ def verdict_rows(metrics: dict) -> list[tuple[str, str, str]]:
                      f"{_yes(m['verdict'])} with the sensors as configured; {_yes(m['verdict_with_bias'])} with the bias"))
     if "fig5" in metrics:
         m = metrics["fig5"]
+        others = "".join(f"; seed {s}: EKF {_fmt(o['rms_cross_track_per_lap_ekf_m'])} m, raw "
+                         f"{_fmt(o['rms_cross_track_per_lap_raw_m'])} m" for s, o in m.get("other_seeds", {}).items())
         rows.append((CLAIMS["fig5"],
                      f"RMS cross-track per lap, EKF {_fmt(m['rms_cross_track_per_lap_ekf_m'])} m, "
-                     f"raw {_fmt(m['rms_cross_track_per_lap_raw_m'])} m",
-                     _yes(m["verdict"])))
+                     f"raw {_fmt(m['rms_cross_track_per_lap_raw_m'])} m{others}",
+                     _yes(m["verdict"]) + ("" if "other_seeds" not in m else f" on seed {m['seed']}" + "".join(
+                         f"; {_yes(o['verdict'])} on seed {s}" for s, o in m["other_seeds"].items()))))
     if "fig7" in metrics:
         m = metrics["fig7"]
         e, r = m["runs"]["with EKF"], m["runs"]["without EKF (raw)"]
