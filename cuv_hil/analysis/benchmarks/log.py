@@ -108,7 +108,7 @@ def _replay_rows(flight_path: Path, flight_min: float, progress: Progress, runs:
 
     progress(f"replaying it ({runs} runs)")
     t0 = time.perf_counter()
-    log = open_log(flight_path)
+    log = open_log(flight_path, check_chunks=False)  # as replay opens it: only its chunks are read
     t1 = time.perf_counter()
     flight = read_flight(log)
     t2 = time.perf_counter()
