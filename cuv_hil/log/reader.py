@@ -196,8 +196,7 @@ class FlightLog:
             (b for b in self._index.blocks if b.channel_ids & wanted and b.end_ns >= lo and b.start_ns < hi),
             key=lambda b: (b.start_ns, b.offset),
         )
-        # only the wanted channels' records are built (all of them: read_block skips nothing)
-        only = None if wanted == set(self._index.channels) else frozenset(wanted)
+        only = frozenset(wanted)  # only their records are built (a message of an unknown channel: none)
         channels = self._index.channels
         pending: list[tuple[int, int, RawMessage]] = []  # (log time, file order, message)
         order = 0
