@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -17,6 +18,7 @@ from mcap.writer import Writer
 from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
 from cuv_hil.clock import SimClock
 from cuv_hil.log.merge import merge
+from cuv_hil.log.packed import flat_values
 from cuv_hil.log.reader import open_log
 from cuv_hil.log.recorder import Recorder
 from cuv_hil.log.segment_writer import SegmentWriter
@@ -66,7 +68,7 @@ def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progr
 
     base = load_run_config()
     config = with_overrides(base, {"duration_s": loop_s})
-    progress(f"lockstep loop, {loop_s:g} s, with and without the flight log (alternating, best of 3 each)")
+    progress(f"lockstep loop, {loop_s:g} s, with and without the flight log (alternating, 3 of each)")
     plain, logged, after = [], [], []
     for i in range(3):  # interleaved so a busy spell of the shared host hits both alike
         loop_plain, total_plain = _lockstep_run_s(config, None)
@@ -75,16 +77,18 @@ def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progr
         logged.append(loop_logged)
         # what the log adds after the loop: the recorder's close, which expands the segment
         after.append(max((total_logged - loop_logged) - (total_plain - loop_plain), 1e-9))
-    overhead = min(logged) / min(plain) - 1
+    # medians of the interleaved runs: a best-of-3 ratio takes each side's luckiest moment
+    overhead = statistics.median(logged) / statistics.median(plain) - 1
     ticks = round(loop_s * 250)
     finish_s = sorted(after)[1]
     finished = open_log(tmp_path / "loop0.mcap").message_count
     rows = [
         Row("lockstep loop, no log", loop_s / min(plain), "x real time", note="single process, best of 3"),
         Row("lockstep loop, with --log", loop_s / min(logged), "x real time", note="every topic of docs/logging.md"),
-        Row("logging overhead on the loop", overhead * 100, "%", "<= 10 %", overhead <= 0.10, "same config, same run"),
-        Row("logging cost per tick", (min(logged) - min(plain)) / ticks * 1e6, "us",
-            note="both sides, best of 3 each (wall time: read with the load)"),
+        Row("logging overhead on the loop", overhead * 100, "%", "<= 10 %", overhead <= 0.10,
+            "same config, same run, medians of 3 interleaved pairs (wall time: read with the load)"),
+        Row("logging cost per tick", (statistics.median(logged) - statistics.median(plain)) / ticks * 1e6, "us",
+            note="both sides, medians of 3 each (wall time: read with the load)"),
         Row("finishing the log after the loop", finish_s / (loop_s / 60), "s per flight-minute",
             note=f"close expands the segment: {finished / finish_s:.0f} msg/s out (median of 3)"),
     ]
@@ -204,6 +208,10 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
         raw_ns = time_per_call_ns(lambda: rec.write_raw("/bench/raw", t[0], raw, protocol="mavlink", link="hil", direction="rx"))
         compact = rec.link_channel("/bench/compact", protocol="mavlink", link="hil", direction="rx", payload="mavlink")
         append_ns = time_per_call_ns(lambda: rec.append(compact, t[0], raw, 1))
+        packed_id, layout = rec.packed_channel_like("/bench/packed", msg)
+        values = flat_values(msg)
+        pack = layout.struct.pack
+        packed_ns = time_per_call_ns(lambda: rec.append(packed_id, t[0], pack(*values)))
         rec.close()
         orjson_ns = time_per_call_ns(lambda: orjson.dumps(msg))
         json_ns = time_per_call_ns(lambda: json.dumps(msg))
@@ -222,6 +230,8 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
                 note="JSON + base64 at once (the generic API)"),
             Row("append() 40-byte datagram", append_ns / 1000, "us",
                 note=f"the link taps' compact path, {raw_ns / append_ns:.1f}x cheaper; expanded after the flight"),
+            Row("packed 20-field record: pack + append()", packed_ns / 1000, "us",
+                note=f"the telemetry's path (log/packed.py), {write_ns / packed_ns:.1f}x cheaper than write(); JSON after the flight"),
             Row("of which orjson.dumps", orjson_ns / 1000, "us", note="the JSON encoding inside write()"),
             Row("json.dumps instead", json_ns / 1000, "us", note=f"{json_ns / orjson_ns:.1f}x orjson: why orjson"),
             Row("of which SegmentWriter.add_message", ours_ns / 1000, "us", note="in memory; chunk written at flush"),
