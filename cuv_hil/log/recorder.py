@@ -6,7 +6,10 @@ chunk -- the packing is spread evenly over the ticks instead of bursting on the 
 JSON channels hold what the caller wrote (orjson); the link taps write *compact* channels
 instead (a datagram's bytes as they crossed the link, a CAN frame's identifier and bytes),
 and the components' per-tick telemetry *packed* channels (:mod:`cuv_hil.log.packed`: one
-``struct`` record of a message's values, no dict and no JSON on the tick). The expensive
+``struct`` record of a message's values, no dict and no JSON on the tick). A component
+appends its records of a tick at once (:meth:`Recorder.append_many`: one lock), and the
+link taps :meth:`Recorder.stage` theirs without the lock (put into the chunk, in call
+order, at the next locked call). The expensive
 part -- base64 JSON of the raw bytes, decoding every MAVLink message into its fields, the
 JSON of the packed messages -- happens after the flight, in :mod:`cuv_hil.log.expand`: at
 :meth:`Recorder.close` (in place), in ``merge`` and in ``recover`` (a killed process's
