@@ -166,8 +166,12 @@ class EllipseTrajectory:
 
     def target(self, t_s: float, north_m: float, east_m: float) -> Target:
         since_start = t_s - self._start_t_s
-        n, e = self._point(since_start)
-        return _new_tuple(Target, (n, e, self._depth_m, since_start >= self._end_s, 0))
+        tau = 0.0 if 0.0 > since_start else since_start  # _point, written out (one call less per step)
+        end = self._end_s
+        tau = end if end < tau else tau
+        angle = _TAU * tau / self._period_s
+        (cn, ce), (an, ae) = self._centre, self._axes
+        return _new_tuple(Target, (cn + an * _cos(angle), ce + ae * _sin(angle), self._depth_m, since_start >= end, 0))
 
 
 # --------------------------------------------------------------------------- line of sight

@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 
 from cuv_hil.autopilot import allocation
-from cuv_hil.autopilot.allocation import allocate_horizontal_c, horizontal_constants, surge_headroom_c
+from cuv_hil.autopilot.allocation import allocate_horizontal_c, horizontal_constants
 from cuv_hil.autopilot.control import PidConstants, pid_constants, pid_update, speed_cap_bounds_n
 from cuv_hil.autopilot.estimate import Estimator, Health, NavEstimate
 from cuv_hil.autopilot.guidance import LineOfSight, PointTarget, Reference, Target, Waypoint, WaypointMission
@@ -226,6 +226,10 @@ class Navigator:
         return self._snapshot
 
     def _step(self, t_ns: int, mode: Mode) -> allocation.Thrusts:
+        return self.thrust_demand_n(mode, t_ns)
+
+    def thrust_demand_n(self, mode: Mode, t_ns: int) -> allocation.Thrusts:
+        """``command``'s thrusts (the process loop's call); its snapshot is kept (unbuilt) for ``last_snapshot``."""
         estimator = self.estimator
         est = estimator.estimate()
         if mode is not self._mode:
@@ -241,7 +245,10 @@ class Navigator:
         self._parts, self._snapshot = parts, None
         health = estimator.health(t_ns)
         self._depth_fresh = health.depth_ok
-        reason = self._refusal(mode, health, est)
+        if mode is _AUTO and est is not None and health.healthy and self._auto_reference is not None:
+            reason = None  # _refusal's verdict for AUTO with all it needs, without the call
+        else:
+            reason = self._refusal(mode, health, est)
         if reason is not None:
             parts[_INHIBITED] = reason
             return ZERO
@@ -274,10 +281,6 @@ class Navigator:
         steerable = self.estimator.estimate() is not None and health.healthy
         return ModeInputs(heading=steerable, depth=health.depth_ok, position=steerable,
                           mission=self._auto_reference is not None)
-
-    def thrust_demand_n(self, mode: Mode, t_ns: int) -> allocation.Thrusts:
-        """``command``'s thrusts; its snapshot is kept (unbuilt) for ``last_snapshot``."""
-        return self._step(t_ns, mode)
 
     # ---- the modes
 
@@ -318,11 +321,15 @@ class Navigator:
         if mode is _AUTO and target[4] != self._speed_index:  # a new waypoint, or (re)starting
             self._mission_speed(ref, target[4])
         demand, distance, along, holding = self._los.step_values(north, east, heading, target)
-        yaw_error = _wrap_pi(demand - heading)
+        yaw_error = _remainder(demand - heading, _TAU)  # _wrap_pi, written out (as the allocation below)
+        if yaw_error == -_PI:
+            yaw_error = _PI
         limit = tuning.max_yaw_nm
         yaw, _, yaw_sat, self._yaw_i = pid_update(tuning.yaw, self._yaw_i, yaw_error, dt_s, est.yaw_rate_rads,
                                                   -limit, limit)
-        headroom = surge_headroom_c(tuning.horizontal, yaw)
+        ll, lr, span, thrust_limit, share, _ = tuning.horizontal
+        headroom = (thrust_limit - abs(yaw) / span) / share  # allocation.surge_headroom_c
+        headroom = headroom if headroom > 0.0 else 0.0
         cmd = self._speed_cmd
         speed_limit = cmd[1] if cmd is not None and cmd[0] is mode else tuning.speed_default_mps
         if speed_limit is None:
@@ -330,7 +337,10 @@ class Navigator:
                                                             -headroom, headroom)
         else:
             surge, surge_sat = self._capped_surge(along, dt_s, est.surge_mps, speed_limit, headroom, parts)
-        hl, hr = allocate_horizontal_c(tuning.horizontal, surge, yaw)
+        hl = (lr * surge + yaw) / span  # allocation.allocate_horizontal_c
+        hr = (ll * surge - yaw) / span
+        hl = -thrust_limit if hl < -thrust_limit else thrust_limit if hl > thrust_limit else hl
+        hr = -thrust_limit if hr < -thrust_limit else thrust_limit if hr > thrust_limit else hr
         verticals = self._verticals(dt_s, est, target[2], parts)
         parts[_TRACK] = (target, distance, along, demand, yaw_error, holding, surge, surge_sat, self._surge_i,
                          yaw, yaw_sat, est)
