@@ -186,3 +186,14 @@ def test_a_log_older_than_a_parameter_replays_with_todays_default_and_says_so():
     old["autopilot"]["navigation"]["control"]["surge"] = "fast"
     with pytest.raises(ConfigError):
         replay_config(Flight(config=old))
+
+
+def test_what_replay_reads_is_what_a_finished_log_keeps_in_chunks_of_its_own(flight):
+    from cuv_hil.log.merge import OWN_CHUNK_TOPICS
+    from cuv_hil.mission.replay import REPLAY_TOPICS, read_flight
+
+    assert set(REPLAY_TOPICS) <= OWN_CHUNK_TOPICS
+    # and the replay's view of the log is the same whether its chunks are checked at open or when read
+    eager, lazy = read_flight(open_log(flight)), read_flight(open_log(flight, check_chunks=False))
+    assert (lazy.rx, lazy.tx, lazy.estimates, lazy.thrusts, lazy.truth) == (eager.rx, eager.tx, eager.estimates, eager.thrusts, eager.truth)
+    assert len(lazy.rx) > 400 and lazy.config == eager.config

@@ -33,10 +33,13 @@ _CHUNK_BYTES = 1 << 20
 _RECORD_BYTES = 31  # a message record's opcode, length, channel, sequence and two times
 #: Topics a finished log keeps in chunks of their own: what ``cuv-hil replay`` reads
 #: (mission/replay.py), so reading them decompresses nothing else (with
-#: ``open_log(check_chunks=False)``, which finds each chunk's channels in its message indexes).
+#: ``open_log(check_chunks=False)``, which finds each chunk's channels in its message indexes);
+#: and ``/plant/link/hil``, the same datagrams seen from the plant: in the same chunks zstd
+#: stores them once (without it a real flight's log grew 6.5 %; with it, it is 0.7 % smaller
+#: than in one stream, for 4 % more CPU reading the replay's topics).
 #: MCAP lets chunks overlap in time; readers in log-time order -- ours, the mcap library's,
 #: Foxglove -- merge them, and the chunk indexes list each chunk's channels.
-OWN_CHUNK_TOPICS = frozenset({"/autopilot/link/hil", "/autopilot/estimate", "/autopilot/output", "/plant/truth"})
+OWN_CHUNK_TOPICS = frozenset({"/autopilot/link/hil", "/autopilot/estimate", "/autopilot/output", "/plant/truth", "/plant/link/hil"})
 #: zstd level of a finished log (merge, recover, a recorder's close): written once, after
 #: the flight, so a level that compresses better than the segments' in-flight level.
 MERGE_ZSTD_LEVEL = 3
