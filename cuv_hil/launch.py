@@ -48,11 +48,11 @@ _GRACE_S = 5.0  # after SIGTERM, a child gets this long to write its summary bef
 # A real-time run's flight log is written in ~0.2 s chunks: flushing a 1 s chunk (pack, zstd,
 # message indexes: 4-7 ms of CPU in the tick that crossed the second) ran over the 4 ms
 # tick, a missed deadline every second (tools/soak_stalls.py); a fifth of it fits a tick's slack.
-# 196 ms = 49 ticks at 250 Hz, not 50: the sensors refill their noise 1024 draws at a time,
-# every 1024 x (1, 5, 25) ticks at 250 / 50 / 10 Hz, all together every 102.4 s (1.0-1.3 ms of
-# CPU in that tick), and a 50-tick flush fell on every one of those ticks: the misses at
-# 102.4, 204.8, 307.2 s of the soaks. 49 shares no factor with 2 or 5, so a flush meets the IMU's
-# refill once in 200 s and the 102.4 s one once in 84 minutes.
+# 196 ms = 49 ticks at 250 Hz, not 50: the sensors refill their noise blocks every
+# plant.noise.DRAWS_PER_BLOCK x (1, 5, 25) ticks at 250 / 50 / 10 Hz, all of them in one tick
+# (with 1024-draw blocks, every 102.4 s: 1.0-1.3 ms of CPU, and a 50-tick flush fell on each:
+# the soaks' misses at 102.4, 204.8, 307.2 s). The blocks are smaller now (~45 us a refill), and
+# 49 shares no factor with 2 or 5, so a flush still seldom meets a refill.
 _REALTIME_FLUSH_NS = 196_000_000
 
 

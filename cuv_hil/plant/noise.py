@@ -10,7 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-DRAWS_PER_BLOCK = 1024
+# Small enough that a refill stays far inside one 4 ms real-time tick: a (1024, 9) block
+# took 0.4 ms median and 2-6.6 ms when its ten thousand new floats set off a GC, and the
+# sensors' refills fell on the same tick every 102.4 s; (128, 9) takes ~45 us at the same
+# cost per draw. The stream is the same for any block size (the draws are row-major).
+DRAWS_PER_BLOCK = 128
 
 
 class NormalBlocks:
