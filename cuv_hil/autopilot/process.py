@@ -27,7 +27,7 @@ from typing import Callable, Protocol
 
 from cuv_hil.autopilot import manual
 from cuv_hil.autopilot.esc_monitor import EscMonitor
-from cuv_hil.autopilot.allocation import thrust_to_duty_pct
+from cuv_hil.autopilot.allocation import thrust_to_duty_pct, thrusts_to_duty_pct
 from cuv_hil.autopilot.hil_decoder import HilDecoder
 from cuv_hil.autopilot.measurements import Measurement
 from cuv_hil.autopilot.modes import Mode, ModeInputs, Transition, transition
@@ -209,7 +209,7 @@ class AutopilotProcess:
         params = self.params  # read per tick: a PARAM_SET may replace it
         allocation = params.navigation.allocation
         fit = allocation.fit
-        duty = self.duty_pct = tuple([thrust_to_duty_pct(f, fit) for f in self.thrust_n])
+        duty = self.duty_pct = thrusts_to_duty_pct(self.thrust_n, fit)
         answer = self._encode(time_usec, duty, self.mode.armed, params.output, allocation.pwm)
         self.link.send(answer)
         self._last_answer = answer
