@@ -10,7 +10,8 @@ import pytest
 
 from cuv_hil.cli import main
 from cuv_hil.errors import UserError
-from cuv_hil.esc.bus import can_id_of, message_of, network_interfaces, open_bus, receive, require_private_namespace
+from cuv_hil.esc.bus import can_id_of, message_of, network_interfaces, open_bus, require_private_namespace
+from cuv_hil.esc.port import BusPort
 from cuv_hil.esc.dronecan import CAN_EFF_FLAG, CAN_RTR_FLAG
 from cuv_hil.esc.params import BusParams
 
@@ -85,9 +86,9 @@ def test_the_virtual_bus_hands_each_receiver_its_own_copy_of_a_frame() -> None:
         got = [bus.recv(timeout=1.0) for bus in receivers]
         assert got[0] is not got[1] and all(m.equals(frame, timestamp_delta=None, check_channel=False) and m.is_rx for m in got)
         assert all(m.channel == "test-frame-copies" for m in got) and frame.channel is None
-        assert [receive(bus, {"bus_errors": 0}) for bus in receivers] == [[], []]
+        assert [BusPort(bus).receive({"bus_errors": 0}) for bus in receivers] == [[], []]
         sender.send(frame)
-        assert [receive(bus, {"bus_errors": 0}) for bus in receivers] == [[(CAN_EFF_FLAG | 0x10040615, b"\x01\xc0")]] * 2
+        assert [BusPort(bus).receive({"bus_errors": 0}) for bus in receivers] == [[(CAN_EFF_FLAG | 0x10040615, b"\x01\xc0")]] * 2
     finally:
         for bus in (sender, *receivers):
             bus.shutdown()

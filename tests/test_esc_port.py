@@ -9,7 +9,7 @@ import time
 import can
 import pytest
 
-from cuv_hil.esc.bus import message_of, receive
+from cuv_hil.esc.bus import message_of
 from cuv_hil.esc.dronecan import CAN_EFF_FLAG
 from cuv_hil.esc.port import BusPort, InProcBusPort, VirtualBusPort, port_of
 
@@ -104,7 +104,7 @@ def test_a_port_receives_what_recv_would_give(buses, interface):
     for message in messages:
         sender.send(message)
     got = port.receive({"bus_errors": 0})
-    assert got == receive(through_recv, {"bus_errors": 0}) and len(got) == len(messages)
+    assert got == BusPort(through_recv).receive({"bus_errors": 0}) and len(got) == len(messages)
     assert all(type(data) is bytes for _, data in got)
     assert port.receive({"bus_errors": 0}) == []
 
@@ -118,7 +118,7 @@ def test_filters_on_the_receiver_apply_as_recv_applies_them(buses, interface):
         bus.set_filters([{"can_id": 0x10015515, "can_mask": 0x1FFFFFFF, "extended": True}])
     port_of(sender).send(FRAMES, {"send_errors": 0})
     port = port_of(through_port)
-    polls = [(port.receive({"bus_errors": 0}), receive(through_recv, {"bus_errors": 0})) for _ in FRAMES]
+    polls = [(port.receive({"bus_errors": 0}), BusPort(through_recv).receive({"bus_errors": 0})) for _ in FRAMES]
     assert all(a == b for a, b in polls) and [frame for a, _ in polls for frame in a] == [FRAMES[2]]
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 import can
 
@@ -145,40 +145,6 @@ def message_of(can_id: int, data: bytes) -> Frame:
     return _frame(0.0, can_id & CAN_EFF_MASK, True, False, False, None, len(data), data, False, True, False, False)
 
 
-def pending(bus: can.BusABC, counters: dict[str, int]) -> Iterator[can.Message]:
-    """The frames waiting on ``bus`` now, without blocking.
-
-    A datagram the interface cannot decode (udp_multicast raises CanOperationError for
-    garbage) is counted in ``counters["bus_errors"]`` and ends this pass; the frames after
-    it stay queued for the next one, so a broken bus cannot spin the caller forever.
-    """
-    while True:
-        try:
-            message = bus.recv(timeout=0)
-        except can.CanError:
-            counters["bus_errors"] += 1
-            return
-        if message is None:
-            return
-        yield message
-
-
-def receive(bus: can.BusABC, counters: dict[str, int]) -> list[tuple[int, bytes]]:
-    """:func:`pending` as codec frames ``(can_id, data)``, in one list (no generator per frame)."""
-    out = []
-    recv = bus.recv
-    while True:
-        try:
-            message = recv(timeout=0)
-        except can.CanError:
-            counters["bus_errors"] += 1
-            return out
-        if message is None:
-            return out
-        if message.is_extended_id and not (message.is_remote_frame or message.is_error_frame):  # every DroneCAN frame
-            out.append((message.arbitration_id | CAN_EFF_FLAG, bytes(message.data)))
-        else:
-            out.append((can_id_of(message), bytes(message.data)))
 
 
 def drain(bus: can.BusABC) -> list[can.Message]:
