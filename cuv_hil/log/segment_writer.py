@@ -17,9 +17,8 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections import Counter, defaultdict
+from collections import defaultdict
 from itertools import chain
-from operator import itemgetter
 from typing import Protocol
 
 import zstandard
@@ -227,36 +226,10 @@ class SegmentWriter:
         self._compressed, self._fed, self._crc = [], 0, 0
         return result
 
-    def add_batch(self, records: list[tuple[int, int, bytes, int, int]], *, indexed: bool = True) -> None:
-        """Append many messages ``(channel id, log time, data, publish time, sequence)`` at once.
-
-        ``indexed=False`` (the recorder's flush: a second's records in one loop) writes no
-        message index entries for them -- MCAP makes message indexes optional, readers fall
-        back to reading the chunk, and the merge that finishes a log writes them -- which
-        halves the per-message cost of packing a chunk in the loop."""
-        if indexed:
-            for channel_id, log_time, data, publish_time, sequence in records:
-                self.add_message(channel_id, log_time, data, publish_time, sequence)
-            return
-        if not records:
-            return
-        pack = _MESSAGE.pack
-        opcode = _OP_MESSAGE
-        chunk = self._chunk
+    def add_batch(self, records: list[tuple[int, int, bytes, int, int]]) -> None:
+        """Append many indexed messages ``(channel id, log time, data, publish time, sequence)``."""
         for channel_id, log_time, data, publish_time, sequence in records:
-            chunk += pack(opcode, _MESSAGE_FIELDS + len(data), channel_id, sequence, log_time, publish_time)
-            chunk += data
-        counts = self._counts
-        for channel_id, n in Counter(map(itemgetter(0), records)).items():
-            counts[channel_id] += n
-        start = min(map(itemgetter(1), records))
-        end = max(map(itemgetter(1), records))
-        if self._chunk_messages == 0:
-            self._chunk_start_ns, self._chunk_end_ns = start, end
-        else:
-            self._chunk_start_ns = min(self._chunk_start_ns, start)
-            self._chunk_end_ns = max(self._chunk_end_ns, end)
-        self._chunk_messages += len(records)
+            self.add_message(channel_id, log_time, data, publish_time, sequence)
 
     @property
     def channels(self) -> dict[int, Channel]:
