@@ -268,10 +268,11 @@ def test_sequence_numbers_wrap_as_pymavlinks_send():
 # ------------------------------------------------------------------------------------ parsing
 
 
+@pytest.mark.parametrize("lazy", [False, True], ids=["eager", "lazy"])
 @pytest.mark.parametrize("cls", HANDLED, ids=[c.msgname for c in HANDLED])
-def test_parse_makes_pymavlinks_message_from_any_peers_framing(cls):
+def test_parse_makes_pymavlinks_message_from_any_peers_framing(cls, lazy):
     rng = random.Random(f"parse {cls.id}")
-    fast = codec.FrameCodec(mavlink2.MAVLink(None), HANDLED_IDS)
+    fast = codec.FrameCodec(mavlink2.MAVLink(None), HANDLED_IDS, lazy_ids=HANDLED_IDS if lazy else ())
     size = cls.unpacker.size
     for _ in range(_trials(cls)):
         msg = random_message(cls, rng)
@@ -290,6 +291,12 @@ def test_parse_makes_pymavlinks_message_from_any_peers_framing(cls):
             expected, left = pymavlink_parse(data)
             got = fast.parse(data)
             assert got is not None and left == 0 and len(got) == len(expected) == 1, (cls.msgname, data)
+            if lazy and codec.spec_for(cls.id).lazy_ok:  # THEN all but the fields as pymavlink's, and the first read of one decodes them all
+                state, reference = dict(vars(got[0])), vars(expected[0])
+                assert state.pop("_cuv_undecoded") is True and state.keys() == reference.keys() - set(cls.fieldnames)
+                assert all(same(state[k], reference[k]) for k in state), (cls.msgname, state, reference)
+                name = rng.choice(cls.fieldnames)
+                assert same(getattr(got[0], name), getattr(expected[0], name))
             assert same_message(got[0], expected[0]), (cls.msgname, vars(got[0]), vars(expected[0]))
             assert got[0].get_srcSystem() == system and got[0].get_srcComponent() == component
             assert got[0].get_seq() == seq and got[0].to_dict().keys() == expected[0].to_dict().keys()

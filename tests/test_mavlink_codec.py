@@ -244,3 +244,61 @@ def test_a_link_counts_exactly_what_it_counted_with_pymavlink_alone():
     # THEN the counters and the accepted messages are the same
     assert fast == reference
     assert fast[0]["received"] > 0 and fast[0]["bad"] > 0 and fast[0]["unexpected_source"] > 0
+
+
+# --------------------------------------------------------------------------- lazily decoded messages
+
+
+def _truth_frame() -> tuple[bytes, object]:
+    mav = mavlink2.MAVLink(None, 1, 51)
+    mav.seq = 9
+    msg = random_message(mavlink2.MAVLink_hil_state_quaternion_message, random.Random(5))
+    return bytes(msg.pack(mav)), msg
+
+
+def test_a_lazy_message_decodes_at_its_first_read_and_keeps_what_was_set_before():
+    # GIVEN a link's codec, which parses HIL_STATE_QUATERNION lazily
+    frame, sent = _truth_frame()
+    fast = codec.FrameCodec(mavlink2.MAVLink(None), lazy_ids=codec.LAZY_MESSAGE_IDS)
+    (expected,) = pymavlink_parse(frame)
+    (got,) = fast.parse(frame)
+    # THEN before any read: no fields, but the header and bytes the tap and the counters use
+    assert "lat" not in vars(got) and got._msgbuf == expected._msgbuf and got.get_srcComponent() == 51
+    assert got.get_msgId() == expected.get_msgId() and got.get_seq() == 9
+    # WHEN a field is set and then another read THEN the set one stays, the others are the frame's
+    got.lat = 12345
+    assert got.lon == expected.lon and got.lat == 12345 and "_cuv_undecoded" not in vars(got)
+    got.lat = expected.lat
+    assert same_message(got, expected) and got == expected and str(got) == str(expected)
+    # AND a name no message has is the AttributeError it always was
+    (other,) = fast.parse(frame)
+    with pytest.raises(AttributeError, match="'MAVLink_hil_state_quaternion_message' object has no attribute 'nope'"):
+        other.nope
+    assert same_message(other, expected)
+
+
+def test_a_lazy_message_copies_pickles_and_packs_as_pymavlinks():
+    import copy
+    import pickle
+
+    frame, _ = _truth_frame()
+    fast = codec.FrameCodec(mavlink2.MAVLink(None), lazy_ids=codec.LAZY_MESSAGE_IDS)
+    (expected,) = pymavlink_parse(frame)
+    for make in (lambda m: m, copy.copy, copy.deepcopy, lambda m: pickle.loads(pickle.dumps(m))):
+        (got,) = fast.parse(frame)
+        other = make(got)
+        assert other.to_dict() == expected.to_dict() and same_message(other, expected)
+        mav = mavlink2.MAVLink(None, 1, 51)
+        mav.seq = 9
+        (again,) = fast.parse(frame)
+        assert bytes(again.pack(mav)) == frame  # pymavlink's own pack reads the fields: they decode
+
+
+def test_a_message_with_a_field_named_as_a_class_attribute_is_never_lazy():
+    # RAW_IMU's field ``id`` would read the class's message id until decoded: it is decoded at once
+    cls = mavlink2.MAVLink_raw_imu_message
+    msg = random_message(cls, random.Random(2))
+    msg.id = 3
+    frame = bytes(msg.pack(mavlink2.MAVLink(None)))
+    (got,) = codec.FrameCodec(mavlink2.MAVLink(None), (cls.id,), lazy_ids=(cls.id,)).parse(frame)
+    assert vars(got)["id"] == 3 and "_cuv_undecoded" not in vars(got)

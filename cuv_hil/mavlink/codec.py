@@ -21,6 +21,13 @@ unknown id, a cut frame, a bad CRC, a payload longer than the message):
 :meth:`FrameCodec.parse` then answers ``None`` and the caller hands the whole datagram to
 pymavlink's parser.
 
+A link may ask for some messages to be parsed lazily (``lazy_ids``, :data:`LAZY_MESSAGE_IDS`):
+the object is made with everything but its fields (header, ``_msgbuf``, ``_payload``, ``_crc``),
+and the class gets a ``__getattr__`` that decodes them from ``_msgbuf`` at the first read of
+one (``to_dict``, ``str``, ``==``, ``pack`` all read them; a message with a field named as
+a class attribute, RAW_IMU's ``id``, is always decoded at once). Until then ``vars()`` of it lacks the
+fields and holds the marker ``_cuv_undecoded``; afterwards it is the object ``decode`` makes.
+
 Messages with ``char`` fields get no generated code (:func:`spec_for` refuses them): pymavlink
 2.4 keeps such a field twice (``_<name>_raw`` bytes, packed; ``<name>`` a decoded str), and
 how differs between its versions. No hot message has one. ``tests/test_codec_differential.py``
@@ -52,15 +59,19 @@ HOT_MESSAGE_IDS: tuple[int, ...] = (
     mavlink2.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS,
     mavlink2.MAVLINK_MSG_ID_MANUAL_CONTROL,
 )
+# The hot messages a link decodes only when read: the plant's truth reaches the autopilot every
+# tick but steers it only with perfect sensors (the tap logs its bytes, not its fields).
+LAZY_MESSAGE_IDS: tuple[int, ...] = (mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,)
 
 Packer = Callable[[object, int, int, int], bytes]  # (message, seq, sysid, compid) -> frame
-Builder = Callable[..., object]
+Decoder = Callable[[bytes, int, int], object]  # (frame, payload length, CRC) -> message
 
 
 class MessageSpec:
     """One message's generated packer and builder (from its pymavlink class)."""
 
-    __slots__ = ("msg_id", "cls", "size", "crc_extra", "unpack", "pad", "pack_frame", "build")
+    __slots__ = ("msg_id", "cls", "size", "crc_extra", "unpack", "pad", "pack_frame", "decode", "decode_lazy", "fill",
+                 "lazy_ok")
 
     def __init__(self, cls: type) -> None:
         self.msg_id = cls.id
@@ -69,7 +80,9 @@ class MessageSpec:
         self.crc_extra = bytes((cls.crc_extra,))
         self.unpack = cls.unpacker.unpack
         self.pad = bytes(self.size)
-        self.pack_frame, self.build = _generate(cls)
+        self.pack_frame, self.decode, self.decode_lazy, self.fill = _generate(cls)
+        # a field named as a class attribute (RAW_IMU's ``id``) would read the class's until decoded
+        self.lazy_ok = not any(hasattr(cls, name) for name in cls.fieldnames)
 
 
 def _wire_fields(cls: type) -> list[tuple[str, int, bool]]:
@@ -81,10 +94,10 @@ def _wire_fields(cls: type) -> list[tuple[str, int, bool]]:
     ]
 
 
-def _generate(cls: type) -> tuple[Packer, Builder]:
-    """Source for the packer and builder, compiled once (as mavgen writes pymavlink's)."""
+def _generate(cls: type) -> tuple[Packer, Decoder, Decoder, Callable[[object], None]]:
+    """Source for the packer, the decoders and the lazy filler, compiled once (as mavgen writes pymavlink's)."""
     values: list[str] = []  # the packer's struct arguments, as pymavlink's generated pack() passes them
-    fields: dict[str, str] = {}  # each field's value in the builder, as pymavlink's decode() makes it
+    fields: dict[str, str] = {}  # each field's value in the decoder, as pymavlink's decode() makes it
     i = 0
     for name, count, is_char in _wire_fields(cls):
         if is_char:  # pymavlink packs _<name>_raw and decodes <name> to a str (2.4; older: bytes)
@@ -99,18 +112,23 @@ def _generate(cls: type) -> tuple[Packer, Builder]:
             i += count
     msg_id = cls.id
     id_bytes = bytes((msg_id & 0xFF, (msg_id >> 8) & 0xFF, msg_id >> 16))
-    # Attributes set one by one in the order pymavlink's __init__ sets them: CPython then keeps
-    # them inline with the class's shared keys (assigning a whole __dict__ is twice as slow).
+    # Attributes set one by one in the order pymavlink's __init__s set them (the header's too):
+    # CPython then keeps them inline with the class's shared keys (a whole __dict__ is twice as slow).
     field_lines = "".join(f"\n    m.{name} = {fields[name]}" for name in cls.fieldnames)
-    source = f"""
-def pack_frame(m, seq, sysid, compid):
-    p = PACK({", ".join(values)}).rstrip(b"\\x00") or b"\\x00"
-    body = bytes((len(p), 0, 0, seq, sysid, compid)) + ID_BYTES + p
-    return b"\\xfd" + body + CRC(body + EXTRA).to_bytes(2, "little")
-
-def build(t, msgbuf, mlen, compat, seq, sysid, compid, crc):
+    fill_lines = "".join(f"\n    if {name!r} not in d:\n        m.{name} = {fields[name]}" for name in cls.fieldnames)
+    # pymavlink's decode: the header from the frame, the payload zero-padded to the message's size
+    meta = """
+    msgbuf = bytearray(frame)
+    h = NEW(HEADER)
+    h.mlen = mlen
+    h.seq = frame[4]
+    h.srcSystem = frame[5]
+    h.srcComponent = frame[6]
+    h.msgId = ID
+    h.incompat_flags = 0
+    h.compat_flags = frame[3]
     m = NEW(CLS)
-    m._header = HEADER(ID, 0, compat, mlen, seq, sysid, compid)
+    m._header = h
     m._payload = msgbuf[6:-2]
     m._msgbuf = msgbuf
     m._crc = crc
@@ -120,11 +138,31 @@ def build(t, msgbuf, mlen, compat, seq, sysid, compid, crc):
     m._link_id = None
     m._instances = None
     m._instance_field = INSTANCE_FIELD
-    m._instance_offset = INSTANCE_OFFSET{field_lines}
+    m._instance_offset = INSTANCE_OFFSET"""
+    source = f"""
+def pack_frame(m, seq, sysid, compid):
+    p = PACK({", ".join(values)}).rstrip(b"\\x00") or b"\\x00"
+    body = bytes((len(p), 0, 0, seq, sysid, compid)) + ID_BYTES + p
+    return b"\\xfd" + body + CRC(body + EXTRA).to_bytes(2, "little")
+
+def decode(frame, mlen, crc):
+    t = UNPACK_FROM(frame, 10) if mlen == SIZE else UNPACK(frame[10:-2] + PAD[mlen:]){meta}{field_lines}
     return m
+
+def decode_lazy(frame, mlen, crc):{meta}
+    m._cuv_undecoded = True
+    return m
+
+def fill(m):
+    msgbuf, mlen, d = m._msgbuf, m._header.mlen, m.__dict__
+    t = UNPACK(bytes(msgbuf[10:10 + mlen]) + PAD[mlen:]){fill_lines}
 """
     namespace = {
         "PACK": cls.unpacker.pack,
+        "UNPACK": cls.unpacker.unpack,
+        "UNPACK_FROM": cls.unpacker.unpack_from,
+        "SIZE": cls.unpacker.size,
+        "PAD": bytes(cls.unpacker.size),
         "CRC": mcrf4xx,
         "EXTRA": bytes((cls.crc_extra,)),
         "ID_BYTES": id_bytes,
@@ -138,7 +176,30 @@ def build(t, msgbuf, mlen, compat, seq, sysid, compid, crc):
         "INSTANCE_OFFSET": cls.instance_offset,
     }
     exec(compile(source, f"<cuv_hil generated MAVLink codec {cls.msgname}>", "exec"), namespace)  # noqa: S102
-    return namespace["pack_frame"], namespace["build"]
+    return namespace["pack_frame"], namespace["decode"], namespace["decode_lazy"], namespace["fill"]
+
+
+def _install_decode_on_read(spec: MessageSpec) -> None:
+    """Give ``spec.cls`` a ``__getattr__`` that decodes a lazily parsed message's fields at the first read.
+
+    Python calls ``__getattr__`` only for an attribute the instance lacks: a message pymavlink
+    made (or one already decoded) never gets here but for a name it does not have, which raises
+    AttributeError as before. A lazy message (``decode_lazy``: everything but its fields, and the
+    marker ``_cuv_undecoded``) gets its fields from its own ``_msgbuf`` then, except those set
+    since, and is from then on the object ``decode`` makes."""
+    cls, fill = spec.cls, spec.fill
+    if cls.__dict__.get("__getattr__") is not None:
+        return
+
+    def __getattr__(self, name: str):
+        d = self.__dict__
+        if d.pop("_cuv_undecoded", None) is not None:
+            fill(self)
+            if name in d:
+                return d[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    cls.__getattr__ = __getattr__
 
 
 _SPECS: dict[int, MessageSpec] = {}
@@ -162,11 +223,18 @@ class FrameCodec:
     one sequence and one identity.
     """
 
-    def __init__(self, mav: mavlink2.MAVLink, message_ids: Iterable[int] = HOT_MESSAGE_IDS) -> None:
+    def __init__(
+        self, mav: mavlink2.MAVLink, message_ids: Iterable[int] = HOT_MESSAGE_IDS, lazy_ids: Iterable[int] = ()
+    ) -> None:
         self._mav = mav
         specs = [spec_for(i) for i in message_ids]
+        lazy = {i for i in lazy_ids if spec_for(i).lazy_ok}  # the others are decoded at once
         self._by_class = {s.cls: s.pack_frame for s in specs}
-        self._by_id = {s.msg_id: s for s in specs}
+        # id -> (decoder, the message's size, its CRC_EXTRA); a lazy message's fields wait for a read
+        self._decoders = {s.msg_id: (s.decode_lazy if s.msg_id in lazy else s.decode, s.size, s.crc_extra) for s in specs}
+        for s in specs:
+            if s.msg_id in lazy:
+                _install_decode_on_read(s)
         # pymavlink skips the CRC check when its flag (MAV_IGNORE_CRC at its import) is set:
         # leave such a process to pymavlink
         self._parse_enabled = not mavlink2.MAVLINK_IGNORE_CRC
@@ -186,26 +254,24 @@ class FrameCodec:
         """The messages of a buffer of whole hot frames, or ``None``: then pymavlink parses it all."""
         if not self._parse_enabled or self._mav.signing.secret_key is not None:
             return None
-        by_id = self._by_id
+        if type(data) is not bytes:  # a bytearray or memoryview: the decoders slice and concatenate bytes
+            data = bytes(data)
+        decoders = self._decoders
         out = []
         pos = 0
         n = len(data)
-        view = memoryview(data)
         while pos < n:
             if n - pos < FRAME_OVERHEAD or data[pos] != MAGIC_V2 or data[pos + 2]:
                 return None  # a cut frame, garbage or MAVLink 1, incompat flags (signed)
             mlen = data[pos + 1]
             end = pos + FRAME_OVERHEAD + mlen
-            spec = by_id.get(data[pos + 7] | data[pos + 8] << 8 | data[pos + 9] << 16)
-            if end > n or spec is None or mlen > spec.size:
+            entry = decoders.get(data[pos + 7] | data[pos + 8] << 8 | data[pos + 9] << 16)
+            if end > n or entry is None or mlen > entry[1]:
                 return None
-            crc = data[end - 2] | data[end - 1] << 8
-            if mcrf4xx(spec.crc_extra, mcrf4xx(view[pos + 1 : end - 2])) != crc:
+            frame = data[pos:end]
+            crc = frame[-2] | frame[-1] << 8
+            if mcrf4xx(entry[2], mcrf4xx(frame[1:-2])) != crc:
                 return None
-            msgbuf = bytearray(view[pos:end])
-            payload = view[pos + HEADER_LEN : end - 2]
-            values = spec.unpack(payload if mlen == spec.size else bytes(payload) + spec.pad[mlen:])
-            out.append(spec.build(values, msgbuf, mlen, data[pos + 3], data[pos + 4], data[pos + 5], data[pos + 6], crc))
+            out.append(entry[0](frame, mlen, crc))
             pos = end
         return out
-

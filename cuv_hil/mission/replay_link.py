@@ -14,7 +14,7 @@ from typing import Sequence
 import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink's dialects are used)
 from pymavlink.dialects.v20 import common as mavlink2
 
-from cuv_hil.mavlink.codec import FrameCodec
+from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, FrameCodec
 from cuv_hil.mavlink.connection import LinkCounters, LinkTap, pack_frames
 
 
@@ -36,7 +36,7 @@ class ReplayLink:
         self.sent: list[bytes] = []
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
-        self._codec = FrameCodec(self._mav)
+        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS)
 
     @property
     def mav(self) -> mavlink2.MAVLink:
