@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from cuv_hil.autopilot.measurements import (
     ImuMeasurement,
     PositionFix,
     VelocityMeasurement,
+    sample_measurements,
 )
 from cuv_hil.autopilot.params import NavigationParams
 from cuv_hil.config import load
@@ -421,3 +423,109 @@ def test_an_array_read_from_the_filter_is_its_state_until_the_next_step(params):
     assert f.x[4, 0] == pytest.approx(0.75 + 0.004 * f.x[5, 0])
     # AND the arrays handed out before the step are no longer the filter's (filterpy rebinds them too)
     assert f.x is not x and f.P is not P
+
+
+# --------------------------------------------------------------------------- a HIL_SENSOR tick whole
+
+
+def _random_samples(seed: int, ticks: int):
+    """A 250 Hz stream of sensor samples with everything the fused path must hand back: fields
+    missing, NaN and inf, outliers alone and in runs (gate rejections, channel resets), a late
+    and a repeated time stamp; DVL and GPS among them. Yields ("sample", s) or ("other", m)."""
+    rng = np.random.default_rng(seed)
+    t = 1_000_000
+    heading = 0.0
+    run = 0
+    for k in range(ticks):
+        t += IMU_NS if k % 97 else -IMU_NS // 2 if k % 2 else 0  # now and then late, or the same time again
+        heading = math.remainder(heading + 0.01, math.tau)
+        gyro = (0.0, 0.0, 0.05 + float(rng.normal(0, 0.02)))
+        accel = (0.1 + float(rng.normal(0, 0.05)), 0.0, -9.81)
+        h = heading + float(rng.normal(0, 0.03))
+        if k % 101 == 0:
+            run = int(rng.integers(1, 90))  # a run of outliers on one channel (a reset after 50)
+            channel = int(rng.integers(0, 3))
+        if run:
+            run -= 1
+            if channel == 0:
+                gyro = (0.0, 0.0, 5.0)
+            elif channel == 1:
+                accel = (30.0, 0.0, -9.81)
+            else:
+                h = math.remainder(heading + math.pi * 0.9, math.tau)
+        if k % 41 == 0:
+            bad = float(rng.choice([math.nan, math.inf, -math.inf]))
+            which = int(rng.integers(0, 4))
+            gyro = (0.0, 0.0, bad) if which == 0 else gyro
+            accel = (bad, 0.0, -9.81) if which == 1 else accel
+            h = bad if which == 2 else h
+        imu = k % 31 != 5
+        mag = k % 29 != 3
+        depth = 2.0 + float(rng.normal(0, 0.01)) if k % 5 == 0 else None
+        if depth is not None and k % 45 == 0:
+            depth = math.nan
+        yield "sample", (t, accel if imu else None, gyro if imu else None, h if mag else None, depth)
+        if k % 25 == 0:
+            yield "other", VelocityMeasurement(t, (0.5 + float(rng.normal(0, 0.05)), 0.0, 0.0))
+        if k % 50 == 0:
+            yield "other", PositionFix(t, float(rng.normal(0, 2)), float(rng.normal(0, 2)), 1.5)
+
+
+def _bits(values) -> list:
+    return [struct.pack("d", v) for v in values]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_sensor_sample_is_its_measurements_one_by_one_bit_for_bit(params, seed):
+    # GIVEN two estimators, one fed each sample whole and one fed its measurements in turn
+    whole, parts = EkfEstimator(params.ekf, params.depth_filter), EkfEstimator(params.ekf, params.depth_filter)
+    held = 0
+    for kind, item in _random_samples(seed, 3000):
+        if kind == "other":
+            whole.on_measurement(item)
+            parts.on_measurement(item)
+            continue
+        # WHEN the sample goes in both ways
+        n = whole.on_sensor_sample(item)
+        measurements = sample_measurements(item)
+        for m in measurements:
+            parts.on_measurement(m)
+        held += n
+        # THEN it says how many measurements it held, and the filters agree to the bit at every step
+        assert n == len(measurements)
+        assert _bits(whole.filter.state()) == _bits(parts.filter.state())
+        assert _bits(whole.filter.covariance()) == _bits(parts.filter.covariance())
+        assert whole.estimate() == parts.estimate()
+    # AND so do the last update's filterpy attributes, the counters and the health
+    for name in ("x_post", "P_post", "K", "y", "S", "SI", "x_prior", "P_prior"):
+        np.testing.assert_array_equal(getattr(whole.filter, name), getattr(parts.filter, name))
+    assert whole.filter.log_likelihood == parts.filter.log_likelihood
+    assert whole.late == parts.late > 0
+    t_last = whole._t_ns
+    assert whole.health(t_last) == parts.health(t_last)
+    health = whole.health(t_last)
+    assert min(health.rejected[c] for c in ("heading", "yaw_rate", "surge_accel")) > 0
+    assert min(health.resets[c] for c in ("heading", "yaw_rate", "surge_accel")) > 0
+    assert min(health.invalid[c] for c in ("heading", "yaw_rate", "surge_accel")) > 0 and held > 6000
+
+
+def test_the_three_updates_at_once_are_update_gated_three_times(params):
+    # GIVEN a filter in a random state, and the same state in a second filter
+    for seed in range(20):
+        f, rng = _random_filter(params, 200 + seed)
+        g, _ = _random_filter(params, 200 + seed)
+        z = [float(f.x[i, 0] + rng.normal(0, 1.0)) for i in (1, 5, PSI)]
+        gates = [float(rng.choice([0.5, 2.0, 50.0])) for _ in range(3)]
+        # WHEN the three scalars go in at once, and one by one until a gate turns one away
+        done = f.update_rate_accel_heading(z[0], 0.01, gates[0], z[1], 0.02, gates[1], z[2], 0.03, gates[2])
+        expected = 0
+        for (index, variance), zi, gate in zip(((1, 0.01), (5, 0.02), (PSI, 0.03)), z, gates):
+            if not g.update_gated(index, zi, variance, gate, index == PSI):
+                break
+            expected += 1
+        # THEN the same number done, and the same bits of the state and of the last update
+        assert done == expected
+        assert _bits(f.state()) == _bits(g.state()) and _bits(f.covariance()) == _bits(g.covariance())
+        if done:
+            for name in ("K", "y", "S", "SI", "x_post", "P_post"):
+                np.testing.assert_array_equal(getattr(f, name), getattr(g, name))

@@ -10,7 +10,13 @@ import pytest
 
 from cuv_hil.autopilot.ekf import EkfEstimator
 from cuv_hil.autopilot.guidance import PointTarget, Waypoint
-from cuv_hil.autopilot.measurements import DepthMeasurement, HeadingMeasurement, ImuMeasurement, VelocityMeasurement
+from cuv_hil.autopilot.measurements import (
+    DepthMeasurement,
+    HeadingMeasurement,
+    ImuMeasurement,
+    VelocityMeasurement,
+    sample_measurements,
+)
 from cuv_hil.autopilot.modes import Mode, ModeInputs
 from cuv_hil.autopilot.navigation import ZERO, Navigator
 from cuv_hil.autopilot.params import NavigationParams
@@ -240,3 +246,32 @@ def test_auto_stops_depth_control_when_depth_readings_stop(params):
     # THEN the horizontals still steer, the verticals are off (not steering on a stale depth)
     assert thrust[0] > 10.0 and thrust[2:] == (0.0, 0.0, 0.0, 0.0)
     assert "depth" in snap["depth_control"]
+
+
+@pytest.mark.parametrize("kind", ["ekf", "raw"])
+def test_a_sensor_sample_is_fed_as_its_measurements(params, kind):
+    # GIVEN two navigators on the same estimator kind: the EKF takes a sample whole, the raw one by parts
+    def make() -> Navigator:
+        est = EkfEstimator(params.ekf, params.depth_filter) if kind == "ekf" else RawEstimator(0.1, 0.5)
+        return Navigator(params, est)
+
+    whole, parts = make(), make()
+    assert (getattr(whole.update_sample, "__func__", None) is EkfEstimator.on_sensor_sample) == (kind == "ekf")
+    t = 0
+    for k in range(400):
+        t += IMU_NS
+        imu = k % 7 != 3
+        sample = (t, (0.1, 0.0, -9.81) if imu else None, (0.0, 0.0, 0.02) if imu else None,
+                  0.002 * k if k % 5 != 1 else None, 2.0 + 0.001 * k if k % 5 == 0 else None)
+        if k % 50 == 20:  # a NaN now and then: counted as invalid either way
+            sample = (t, (math.nan, 0.0, -9.81), (0.0, 0.0, 0.02), math.nan, None)
+        # WHEN one is fed the sample, the other its measurements one by one
+        n = whole.update_sample(sample)
+        measurements = sample_measurements(sample)
+        for m in measurements:
+            parts.update(m)
+        # THEN it says how many it held, and both estimate the same
+        assert n == len(measurements)
+        assert whole.estimator.estimate() == parts.estimator.estimate()
+        assert whole.estimator.health(t) == parts.estimator.health(t)
+    assert whole.thrust_demand_n(Mode.DEPTH_HOLD, t) == parts.thrust_demand_n(Mode.DEPTH_HOLD, t)

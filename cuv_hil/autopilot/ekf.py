@@ -47,7 +47,9 @@ from cuv_hil.autopilot.measurements import (
     ImuMeasurement,
     Measurement,
     PositionFix,
+    SensorSample,
     VelocityMeasurement,
+    sample_measurements,
 )
 from cuv_hil.autopilot.params import ChannelParams, DepthFilterParams, EkfParams
 from cuv_hil.geo import wrap_pi
@@ -203,6 +205,65 @@ def unit_row_update(
     return x, P, gain, inv
 
 
+def _gated_rows_source(name: str, rows: tuple[int, ...]) -> str:
+    """Source of ``name(d, z₀, variance₀, gate₀, z₁, …)``: ``update_gated`` for each of ``rows`` in turn.
+
+    ``d`` is the filter's ``__dict__``. The state stays in locals from one update to the next
+    instead of the six- and 36-float lists each update builds and unpacks (a good part of a
+    scalar update's cost), and only the last update's record is made. Each row is
+    ``unit_row_update``'s very operations, in its order, so the same bits as the updates one by
+    one (a row's own column entry is downdated last, so the others still read it as it was).
+    Returns how many were folded in; fewer than the rows: the next one's gate turned it away.
+    """
+    xs = ", ".join(f"x{i}" for i in range(6))
+    ps = ", ".join(f"p{i}" for i in range(36))
+    params = ", ".join(f"z{k}, var{k}, gate{k}" for k in range(len(rows)))
+    out = [f"def {name}(d, {params}):",
+           '    x, P = d["_x_l"], d["_P_l"]',
+           "    if x is None:",
+           '        x = d["_x_a"].ravel().tolist()',
+           "    if P is None:",
+           '        P = d["_P_a"].ravel().tolist()',
+           f"    {xs} = x",
+           f"    {ps} = P"]
+
+    def store(k: int) -> list[str]:  # the state after update k, and its record (update_gated's)
+        return [f"    x, P = [{xs}], [{ps}]",
+                '    d["_x_l"], d["_P_l"] = x, P',
+                '    d["_x_a"] = d["_P_a"] = None',
+                f'    d["_update"] = (x, P, [{", ".join(f"g{i}" for i in range(6))}], y{k}, s{k}, inv{k})']
+
+    for k, index in enumerate(rows):
+        out.append(f"    y{k} = z{k} - x{index}")
+        if index == PSI:  # wrap_pi of the residual, as update_gated's angular=True
+            out += [f"    y{k} = _remainder(y{k}, _TAU)", f"    if y{k} == -_PI:", f"        y{k} = _PI"]
+        out += [f"    s{k} = p{index * 7} + var{k}", f"    if y{k} * y{k} > gate{k} * s{k}:"]
+        out += ["    " + line for line in store(k - 1)] if k else []
+        out += [f"        return {k}", f"    inv{k} = 1.0 / s{k}"]
+        out += [f"    g{i} = p{i * 6 + index} * inv{k}" for i in range(6)]
+        for i in range(6):
+            if i == index == PSI:  # the heading wrapped when it is the state measured
+                out += [f"    wrapped = _remainder(x0 + g0 * y{k}, _TAU)", "    x0 = _PI if wrapped == -_PI else wrapped"]
+            else:
+                out.append(f"    x{i} = x{i} + g{i} * y{k}")
+        for r in range(6):
+            own = r * 6 + index
+            out += [f"    p{r * 6 + c} = p{r * 6 + c} - p{own} * g{c}" for c in range(6) if c != index]
+            out.append(f"    p{own} = p{own} - p{own} * g{index}")
+    out += store(len(rows) - 1) + [f"    return {len(rows)}"]
+    return "\n".join(out) + "\n"
+
+
+def _compile_gated_rows(name: str, rows: tuple[int, ...]):
+    namespace = {"_remainder": _remainder, "_TAU": _TAU, "_PI": _PI}
+    exec(compile(_gated_rows_source(name, rows), f"<ekf {name}>", "exec"), namespace)  # noqa: S102
+    return namespace[name]
+
+
+# A HIL_SENSOR tick's three scalars in the order the measurements come: gyro z, accel x (the IMU), heading.
+rate_accel_heading_update = _compile_gated_rows("rate_accel_heading_update", (PSI_DOT, U_DOT, PSI))
+
+
 class SurgeYawEkf(ExtendedKalmanFilter):
     """filterpy's EKF with eq. (25) as a nonlinear predict and scalar (and 2-D) gated updates.
 
@@ -352,6 +413,17 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         d["_x_a"] = d["_P_a"] = None
         d["_update"] = (x, P, gain, y, s, inv)
         return True
+
+    def update_rate_accel_heading(self, rate: float, rate_variance: float, rate_gate_chi2: float, accel: float,
+                                  accel_variance: float, accel_gate_chi2: float, heading: float,
+                                  heading_variance: float, heading_gate_chi2: float) -> int:
+        """``update_gated`` of ψ̇, u̇ and ψ (angular) in that order, a HIL_SENSOR tick's three, as one step.
+
+        The same bits as the three calls (``rate_accel_heading_update``). Stops at the first one its
+        gate turns away (nothing of it changed) and returns how many were folded in (3: all).
+        """
+        return rate_accel_heading_update(self.__dict__, rate, rate_variance, rate_gate_chi2, accel, accel_variance,
+                                         accel_gate_chi2, heading, heading_variance, heading_gate_chi2)
 
     def _store_update(self, x: list[float], P: list[float], gain: list[float], inv: float, y: float, s: float) -> None:
         d = self.__dict__
@@ -535,6 +607,60 @@ class EkfEstimator:
         self._version += 1
         self._handlers[type(m)](m)
 
+    def on_sensor_sample(self, sample: SensorSample) -> int:
+        """A HIL_SENSOR's IMU, heading and depth at once, as ``on_measurement`` of each in that order.
+
+        The tick's usual case (IMU and heading, finite, newer than the filter) goes through one
+        prediction and ``update_rate_accel_heading`` with no measurement objects and no dispatch;
+        anything else (a field missing, a non-finite value, a late sample, a gate rejection from
+        the rejected scalar on) takes the measurements' own paths. Returns how many it held.
+        """
+        t_ns, accel, gyro, heading, depth = sample
+        last = self._t_ns
+        if accel is None or heading is None or last is None or t_ns < last:
+            return self._sample_by_parts(sample)
+        rate, accel_x = gyro[2], accel[0]
+        if not (_isfinite(rate) and _isfinite(accel_x) and _isfinite(heading)):
+            return self._sample_by_parts(sample)
+        self._version += 1
+        f = self.filter
+        if t_ns > last:
+            f.propagate((t_ns - last) * 1e-9)
+            self._t_ns = t_ns
+        last_imu = self._last_imu_ns
+        if last_imu is None or t_ns > last_imu:
+            self._last_imu_ns = t_ns
+        rc, ac, hc = self._yaw_rate_ch, self._surge_accel_ch, self._heading_ch
+        done = f.update_rate_accel_heading(rate, rc.variance, rc.gate_chi2, accel_x, ac.variance, ac.gate_chi2,
+                                           heading, hc.variance, hc.gate_chi2)
+        if done == 3:
+            rc.in_a_row = ac.in_a_row = hc.in_a_row = 0
+            rc.seen = ac.seen = hc.seen = True
+        else:
+            self._after_rejection(done, ((rc, PSI_DOT, rate), (ac, U_DOT, accel_x), (hc, PSI, heading)))
+        if depth is None:
+            return 2
+        self._depth_reading(t_ns, depth)
+        return 3
+
+    def _sample_by_parts(self, sample: SensorSample) -> int:
+        measurements = sample_measurements(sample)
+        for m in measurements:
+            self.on_measurement(m)
+        return len(measurements)
+
+    def _after_rejection(self, done: int, scalars: tuple[tuple[_Channel, int, float], ...]) -> None:
+        """The fused updates stopped at ``scalars[done]``: those before it were folded in, it was turned
+        away, and the rest go in one by one (as ``_on_imu`` and ``_on_heading`` would have done)."""
+        for k, (ch, index, z) in enumerate(scalars):
+            if k < done:
+                ch.in_a_row = 0
+                ch.seen = True
+            elif k == done:
+                self._rejected(ch, index, z)
+            else:
+                self._scalar(ch, index, z, index == PSI)
+
     def _advance(self, t_ns: int) -> None:
         last = self._t_ns
         if last is None:
@@ -656,11 +782,14 @@ class EkfEstimator:
         self.filter.update_scalar(Y, y, s)
 
     def _on_depth(self, m: DepthMeasurement) -> None:
-        if not math.isfinite(m.depth_m):
+        self._depth_reading(m.t_ns, m.depth_m)
+
+    def _depth_reading(self, t_ns: int, depth_m: float) -> None:
+        if not _isfinite(depth_m):
             self._counts_version += 1
             self._depth_invalid += 1
             return
-        if not self.depth.update(m.t_ns, m.depth_m):
+        if not self.depth.update(t_ns, depth_m):
             self._counts_version += 1
 
     # ---- output

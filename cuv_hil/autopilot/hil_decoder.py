@@ -15,12 +15,11 @@ from cuv_hil.autopilot.measurements import (
     ImuMeasurement,
     Measurement,
     PositionFix,
+    SensorSample,
     VelocityMeasurement,
-    new_depth,
-    new_heading,
-    new_imu,
     new_position_fix,
     new_velocity,
+    sample_measurements,
 )
 from cuv_hil.autopilot.process_params import HilDecoderParams
 from cuv_hil.geo import GeoOrigin, lat_lon_to_ned
@@ -42,22 +41,25 @@ class HilDecoder:
         self._atmosphere_hpa = params.atmosphere_hpa
 
     def sensor(self, msg) -> list[Measurement]:
-        """HIL_SENSOR → IMU, heading and depth measurements, only for the fields it updated.
+        """HIL_SENSOR → IMU, heading and depth measurements, only for the fields it updated."""
+        return sample_measurements(self.sensor_sample(msg))
+
+    def sensor_sample(self, msg) -> SensorSample:
+        """HIL_SENSOR → (t_ns, accel, gyro, heading, depth), None for a field it did not update.
 
         ``hil.parse_hil_sensor``'s reading of ``fields_updated`` (accel and gyro each need all
         three bits, the magnetometer too, the pressure its bit), straight from the message's
         fields: this runs every 250 Hz tick, and the intermediate frame cost as much as the rest.
         """
         f = msg.fields_updated
-        t_ns = msg.time_usec * 1000  # hil.usec_to_t_ns
-        out: list[Measurement] = []
-        if f & _IMU_BITS == _IMU_BITS:
-            out.append(new_imu(t_ns, (msg.xacc, msg.yacc, msg.zacc), (msg.xgyro, msg.ygyro, msg.zgyro)))
-        if f & _MAG_BITS == _MAG_BITS:
-            out.append(new_heading(t_ns, self._level_heading_rad(msg.xmag, msg.ymag, msg.zmag)))
-        if f & _ABS_PRESSURE_BIT:
-            out.append(new_depth(t_ns, (msg.abs_pressure - self._atmosphere_hpa) * _PA_PER_HPA / self._pa_per_m))
-        return out
+        imu = f & _IMU_BITS == _IMU_BITS
+        return (
+            msg.time_usec * 1000,  # hil.usec_to_t_ns
+            (msg.xacc, msg.yacc, msg.zacc) if imu else None,
+            (msg.xgyro, msg.ygyro, msg.zgyro) if imu else None,
+            self._level_heading_rad(msg.xmag, msg.ymag, msg.zmag) if f & _MAG_BITS == _MAG_BITS else None,
+            (msg.abs_pressure - self._atmosphere_hpa) * _PA_PER_HPA / self._pa_per_m if f & _ABS_PRESSURE_BIT else None,
+        )
 
     def _level_heading_rad(self, mx: float, my: float, mz: float) -> float:
         """``geo.heading_from_mag`` of a level vehicle, the same floats: its roll and pitch terms with

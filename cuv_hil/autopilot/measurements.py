@@ -56,3 +56,21 @@ new_heading: Callable[[int, float], HeadingMeasurement] = fast_constructor(Headi
 new_depth: Callable[[int, float], DepthMeasurement] = fast_constructor(DepthMeasurement)
 new_velocity: Callable[[int, Vec3], VelocityMeasurement] = fast_constructor(VelocityMeasurement)
 new_position_fix: Callable[[int, float, float, float], PositionFix] = fast_constructor(PositionFix)
+
+# One HIL_SENSOR's content, as ``HilDecoder.sensor_sample`` decodes it: (t_ns, accel_mps2, gyro_rads,
+# heading_rad, depth_m), None for what the message did not update (accel and gyro: both or neither).
+# The 250 Hz tick hands this to an estimator whole (``on_sensor_sample``) instead of three objects.
+SensorSample = tuple[int, "Vec3 | None", "Vec3 | None", "float | None", "float | None"]
+
+
+def sample_measurements(sample: SensorSample) -> list[Measurement]:
+    """The sample as the measurements it holds, in the order a tick folds them in: IMU, heading, depth."""
+    t_ns, accel, gyro, heading, depth = sample
+    out: list[Measurement] = []
+    if accel is not None:
+        out.append(new_imu(t_ns, accel, gyro))
+    if heading is not None:
+        out.append(new_heading(t_ns, heading))
+    if depth is not None:
+        out.append(new_depth(t_ns, depth))
+    return out

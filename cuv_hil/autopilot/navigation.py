@@ -36,7 +36,7 @@ from cuv_hil.autopilot.allocation import allocate_horizontal_c, horizontal_const
 from cuv_hil.autopilot.control import PidConstants, pid_constants, pid_update, speed_cap_bounds_n
 from cuv_hil.autopilot.estimate import Estimator, Health, NavEstimate
 from cuv_hil.autopilot.guidance import LineOfSight, PointTarget, Reference, Target, Waypoint, WaypointMission
-from cuv_hil.autopilot.measurements import Measurement
+from cuv_hil.autopilot.measurements import Measurement, SensorSample, sample_measurements
 from cuv_hil.autopilot.modes import Mode, ModeInputs
 from cuv_hil.autopilot.params import NavigationParams
 
@@ -88,6 +88,8 @@ class Navigator:
         self.estimator = estimator
         # the process loop's ``update`` goes straight to the estimator (a call less per measurement, 750 a second)
         self.update = self.on_measurement = estimator.on_measurement
+        # and its HIL_SENSOR tick's sample too, where the estimator takes one whole (else measurement by measurement)
+        self.update_sample = getattr(estimator, "on_sensor_sample", None) or self._sample_by_parts
         self._tuning = _Tuning(params)
         self._los = LineOfSight(params.guidance)
         self._mode: Mode | None = None
@@ -274,6 +276,16 @@ class Navigator:
 
     def update(self, measurement: Measurement) -> None:
         self.estimator.on_measurement(measurement)
+
+    def update_sample(self, sample: SensorSample) -> int:
+        """A HIL_SENSOR's measurements (``measurements.SensorSample``) folded in; returns how many it held."""
+        return self._sample_by_parts(sample)
+
+    def _sample_by_parts(self, sample: SensorSample) -> int:
+        measurements = sample_measurements(sample)
+        for m in measurements:
+            self.estimator.on_measurement(m)
+        return len(measurements)
 
     def inputs(self, t_ns: int) -> ModeInputs:
         """What the mode machine may steer by: heading and position need a healthy estimate."""

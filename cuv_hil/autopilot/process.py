@@ -29,7 +29,7 @@ from cuv_hil.autopilot import manual
 from cuv_hil.autopilot.esc_monitor import EscMonitor
 from cuv_hil.autopilot.allocation import thrust_to_duty_pct, thrusts_to_duty_pct
 from cuv_hil.autopilot.hil_decoder import HilDecoder
-from cuv_hil.autopilot.measurements import Measurement
+from cuv_hil.autopilot.measurements import Measurement, sample_measurements
 from cuv_hil.autopilot.modes import Mode, ModeInputs, Transition, transition
 from cuv_hil.autopilot.outputs import ENCODERS
 from cuv_hil.autopilot.process_params import AutopilotProcessParams
@@ -201,8 +201,13 @@ class AutopilotProcess:
         self._last_sensor_usec = time_usec
         self.t_ns = hil.usec_to_t_ns(time_usec)
         if not self.params.perfect_sensors:  # with perfect sensors, HIL_STATE_QUATERNION fed them
-            for m in self.decoder.sensor(msg):
-                self._feed(m)
+            sample = self.decoder.sensor_sample(msg)
+            update_sample = getattr(self.navigator, "update_sample", None)
+            if update_sample is not None:  # the tick's IMU, heading and depth in one call, no Measurement objects
+                self.counters.measurements += update_sample(sample)
+            else:
+                for m in sample_measurements(sample):
+                    self._feed(m)
         while self._schedule and self._schedule[0][0] <= self.t_ns:
             self.request_mode(self._schedule.pop(0)[1])
         self.thrust_n = self._thrust_demand_n(self.t_ns)

@@ -31,7 +31,17 @@ from mcap.records import Attachment, Channel
 from cuv_hil.log.errors import DamagedLogError, ForeignLogError
 from cuv_hil.log.expand import is_compact, link_message
 from cuv_hil.log.recorder import PROFILE
-from cuv_hil.log.scan import BAD_CHUNK_ERRORS, RECORD_HEADER_BYTES, Damage, Index, Progress, RawMessage, read_block, scan
+from cuv_hil.log.scan import (
+    BAD_CHUNK_ERRORS,
+    RECORD_HEADER_BYTES,
+    Damage,
+    Index,
+    Progress,
+    RawMessage,
+    read_block,
+    read_block_columns,
+    scan,
+)
 
 
 @dataclass(frozen=True)
@@ -229,6 +239,45 @@ class FlightLog:
             while pending:
                 message = pop(pending)[2]
                 yield channels[message.channel_id], message
+        error = self.damage_error()
+        if error is not None and not allow_damaged:
+            raise error
+
+    def message_runs(
+        self, topics: Iterable[str] | str | None = None, *, allow_damaged: bool = False
+    ) -> Iterator[tuple[list[int], list[int], list[bytes]]]:
+        """The messages of :meth:`raw_messages`, in its order, as runs of ``(channel ids, log times,
+        data)``: a block alone in its time span is one run, nothing is built per message (a reader
+        of many small messages, as replay); messages the time merge interleaves come one per run."""
+        wanted = self._channel_ids(topics)
+        blocks = sorted((b for b in self._index.blocks if b.channel_ids & wanted), key=lambda b: (b.start_ns, b.offset))
+        only = frozenset(wanted)
+        pending: list[tuple[int, int, int, bytes]] = []  # (log time, file order, channel, data)
+        order = 0
+        push, pop = heapq.heappush, heapq.heappop
+        with open(self.path, "rb") as f:
+            for k, block in enumerate(blocks):
+                while pending and pending[0][0] <= block.start_ns:
+                    t, _, cid, data = pop(pending)
+                    yield [cid], [t], [data]
+                try:
+                    ids, times, datas = read_block_columns(f, block, only)
+                except BAD_CHUNK_ERRORS as exc:
+                    if block.checked:
+                        raise DamagedLogError(f"{self.path}: chunk at byte {block.offset} no longer reads: {exc}", offset=block.offset) from exc
+                    self._index.damage.append(Damage(block.offset - RECORD_HEADER_BYTES, f"bad chunk record: {exc}"))
+                    continue
+                later = blocks[k + 1].start_ns if k + 1 < len(blocks) else 1 << 64
+                if not pending and later >= block.end_ns and all(map(operator.le, times, times[1:])):
+                    if ids:
+                        yield ids, times, datas
+                    continue
+                for cid, t, data in zip(ids, times, datas):
+                    push(pending, (t, order, cid, data))
+                    order += 1
+            while pending:
+                t, _, cid, data = pop(pending)
+                yield [cid], [t], [data]
         error = self.damage_error()
         if error is not None and not allow_damaged:
             raise error

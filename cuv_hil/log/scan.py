@@ -33,6 +33,7 @@ _RECORD_HEADER = struct.Struct("<BQ")
 RECORD_HEADER_BYTES = _RECORD_HEADER.size  # opcode and length before each record's body
 _MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MESSAGE_BYTES = _MESSAGE_HEADER.size
+_ID_AND_TIME = struct.Struct("<H4xQ")  # a message header's channel id and log time (sequence skipped)
 _CHANNEL_ID = struct.Struct("<H")
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size and CRC, compression's length
 _INDEX_HEAD = struct.Struct("<HI")  # message index: channel id, entries' byte length
@@ -418,3 +419,37 @@ def read_block(f: io.BufferedReader, block: Block, channel_ids: frozenset[int] |
 def _message(data: bytes, start: int, stop: int) -> RawMessage:
     channel_id, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(data, start)
     return RawMessage(channel_id, sequence, log_time, publish_time, data[start + _MESSAGE_HEADER.size : stop])
+
+
+def read_block_columns(
+    f: io.BufferedReader, block: Block, channel_ids: frozenset[int] | set[int]
+) -> tuple[list[int], list[int], list[bytes]]:
+    """``read_block`` for a reader that wants only each message's channel, log time and data:
+    ``(channel ids, log times, data)`` in file order, no record object built per message (the
+    replay reads 750 000 messages of a 10-minute flight; a ``RawMessage`` costs more than its data)."""
+    f.seek(block.offset)
+    body = f.read(block.length)
+    if not block.is_chunk:
+        m = _message(body, 0, len(body))
+        return ([m.channel_id], [m.log_time], [m.data]) if m.channel_id in channel_ids else ([], [], [])
+    data = chunk_records(Chunk.read(ReadDataStream(io.BytesIO(body))))
+    unpack_head, unpack_id_time = _RECORD_HEADER.unpack_from, _ID_AND_TIME.unpack_from
+    header_size, message_size, message_op, end, pos = _RECORD_HEADER.size, _MESSAGE_BYTES, Opcode.MESSAGE, len(data), 0
+    ids: list[int] = []
+    times: list[int] = []
+    datas: list[bytes] = []
+    while pos < end:
+        opcode, length = unpack_head(data, pos)
+        start = pos + header_size
+        pos = start + length
+        if pos > end:
+            raise ValueError("record runs past the end of its chunk")
+        if opcode == message_op:
+            if length < message_size:
+                raise ValueError(f"message record of {length} bytes")
+            channel_id, log_time = unpack_id_time(data, start)
+            if channel_id in channel_ids:
+                ids.append(channel_id)
+                times.append(log_time)
+                datas.append(data[start + message_size : pos])
+    return ids, times, datas

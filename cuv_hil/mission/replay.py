@@ -16,27 +16,33 @@ in the effort, on exactly the inputs of the flight.
 
 from __future__ import annotations
 
-import binascii
 import json
 import math
-import struct
+import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from itertools import repeat
 from typing import Any, Callable
 
-import orjson
+import numpy as np
 
 from cuv_hil.clock import MonotonicClock
 from cuv_hil.config import from_mapping, with_overrides
 from cuv_hil.errors import ConfigError, UserError
 from cuv_hil.log import FlightLog, open_log
-from cuv_hil.log.errors import DamagedLogError
-from cuv_hil.log.expand import is_compact, link_message
 from cuv_hil.log.recorder import Recorder, run_metadata
 from cuv_hil.mission.replay_link import ReplayLink
+from cuv_hil.mission.replay_read import (  # noqa: F401  (HIL_TOPIC, REPLAY_TOPICS: this module's names too)
+    HIL_TOPIC,
+    REPLAY_TOPICS,
+    Columns,
+    ReaderChild,
+    Track,
+    check_replayable,
+    decode,
+    topic_total,
+)
 
-HIL_TOPIC = "/autopilot/link/hil"
-#: what replay reads of a log: the input and answers, the estimates, the thrusts, the truth
-REPLAY_TOPICS = (HIL_TOPIC, "/autopilot/estimate", "/autopilot/output", "/plant/truth")
 _SEGMENTS = ("autopilot", "single-process")
 
 
@@ -46,60 +52,50 @@ class Flight:
 
     rx: list[tuple[int, bytes]] = field(default_factory=list)  # (t_ns, datagram) the autopilot received
     tx: list[bytes] = field(default_factory=list)  # its answers
-    estimates: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # t -> north, east, heading
-    thrusts: dict[int, tuple[float, ...]] = field(default_factory=dict)  # t -> six thrusts (N)
-    truth: dict[int, tuple[float, float, float]] = field(default_factory=dict)  # t -> north, east, heading
+    estimates: Track = field(default_factory=Track)  # north, east, heading
+    thrusts: Track = field(default_factory=Track)  # six thrusts (N)
+    truth: Track = field(default_factory=Track)  # north, east, heading
     config: dict | None = None
     damage: str | None = None
     defaults_filled: list[str] = field(default_factory=list)  # parameters the log predates: today's defaults
 
+    def take(self, columns: Columns) -> None:
+        self.tx, self.estimates, self.thrusts, self.truth = columns.tx, columns.estimates, columns.thrusts, columns.truth
+        self.damage = columns.damage
+
+
+def _logged_config(log: FlightLog) -> dict | None:
+    config = None
+    for name, meta in log.metadata:
+        if name == "cuv-hil" and meta.get("segment") in _SEGMENTS and "config" in meta:
+            config = json.loads(meta["config"])
+    return config
+
 
 def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = None) -> Flight:
-    """The replay's view of a log; a damaged log gives what is readable (and says so).
+    """The replay's view of a log, in this process; a damaged log gives what is readable (and says so).
 
     ``progress(done, total)`` in messages of the topics read, every 1 % or so. Only the four
     topics' records are built and decoded (a finished log keeps them in chunks of their own:
     ``log.merge.OWN_CHUNK_TOPICS``; open the log with ``check_chunks=False`` and no other chunk
     is even decompressed).
     """
-    flight = Flight()
-    for name, meta in log.metadata:
-        if name == "cuv-hil" and meta.get("segment") in _SEGMENTS and "config" in meta:
-            flight.config = json.loads(meta["config"])
-    channels = log.channels
-    topics = {c.topic for c in channels.values()}
-    if HIL_TOPIC not in topics:
-        raise UserError(f"{log.path}: no {HIL_TOPIC} topic (the autopilot's HIL link bytes): nothing to replay")
-    wanted = [t for t in REPLAY_TOPICS if t in topics]
-    for channel in channels.values():
-        if channel.topic in wanted and channel.message_encoding != "json" and not is_compact(channel):
-            raise UserError(f"{log.path}: topic {channel.topic!r} is encoded as {channel.message_encoding!r}, not json")
-    total = sum(t.count for t in log.summary().topics if t.topic in wanted)
+    flight = Flight(config=_logged_config(log))
+    wanted = check_replayable(log)
+    total = topic_total(log, wanted)
     every = max(1, total // 100)
-    rx, tx, estimates, thrusts, truth = flight.rx, flight.tx, flight.estimates, flight.thrusts, flight.truth
-    loads, b64decode = orjson.loads, binascii.a2b_base64  # base64.b64decode's checks cost more than the decoding
-    for i, (channel, raw) in enumerate(log.raw_messages(wanted, allow_damaged=True)):
-        if progress is not None and i % every == 0:
-            progress(i, total)
-        topic, t_ns = channel.topic, raw.log_time
-        try:
-            d = loads(raw.data) if channel.message_encoding == "json" else link_message(channel, raw.data)
-        except (ValueError, struct.error) as exc:  # orjson's decode error is a ValueError
-            raise DamagedLogError(f"{log.path}: a message on {topic!r} at t={t_ns} ns does not decode: {exc}", offset=-1) from exc
-        if topic == HIL_TOPIC:
-            data = b64decode(d["data"])
-            (rx.append((t_ns, data)) if d["direction"] == "rx" else tx.append(data))
-        elif topic == "/autopilot/estimate":
-            estimates[t_ns] = (d["north_m"], d["east_m"], d["heading_rad"])
-        elif topic == "/autopilot/output":
-            thrusts[t_ns] = tuple(d["thrust_n"])
-        else:
-            eta = d["eta"]
-            truth[t_ns] = (eta[0], eta[1], eta[5])
+    rx = flight.rx
+    mark = [0]
+
+    def on_rx(times: list[int], datas: list[bytes], done: int, answers: int) -> None:
+        rx.extend(zip(times, datas))
+        if progress is not None and done >= mark[0]:
+            progress(done, total)
+            mark[0] = done + every
+
+    flight.take(decode(log, wanted, on_rx))
     if progress is not None:
         progress(total, total)
-    error = log.damage_error()
-    flight.damage = None if error is None else str(error)
     return flight
 
 
@@ -107,16 +103,33 @@ def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = No
 class Replayed:
     """What the fresh autopilot did, per control step (keyed by simulated time, as the log is)."""
 
-    estimates: dict[int, tuple[float, float, float]] = field(default_factory=dict)
-    thrusts: dict[int, tuple[float, ...]] = field(default_factory=dict)
+    estimates: Track = field(default_factory=Track)
+    thrusts: Track = field(default_factory=Track)
 
-    def take(self, process) -> None:
-        """The step just taken: its thrusts, and the estimate as telemetry logs it."""
-        self.thrusts[process.t_ns] = tuple(process.thrust_n)
-        estimator = getattr(process.navigator, "estimator", None)
-        est = estimator.estimate() if estimator is not None else None
+
+class _Taker:
+    """Collects each step's thrusts, and the estimate as telemetry logs it, as the loop runs."""
+
+    def __init__(self, process) -> None:
+        self.process = process
+        self.estimator = getattr(process.navigator, "estimator", None)
+        self.thr_t: list[int] = []
+        self.thr_rows: list[tuple] = []
+        self.est_t: list[int] = []
+        self.est_rows: list[tuple] = []
+
+    def take(self) -> None:
+        process = self.process
+        t_ns = process.t_ns
+        self.thr_t.append(t_ns)
+        self.thr_rows.append(tuple(process.thrust_n))
+        est = self.estimator.estimate() if self.estimator is not None else None
         if est is not None:
-            self.estimates[process.t_ns] = (est.north_m, est.east_m, est.heading_rad)
+            self.est_t.append(t_ns)
+            self.est_rows.append((est.north_m, est.east_m, est.heading_rad))
+
+    def replayed(self) -> Replayed:
+        return Replayed(Track.of(self.est_t, self.est_rows), Track.of(self.thr_t, self.thr_rows))
 
 
 def replay_config(flight: Flight, *, config=None, overrides: dict[str, Any] | None = None):
@@ -202,12 +215,15 @@ def run_replay(
     out: str | None = None,
     argv: tuple[str, ...] = (),
     progress: Callable[[int, int], None] | None = None,
+    batches: Iterable[tuple[list[int], list[bytes]]] | None = None,
 ) -> tuple[list[bytes], Replayed, float]:
     """Feed the flight's input to a fresh autopilot; its answers, what it did, wall seconds.
 
     Each logged datagram is parsed as the autopilot's link parses one and its messages are
     handled by the process, in log order; the answers are what the process sent. Without
     ``out`` the autopilot logs nothing (replay at full speed); with it, everything.
+    ``batches``: the input as it is read, ``(times, datagrams)`` at a time (appended to
+    ``flight.rx`` as they come; ``progress`` is then the caller's); without, ``flight.rx``.
     """
     from cuv_hil.launch import FollowClock
 
@@ -217,31 +233,54 @@ def run_replay(
     if out is not None:
         meta = run_metadata(config=config, seed=config.seed, argv=argv, segment="replay")
         recorder = Recorder(out, metadata=meta, clock=log_clock)
-    replayed = Replayed()
     try:
         process, link = build_replay_autopilot(config, recorder=recorder)
         log_clock.source = lambda: process.t_ns
+        taker = _Taker(process)
         clock = MonotonicClock(speed) if speed else None
         wall = MonotonicClock()
-        t0_ns = flight.rx[0][0] if flight.rx else 0
-        total = len(flight.rx)
-        every = max(1, total // 200)  # progress: 200 updates, whatever the length
-        counters, handle, feed, take = process.counters, process.handle, link.feed, replayed.take
-        for i, (t_ns, data) in enumerate(flight.rx):
+        counters, handle, feed, take = process.counters, process.handle, link.feed, taker.take
+        if batches is None:
+            batches, rx = _batches(flight.rx, progress), None
+        else:
+            rx = flight.rx
+        t0_ns = None
+        for times, datas in batches:
+            if rx is not None:
+                rx.extend(zip(times, datas))
             if clock is not None:
-                clock.sleep_until_ns(t_ns - t0_ns)
-            steps = counters.steps
-            for msg in feed(data):
-                handle(msg)
-            if counters.steps != steps:
-                take(process)
-            if progress is not None and (i % every == 0 or i + 1 == total):
-                progress(i + 1, total)
+                if t0_ns is None and times:
+                    t0_ns = times[0]
+                for t_ns, data in zip(times, datas):
+                    clock.sleep_until_ns(t_ns - t0_ns)
+                    steps = counters.steps
+                    for msg in feed(data):
+                        handle(msg)
+                    if counters.steps != steps:
+                        take()
+                continue
+            for data in datas:  # as fast as possible: the loop the replay's speed is
+                steps = counters.steps
+                for msg in feed(data):
+                    handle(msg)
+                if counters.steps != steps:
+                    take()
         wall_s = wall.now_ns() / 1e9
     finally:
         if recorder is not None:
             recorder.close()
-    return link.sent, replayed, wall_s
+    return link.sent, taker.replayed(), wall_s
+
+
+def _batches(rx: list[tuple[int, bytes]], progress: Callable[[int, int], None] | None):
+    """``rx`` in 200 batches, progress after each (200 updates, whatever the length)."""
+    total = len(rx)
+    step = max(1, -(-total // 200))
+    for i in range(0, total, step):
+        part = rx[i : i + step]
+        yield [t for t, _ in part], [d for _, d in part]
+        if progress is not None:
+            progress(min(total, i + step), total)
 
 
 def _position_errors(estimates: dict, truth: dict) -> dict:
@@ -252,6 +291,10 @@ def _position_errors(estimates: dict, truth: dict) -> dict:
             continue
         errors.append(math.hypot(n - true[0], e - true[1]))
         heading.append(math.remainder(psi - true[2], math.tau))
+    return _error_figures(errors, heading)
+
+
+def _error_figures(errors: list[float], heading: list[float]) -> dict:
     if not errors:
         return {"samples": 0}
     return {
@@ -268,17 +311,85 @@ def _effort(thrusts: dict[int, tuple[float, ...]]) -> float:
     return sum(sum(f * f for f in thrusts[a]) * (b - a) * 1e-9 for a, b in zip(times, times[1:]))
 
 
+# The array path: the same figures as the dict path above, bit for bit, for tracks whose times
+# strictly increase (every log replay writes): numpy does what is exact in any order (a
+# difference, a product, a max), Python's own sum, hypot and remainder do the rest in the same
+# order as above.
+
+
+def _matched(a: Track, b: Track) -> tuple[np.ndarray, np.ndarray]:
+    """Indexes ``i``, ``j`` with ``a.t_ns[i] == b.t_ns[j]``, in ``a``'s order."""
+    j = np.searchsorted(b.t_ns, a.t_ns)
+    j_in = np.minimum(j, max(len(b) - 1, 0))
+    hit = (j < len(b)) & (b.t_ns[j_in] == a.t_ns) if len(b) else np.zeros(len(a), dtype=bool)
+    return np.flatnonzero(hit), j[hit]
+
+
+def _position_errors_arrays(estimates: Track, truth: Track) -> dict:
+    i, j = _matched(estimates, truth)
+    est, true = estimates.rows[i], truth.rows[j]
+    errors = list(map(math.hypot, (est[:, 0] - true[:, 0]).tolist(), (est[:, 1] - true[:, 1]).tolist()))
+    heading = list(map(math.remainder, (est[:, 2] - true[:, 2]).tolist(), repeat(math.tau)))
+    if not errors:
+        return {"samples": 0}
+    e, h = np.array(errors), np.array(heading)
+    return {
+        "samples": len(errors),
+        "position_rms_m": math.sqrt(sum((e * e).tolist()) / len(errors)),
+        "position_max_m": max(errors),
+        "heading_rms_deg": math.degrees(math.sqrt(sum((h * h).tolist()) / len(heading))),
+    }
+
+
+def _effort_arrays(thrusts: Track) -> float:
+    if len(thrusts) < 2:
+        return 0
+    squares = thrusts.rows[:-1] * thrusts.rows[:-1]
+    per_step = np.array(list(map(sum, squares.tolist())))  # Python's sum of each row, as the dict path
+    return sum((per_step * np.diff(thrusts.t_ns).astype(np.float64) * 1e-9).tolist())
+
+
+def _arrays_apply(flight: Flight, replayed: Replayed) -> bool:
+    """Whether the array path gives the dict path's figures: every track regular, rows of the widths read."""
+    tracks = (flight.estimates, flight.thrusts, flight.truth, replayed.estimates, replayed.thrusts)
+    if not all(t.regular() for t in tracks):
+        return False
+    three = all(len(t) == 0 or t.rows.shape[1] == 3 for t in (flight.estimates, flight.truth, replayed.estimates))
+    return three and len({t.rows.shape[1] for t in (flight.thrusts, replayed.thrusts) if len(t)}) <= 1
+
+
+def _compare_tracks(flight: Flight, replayed: Replayed) -> tuple[bool, float, dict, dict, tuple]:
+    """(estimates identical, max thrust difference, logged errors, replayed errors, efforts)."""
+    if not _arrays_apply(flight, replayed):
+        # the general path: per sample, through dicts (a repeated time, NaN, rows of other lengths)
+        est, thr, truth = flight.estimates.as_dict(), flight.thrusts.as_dict(), flight.truth.as_dict()
+        r_est, r_thr = replayed.estimates.as_dict(), replayed.thrusts.as_dict()
+        identical = all(r_est.get(t) == v for t, v in est.items()) and (bool(flight.damage) or len(est) == len(r_est))
+        common = sorted(set(thr) & set(r_thr))
+        diffs = [max(abs(a - b) for a, b in zip(thr[t], r_thr[t])) for t in common]
+        return (identical, max(diffs, default=0.0), _position_errors(est, truth), _position_errors(r_est, truth),
+                (_effort(thr), _effort(r_thr)))
+    est, r_est = flight.estimates, replayed.estimates
+    i, j = _matched(est, r_est)
+    identical = len(i) == len(est) and bool((r_est.rows[j] == est.rows[i]).all()) and (
+        bool(flight.damage) or len(est) == len(r_est))
+    i, j = _matched(flight.thrusts, replayed.thrusts)
+    diff = float(np.abs(flight.thrusts.rows[i] - replayed.thrusts.rows[j]).max()) if len(i) else 0.0
+    return (identical, diff, _position_errors_arrays(est, flight.truth), _position_errors_arrays(r_est, flight.truth),
+            (_effort_arrays(flight.thrusts), _effort_arrays(replayed.thrusts)))
+
+
 def compare(flight: Flight, answers: list[bytes], replayed: Replayed) -> dict:
     """Logged vs replayed: outputs byte for byte, estimates, commands and effort."""
-    first_diff = next((i for i, (a, b) in enumerate(zip(flight.tx, answers)) if a != b), None)
+    if flight.tx == answers:  # the usual verdict, at C speed
+        first_diff = None
+    else:
+        first_diff = next((i for i, (a, b) in enumerate(zip(flight.tx, answers)) if a != b), None)
     # a damaged log may end between a datagram and its logged answer: compare what both have
     if first_diff is None and len(flight.tx) != len(answers) and not (flight.damage and len(answers) > len(flight.tx)):
         first_diff = min(len(flight.tx), len(answers))
     outputs_identical = first_diff is None
-    estimates_identical = all(replayed.estimates.get(t) == v for t, v in flight.estimates.items()) and (
-        bool(flight.damage) or len(flight.estimates) == len(replayed.estimates))
-    common = sorted(set(flight.thrusts) & set(replayed.thrusts))
-    diffs = [max(abs(a - b) for a, b in zip(flight.thrusts[t], replayed.thrusts[t])) for t in common]
+    estimates_identical, max_diff, logged_errors, replayed_errors, (logged_effort, replayed_effort) = _compare_tracks(flight, replayed)
     return {
         "identical": outputs_identical and estimates_identical,
         "outputs": {
@@ -286,14 +397,14 @@ def compare(flight: Flight, answers: list[bytes], replayed: Replayed) -> dict:
             "logged": len(flight.tx),
             "replayed": len(answers),
             "first_difference": first_diff,  # index of the first answer that differs (None: none)
-            "max_thrust_difference_n": max(diffs, default=0.0),
+            "max_thrust_difference_n": max_diff,
         },
         "estimate": {
             "identical": estimates_identical,
-            "logged": _position_errors(flight.estimates, flight.truth),
-            "replayed": _position_errors(replayed.estimates, flight.truth),
+            "logged": logged_errors,
+            "replayed": replayed_errors,
         },
-        "effort_n2s": {"logged": _effort(flight.thrusts), "replayed": _effort(replayed.thrusts)},
+        "effort_n2s": {"logged": logged_effort, "replayed": replayed_effort},
     }
 
 
@@ -306,18 +417,37 @@ def replay(
     out: str | None = None,
     argv: tuple[str, ...] = (),
     progress: Callable[[str, int, int], None] | None = None,
+    parallel: bool = True,
 ) -> dict:
-    """Replay ``path``; the comparison as a dict (``identical``, outputs, estimate, effort)."""
+    """Replay ``path``; the comparison as a dict (``identical``, outputs, estimate, effort).
+
+    ``parallel``: the log is decoded by a child process while the loop runs (see
+    :mod:`cuv_hil.mission.replay_read`); without (or without ``os.fork``), first, here.
+    """
     # only the replay's chunks are decompressed (and checked: damage found there is reported)
     log = open_log(path, None if progress is None else lambda done, total: progress("reading", done, total), check_chunks=False)
-    flight = read_flight(log, None if progress is None else lambda done, total: progress("decoding", done, total))
-    if not flight.rx:
-        raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
-    cfg = replay_config(flight, config=config, overrides=overrides)
-    answers, replayed, wall_s = run_replay(
-        flight, cfg, speed=speed, out=out, argv=argv,
-        progress=None if progress is None else lambda done, total: progress("replaying", done, total),
-    )
+    if not (parallel and hasattr(os, "fork")):
+        flight = read_flight(log, None if progress is None else lambda done, total: progress("decoding", done, total))
+        if not flight.rx:
+            raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
+        cfg = replay_config(flight, config=config, overrides=overrides)
+        answers, replayed, wall_s = run_replay(
+            flight, cfg, speed=speed, out=out, argv=argv,
+            progress=None if progress is None else lambda done, total: progress("replaying", done, total),
+        )
+    else:
+        flight = Flight(config=_logged_config(log))
+        wanted = check_replayable(log)
+        cfg = replay_config(flight, config=config, overrides=overrides)  # a config error before any work
+        total, hil_total = topic_total(log, wanted), topic_total(log, [HIL_TOPIC])
+        with ReaderChild(log, wanted) as child:
+            answers, replayed, wall_s = run_replay(flight, cfg, speed=speed, out=out, argv=argv,
+                                                   batches=_reported(child, progress, total, hil_total))
+            flight.take(child.columns)
+        if not flight.rx:
+            if out is not None and os.path.exists(out):
+                os.remove(out)  # the log of a replay that had no input
+            raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
     result = compare(flight, answers, replayed)
     sim_s = (flight.rx[-1][0] - flight.rx[0][0]) / 1e9
     result.update({
@@ -332,3 +462,18 @@ def replay(
         "defaults_filled": flight.defaults_filled,
     })
     return result
+
+
+def _reported(child: ReaderChild, progress: Callable[[str, int, int], None] | None, total: int, hil_total: int):
+    """The child's batches, with the decoding and replaying bars (HIL messages, both directions, consumed)."""
+    if progress is None:
+        yield from child.batches()
+        return
+    progress("decoding", 0, total)
+    progress("replaying", 0, hil_total)
+    for times, datas in child.batches():
+        yield times, datas
+        progress("decoding", child.decoded, total)
+        progress("replaying", child.hil_read, hil_total)
+    progress("decoding", total, total)
+    progress("replaying", hil_total, hil_total)

@@ -100,7 +100,9 @@ class _Seams:
         self._timer_ns = (now() - t0) / 1001
         nav = process.navigator
         process.decoder.sensor = self._timed("decode", process.decoder.sensor)
+        process.decoder.sensor_sample = self._timed("decode", process.decoder.sensor_sample)
         nav.update = self._timed("estimator", nav.update)
+        nav.update_sample = self._timed("estimator", nav.update_sample)  # a HIL_SENSOR's measurements at once
         nav.thrust_demand_n = self._timed("navigator", nav.thrust_demand_n)
         process._encode = self._timed("outputs", process._encode)
         link.send = self._timed("link", link.send)
