@@ -10,6 +10,12 @@ The per-step records (output, estimate, pose and fix) are *packed* (``cuv_hil.lo
 one ``struct`` pack of their values each, expanded to the same JSON messages after the flight.
 The EKF's state and covariance are read as the filter's own floats (``state()``,
 ``covariance()``), not as arrays: reading ``filter.x`` would make it build arrays each step.
+
+:meth:`AutopilotTelemetry.step` runs in every control step of a logged flight, so it is
+written out flat: the mode's name and bytes are kept per mode (``Mode.name`` is an enum
+property, ~0.2 us), the estimator's kind is looked at once per estimator object, a None
+among the estimate's values is found by the pack refusing it (no scan), and the pose and
+fix come from a countdown. What it logs, and in which order, is as before.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from operator import attrgetter
 from typing import Callable, Sequence
 
 from cuv_hil.autopilot.estimate import NavEstimate
+from cuv_hil.autopilot.modes import Mode
 from cuv_hil.geo import GeoOrigin, ned_to_lat_lon
 from cuv_hil.log import schemas
 from cuv_hil.log.link_tap import MavlinkTap, RecorderLike
@@ -53,6 +60,7 @@ ESTIMATE_SCHEMA = {
 _ESTIMATE_FIELDS = tuple(f.name for f in fields(NavEstimate))
 _ESTIMATE_VALUES = attrgetter(*_ESTIMATE_FIELDS)
 _NAN = float("nan")
+_UNSEEN = object()
 _NED = b"ned"
 _OUTPUT = struct.Struct("<32p6d6d")  # mode, thrust_n, duty_pct
 _POSE = struct.Struct("<qq32p7d")  # timestamp, frame_id, position, orientation (x, y, z, w)
@@ -65,13 +73,18 @@ SNAPSHOT_SCHEMA = {
 }
 
 
+_UNSERVED = (Mode.DISARMED, Mode.MANUAL)  # modes the navigator does not steer: no snapshot
+_ID_HIL_SENSOR = hil.ID_HIL_SENSOR
+_usec_to_t_ns = hil.usec_to_t_ns
+
+
 def hil_sensor_time_ns(msgs: Sequence) -> int | None:
     """The simulated time a datagram brings: that of its (last) HIL_SENSOR."""
-    t_ns = None
-    for msg in msgs:
-        if msg.get_msgId() == hil.ID_HIL_SENSOR:
-            t_ns = hil.usec_to_t_ns(msg.time_usec)
-    return t_ns
+    # from the end: the plant sends a tick's measurements first and its HIL_SENSOR last
+    for msg in reversed(msgs):
+        if msg.get_msgId() == _ID_HIL_SENSOR:
+            return _usec_to_t_ns(msg.time_usec)
+    return None
 
 
 class AutopilotTelemetry:
@@ -79,11 +92,16 @@ class AutopilotTelemetry:
         self._rec = recorder
         self._origin = origin
         self._now = now
-        self._steps = 0
+        self._pose_in = 0  # steps until the next pose and fix (the first step has them)
         self._append_many = recorder.append_many
-        self._mode_bytes: dict[str, bytes] = {}
+        self._mode: Mode | None = None  # the mode of the last step, and of it:
+        self._mode_name = ""
+        self._mode_bytes = b""
+        self._served = False  # the navigator steers in it: its snapshot is logged
         self._output_id: int | None = None
-        self._estimate: tuple | None = None  # (channel id, packers: base, with x and P_diag, with P too)
+        self._estimate: tuple | None = None  # (channel id, packers: base, with x and P_diag, with P too, n)
+        self._estimator: object = _UNSEEN  # the estimator last seen, and whether its filter has floats:
+        self._ekf_floats = False
         self._pose_id: int | None = None
         self._fix_id: int | None = None
         recorder.channel("/autopilot/navigation", SNAPSHOT_SCHEMA["title"], SNAPSHOT_SCHEMA)
@@ -94,49 +112,55 @@ class AutopilotTelemetry:
     def attach_gcs(self, link) -> None:
         link.tap = MavlinkTap(self._rec, "/autopilot/link/gcs", "gcs", self._now)
 
-    def step(self, t_ns: int, mode_name: str, thrust_n: Sequence[float], duty_pct: Sequence[float],
-             navigator, snapshot: dict | None) -> None:
-        mode_bytes = self._mode_bytes.get(mode_name)
-        if mode_bytes is None:
-            mode_bytes = self._mode_bytes[mode_name] = mode_name.encode()
-        data = _OUTPUT.pack(mode_bytes, *thrust_n, *duty_pct)
+    def step(self, t_ns: int, mode: Mode, thrust_n: Sequence[float], duty_pct: Sequence[float], navigator) -> None:
+        """A control step's records: the outputs in ``mode``, the estimate (pose and fix at 25 Hz),
+        and in a mode the navigator steers its snapshot (``navigator.last_snapshot``)."""
+        if mode is not self._mode:
+            self._mode, self._served = mode, mode not in _UNSERVED
+            self._mode_name = mode.name
+            self._mode_bytes = self._mode_name.encode()
+        data = _OUTPUT.pack(self._mode_bytes, *thrust_n, *duty_pct)
         if self._output_id is None:
             self._output_id = declare_packed(self._rec, "/autopilot/output",
-                                             {"mode": mode_name, "thrust_n": thrust_n, "duty_pct": duty_pct}, data)
+                                             {"mode": self._mode_name, "thrust_n": thrust_n, "duty_pct": duty_pct}, data)
         records = [(self._output_id, t_ns, data, 0)]  # the step's records, appended at once
+        pose_step = self._pose_in == 0
+        self._pose_in = _POSE_EVERY_STEPS - 1 if pose_step else self._pose_in - 1
         estimator = getattr(navigator, "estimator", None)
         estimate = estimator.estimate() if estimator is not None else None
         if estimate is not None:
-            pose_step = self._steps % _POSE_EVERY_STEPS == 0
-            records.append(self._estimate_record(t_ns, estimate, getattr(estimator, "filter", None), pose_step))
+            if estimator is not self._estimator:
+                self._estimator = estimator
+                self._ekf_floats = hasattr(getattr(estimator, "filter", None), "covariance")
+            if self._ekf_floats:  # the filter's own floats: no arrays built
+                ekf = estimator.filter
+                x, p = ekf.state(), ekf.covariance()
+            else:
+                ekf = getattr(estimator, "filter", None)
+                x, p = (None, None) if ekf is None else (ekf.x.ravel().tolist(), ekf.P.ravel().tolist())
+            known = self._estimate
+            if known is None:
+                known = self._estimate = self._declare_estimate(t_ns, estimate, x, p)
+            channel_id, base, with_x, with_all, n = known
+            if x is None:
+                packer, tail = base, ()
+            elif pose_step:  # the whole covariance at 25 Hz
+                packer, tail = with_all, x + p[:: n + 1] + p
+            else:
+                packer, tail = with_x, x + p[:: n + 1]
+            values = _ESTIMATE_VALUES(estimate)
+            try:
+                data = packer.pack(*values, *tail)
+            except struct.error:  # a None (no depth estimate): JSON null, as orjson writes NaN
+                data = packer.pack(*[_NAN if v is None else v for v in values], *tail)
+            records.append((channel_id, t_ns, data, 0))
             if pose_step:
                 records += self._pose(t_ns, estimate)
         self._append_many(records)
-        if snapshot:
-            self._rec.write("/autopilot/navigation", t_ns, snapshot)
-        self._steps += 1
-
-    def _estimate_record(self, t_ns: int, estimate: NavEstimate, ekf, with_p: bool) -> tuple[int, int, bytes, int]:
-        values = _ESTIMATE_VALUES(estimate)
-        if None in values:  # no depth estimate: JSON null, as orjson writes NaN
-            values = tuple(_NAN if v is None else v for v in values)
-        if ekf is None:
-            x = p = None
-        elif hasattr(ekf, "covariance"):  # the filter's own floats: no arrays built
-            x, p = ekf.state(), ekf.covariance()
-        else:
-            x, p = ekf.x.ravel().tolist(), ekf.P.ravel().tolist()
-        known = self._estimate
-        if known is None:
-            known = self._estimate = self._declare_estimate(t_ns, estimate, x, p)
-        channel_id, base, with_x, with_all, n = known
-        if x is None:
-            data = base.pack(*values)
-        elif with_p:
-            data = with_all.pack(*values, *x, *p[:: n + 1], *p)
-        else:
-            data = with_x.pack(*values, *x, *p[:: n + 1])
-        return channel_id, t_ns, data, 0
+        if self._served:
+            snapshot = getattr(navigator, "last_snapshot", None)
+            if snapshot:
+                self._rec.write("/autopilot/navigation", t_ns, snapshot)
 
     def _declare_estimate(self, t_ns: int, estimate: NavEstimate, x, p) -> tuple:
         """The estimate's packed channel (its schema as declared), with a layout per shape the
