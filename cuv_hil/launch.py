@@ -66,10 +66,24 @@ class FollowClock:
     """
 
     def __init__(self) -> None:
-        self.source: Callable[[], int] | None = None
+        self._source: Callable[[], int] | None = None
+
+    @property
+    def source(self) -> Callable[[], int] | None:
+        return self._source
+
+    @source.setter
+    def source(self, source: Callable[[], int] | None) -> None:
+        self._source = source
+        # the recorder reads the time several times a tick: ``now_ns`` becomes the source itself
+        # (one call, not a method calling it); a ``now_ns`` bound before this still reads the source
+        if source is None:
+            self.__dict__.pop("now_ns", None)
+        else:
+            self.now_ns = source
 
     def now_ns(self) -> int:
-        return self.source() if self.source is not None else 0
+        return self._source() if self._source is not None else 0
 
 
 def open_recorder(path: str | None, config: RunConfig, segment: str, clock: FollowClock, *, finalize: bool = True):

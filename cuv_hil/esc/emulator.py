@@ -95,6 +95,8 @@ class EscBank:
         self._any_fault = False  # then the motors see the nodes' duties as they are
         # What the motors do changes only when a duty or a fault changes: computed then, not per read.
         self._duties: tuple[int, ...] = (0,) * N_ESC
+        self._duty_pct_of: tuple[int, ...] | None = None  # the duties self._duty_pct was computed from
+        self._duty_pct: tuple[float, ...] = ()
         self._thrusts_n: tuple[float, ...] = (0.0,) * N_ESC
         self._currents_a: tuple[float, ...] = (0.0,) * N_ESC
         self._total_current_a = 0.0
@@ -150,7 +152,12 @@ class EscBank:
 
     @property
     def duty_pct(self) -> tuple[float, ...]:
-        return tuple(duty_pct_of(d) for d in self._duties)
+        # read every tick by the flight log, while the duties change only with a command: kept
+        # for the duties it was computed from (built here, so a run without a log never builds it)
+        if self._duty_pct_of is not self._duties:
+            self._duty_pct = tuple([duty_pct_of(d) for d in self._duties])
+            self._duty_pct_of = self._duties
+        return self._duty_pct
 
     @property
     def thrust_n(self) -> tuple[float, ...]:

@@ -75,7 +75,7 @@ class EscGateway:
         self._channels = tuple(zip(params.channel_to_esc, params.reversed))
         self.statuses: list[StatusReading | None] = [None] * N_ESC
         self.node_statuses: dict[int, NodeStatus] = {}
-        self.tap = None  # sees every frame sent and taken: sent(can_id, data), received(can_id, data)
+        self.tap = None  # sees every frame sent and taken: sent_frames(frames), received_frames(frames) of (can_id, data)
 
     @property
     def counters(self) -> dict[str, int]:
@@ -127,8 +127,7 @@ class EscGateway:
         if frames:
             tap = self.tap
             if tap is not None:
-                for can_id, data in frames:
-                    tap.received(can_id, data)
+                tap.received_frames(frames)
             counts = self._counts
             statuses = self.statuses
             for transfer in self._rx.accept_frames(now_us, frames):
@@ -152,7 +151,6 @@ class EscGateway:
         sent = self._port.send(self._raw_command_tx.frames(encode_raw_command(cmd)), self._counts)
         tap = self.tap
         if tap is not None:
-            for can_id, data in sent:
-                tap.sent(can_id, data)
+            tap.sent_frames(sent)
         self._counts["commands_sent"] += 1
         return cmd

@@ -34,6 +34,7 @@ from cuv_hil.log.errors import LogSchemaError
 
 Now = Callable[[], int]
 _U32 = struct.Struct("<I")
+_MAX_CACHED_IDS = 256
 
 
 class RecorderLike(Protocol):
@@ -156,10 +157,37 @@ class CanTap:
         self._now = now
         self._tx = recorder.link_channel(topic, protocol="can", link=link, direction="tx", payload="can")
         self._rx = recorder.link_channel(topic, protocol="can", link=link, direction="rx", payload="can")
+        # the identifier as SocketCAN gives it (extended flag in bit 31: the expansion splits it),
+        # packed once per identifier: a node sends and takes a handful of them
+        self._ids: dict[int, bytes] = {}
 
     def sent(self, can_id: int, data: bytes) -> None:
-        # the identifier as SocketCAN gives it (extended flag in bit 31): the expansion splits it
-        self._append(self._tx, self._now(), _U32.pack(can_id) + data)
+        self._append(self._tx, self._now(), self._id_bytes(can_id) + data)
 
     def received(self, can_id: int, data: bytes) -> None:
-        self._append(self._rx, self._now(), _U32.pack(can_id) + data)
+        self._append(self._rx, self._now(), self._id_bytes(can_id) + data)
+
+    def sent_frames(self, frames: Sequence[tuple[int, bytes]]) -> None:
+        """:meth:`sent` of each of ``frames`` (a transfer's, sent at once: one time for them all)."""
+        self._frames(self._tx, frames)
+
+    def received_frames(self, frames: Sequence[tuple[int, bytes]]) -> None:
+        """:meth:`received` of each of ``frames`` (taken in one poll)."""
+        self._frames(self._rx, frames)
+
+    def _frames(self, channel_id: int, frames: Sequence[tuple[int, bytes]]) -> None:
+        t_ns = self._now()
+        append, ids = self._append, self._ids
+        for can_id, data in frames:
+            prefix = ids.get(can_id)
+            if prefix is None:
+                prefix = self._id_bytes(can_id)
+            append(channel_id, t_ns, prefix + data)
+
+    def _id_bytes(self, can_id: int) -> bytes:
+        prefix = self._ids.get(can_id)
+        if prefix is None:
+            prefix = _U32.pack(can_id)
+            if len(self._ids) < _MAX_CACHED_IDS:  # a bus full of strangers' identifiers: packed each time
+                self._ids[can_id] = prefix
+        return prefix

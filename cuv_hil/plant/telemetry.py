@@ -12,6 +12,7 @@ log holds that dict's JSON once expanded after the flight. No dict and no JSON o
 
 from __future__ import annotations
 
+import keyword
 import struct
 from dataclasses import fields
 from operator import attrgetter
@@ -38,6 +39,7 @@ _STATUS = struct.Struct("<32pqqdddqq")  # esc, node_id, error_count, voltage_v, 
 _POSE = struct.Struct("<qq32p7d")  # timestamp, frame_id, position, orientation (x, y, z, w)
 _FIX = struct.Struct("<qq32p3d9dq")  # timestamp, frame_id, latitude, longitude, altitude, covariance, its type
 _ZERO_COVARIANCE = (0.0,) * 9
+_SCALAR_KINDS = frozenset("dq?s")  # what a generated packer unpacks in place (not "c": nothing is packed)
 
 
 class PlantTelemetry:
@@ -47,12 +49,14 @@ class PlantTelemetry:
         self._now = now
         self._ticks = 0
         self._status_t_ns = [-1] * len(_ESC_NAMES)
+        self._readings_seen: list = []  # the gateway's readings at the last statuses() call
         self._stage = recorder.stage  # the command and statuses: put in the chunk with the next tick's records
         self._append_many = recorder.append_many
-        # per sample type: (channel id or None before its first sample, topic, field names, packer)
-        self._samples: dict[type, list] = {}
+        # per sample type: its record maker, sample -> (channel id, t_ns, packed bytes, 0)
+        self._samples: dict[type, Callable[[object], tuple]] = {}
         self._truth_id: int | None = None
         self._command_id: int | None = None
+        self._command_last: tuple = ()  # (raw command, failsafe, its packed bytes) of the last call
         self._status_ids: list[int | None] = [None] * len(_ESC_NAMES)
         self._pose_id: int | None = None
         self._fix_id: int | None = None
@@ -72,11 +76,10 @@ class PlantTelemetry:
                 "esc_duty_pct": esc_duty_pct, "current_ned_mps": truth.current_ned_mps,
             }, data)
         records = [(self._truth_id, t_ns, data, 0)]  # the tick's records, appended at once
+        makers = self._samples
         for sample in samples:
-            known = self._samples.get(sample.__class__)
-            if known is None:
-                known = self._first_sample(sample)
-            records.append((known[0], sample.t_ns, known[1](sample), 0))
+            make = makers.get(sample.__class__) or self._first_sample(sample)
+            records.append(make(sample))
         if self._ticks % _POSE_EVERY_TICKS == 0:
             x, y, z, phi, theta, psi = truth.eta
             q = hil.quaternion_from_euler(phi, theta, psi)
@@ -95,21 +98,26 @@ class PlantTelemetry:
         self._append_many(records)
         self._ticks += 1
 
-    def _first_sample(self, sample) -> list:
-        """Declare a sample type's topic from its first sample and build its packer."""
+    def _first_sample(self, sample) -> Callable[[object], tuple]:
+        """Declare a sample type's topic from its first sample and build its record maker."""
         name = type(sample).__name__
         topic = f"/plant/sensors/{SENSOR_TOPICS.get(name, name.lower())}"
         names = tuple(f.name for f in fields(sample) if f.name != "t_ns")
         message = {name: getattr(sample, name) for name in names}
-        pack = _sample_packer(Layout(layout_of(message)), names)
-        channel_id = declare_packed(self._rec, topic, message, pack(sample))
-        known = self._samples[sample.__class__] = [channel_id, pack]
-        return known
+        layout = Layout(layout_of(message))
+        channel_id = declare_packed(self._rec, topic, message, _sample_packer(layout, names)(sample))
+        make = self._samples[sample.__class__] = _record_maker(channel_id, layout, names)
+        return make
 
     def command(self, t_ns: int, raw_command: tuple[int, ...] | None, failsafe: bool) -> None:
         """The RawCommand values the gateway sent this tick (None: rejected, nothing sent)."""
         sent = raw_command is not None
-        data = _COMMAND.pack(*(raw_command if sent else _NO_COMMAND), sent, failsafe)
+        last = self._command_last
+        if last and last[0] == raw_command and last[1] == failsafe:  # the same command as the last tick
+            data = last[2]
+        else:
+            data = _COMMAND.pack(*(raw_command if sent else _NO_COMMAND), sent, failsafe)
+            self._command_last = (raw_command, failsafe, data)
         if self._command_id is None:
             self._command_id = declare_packed(self._rec, "/plant/esc/command", {
                 "raw": raw_command if sent else _NO_COMMAND, "sent": sent, "failsafe": failsafe}, data)
@@ -117,6 +125,9 @@ class PlantTelemetry:
 
     def statuses(self, readings) -> None:
         """Each ESC status the gateway took since the last call, on ``/esc/<index>/status``."""
+        if readings == self._readings_seen:  # the same reading objects (most ticks): nothing new
+            return
+        self._readings_seen = list(readings)  # a copy: the gateway replaces its entries in place
         for index, reading in enumerate(readings):
             if reading is None or reading.t_ns == self._status_t_ns[index]:
                 continue
@@ -137,15 +148,42 @@ class PlantTelemetry:
         self._rec.write("/plant/events", t_ns, {"event": kind})
 
 
+def _record_maker(channel_id: int, layout: Layout, names: tuple[str, ...]) -> Callable[[object], tuple]:
+    """sample -> its record ``(channel id, t_ns, bytes of its fields in layout, 0)``."""
+    pack = layout.struct.pack
+    args = _packed_arguments(layout, names)
+    if args is not None:  # one generated function per sample type: one Python call per sample on the tick
+        source = f"lambda s: (channel_id, s.t_ns, pack({args}), 0)"
+        return eval(compile(source, "<cuv_hil generated sample record>", "eval"), {"channel_id": channel_id, "pack": pack})  # noqa: S307
+    generic = _generic_packer(layout, names)
+    return lambda sample: (channel_id, sample.t_ns, generic(sample), 0)
+
+
+def _packed_arguments(layout: Layout, names: tuple[str, ...]) -> str | None:
+    """``pack``'s arguments for a sample ``s`` as source (``*s.accel_mps2, *s.gyro_rads``): scalars,
+    flat tuples and strings (every sample type) unpacked in place, about half the cost of
+    flattening them through ``attrgetter``; None for another shape (nested lists)."""
+    kinds = tuple((kind, size) for _, kind, size in layout.fields)
+    if len(kinds) != len(names) or not all(n.isidentifier() and not keyword.iskeyword(n) for n in names):
+        return None
+    if not all(kind in _SCALAR_KINDS and not isinstance(size, list) for kind, size in kinds):
+        return None
+    return ", ".join(f"s.{n}.encode()" if kind == "s" else f"*s.{n}" if size else f"s.{n}" for n, (kind, size) in zip(names, kinds))
+
+
 def _sample_packer(layout: Layout, names: tuple[str, ...]) -> Callable[[object], bytes]:
     """bytes of a sample's fields ``names`` in ``layout`` (tuples flattened, strings encoded)."""
+    args = _packed_arguments(layout, names)
+    if args is None:
+        return _generic_packer(layout, names)
+    source = f"lambda s: pack({args})"
+    return eval(compile(source, "<cuv_hil generated sample packer>", "eval"), {"pack": layout.struct.pack})  # noqa: S307
+
+
+def _generic_packer(layout: Layout, names: tuple[str, ...]) -> Callable[[object], bytes]:
     pack = layout.struct.pack
     kinds = tuple((kind, size) for _, kind, size in layout.fields)
     get = attrgetter(*names) if len(names) > 1 else (lambda s, a=attrgetter(names[0]): (a(s),))
-    if all(kind != "s" and size and not isinstance(size, list) for kind, size in kinds):  # all flat tuples: the IMU, the magnetometer
-        return lambda sample: pack(*[v for seq in get(sample) for v in seq])
-    if all(not size and kind != "s" for kind, size in kinds):  # all scalars: the pressure sensor
-        return lambda sample: pack(*get(sample))
 
     def generic(sample) -> bytes:
         values: list = []
