@@ -529,3 +529,21 @@ def test_the_three_updates_at_once_are_update_gated_three_times(params):
         if done:
             for name in ("K", "y", "S", "SI", "x_post", "P_post"):
                 np.testing.assert_array_equal(getattr(f, name), getattr(g, name))
+
+
+def test_a_copied_filter_predicts_as_the_original(params):
+    # GIVEN a filter that has predicted and updated, and a deep copy of it
+    import copy
+
+    f, _ = _random_filter(params, 7)
+    f.propagate(0.004)
+    f.update_gated(PSI, 0.1, 0.01, 25.0, True)
+    g = copy.deepcopy(f)
+    # WHEN both predict from a new state THEN the same bits (the copy writes its own F, not the original's)
+    for h in (f, g):
+        h.x = np.array([[1.0], [0.2], [3.0], [4.0], [0.5], [0.1]])
+        h.propagate(0.01)
+    np.testing.assert_array_equal(g.F, f.F)
+    np.testing.assert_array_equal(g.P, f.P)
+    np.testing.assert_array_equal(g.x, f.x)
+    assert g.F is not f.F

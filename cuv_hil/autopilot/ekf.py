@@ -264,6 +264,13 @@ def _compile_gated_rows(name: str, rows: tuple[int, ...]):
 rate_accel_heading_update = _compile_gated_rows("rate_accel_heading_update", (PSI_DOT, U_DOT, PSI))
 
 
+def _prediction_buffers(F: np.ndarray) -> tuple:
+    """The prediction's own arrays, never handed out: F (filterpy's, C-contiguous), its transposed view
+    and a flat memoryview of it (writing the Jacobian), P in, F·P, and F P Fᵀ + Q out (and flat)."""
+    product = np.empty((6, 6))
+    return F, F.T, memoryview(F).cast("B").cast("d"), np.empty((6, 6)), np.empty((6, 6)), product, product.reshape(36)
+
+
 class SurgeYawEkf(ExtendedKalmanFilter):
     """filterpy's EKF with eq. (25) as a nonlinear predict and scalar (and 2-D) gated updates.
 
@@ -301,11 +308,19 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         self.P = np.diag(np.array(params.initial_covariance_diag, dtype=float))
         self.set_noise(params)
         self._dt_s = 0.0
-        # The prediction's own arrays, never handed out: F as filterpy made it (and its transposed
-        # view), P in, F·P and F P Fᵀ + Q out (filled and read as raw buffers).
-        F = self.F
-        product = np.empty((6, 6))
-        self._buffers = (F, F.T, F.reshape(36), np.empty((6, 6)), np.empty((6, 6)), product, product.reshape(36))
+        self._buffers = _prediction_buffers(self.F)
+
+    def __getstate__(self) -> dict:
+        # a copy (copy.deepcopy, pickle) gets buffers of its own F: copied views would be views of nothing
+        state = self.__dict__.copy()
+        del state["_buffers"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        F = state["F"]
+        own = type(F) is np.ndarray and F.shape == (6, 6) and F.dtype == np.float64 and F.flags.c_contiguous
+        self._buffers = _prediction_buffers(F if own else np.eye(6))
 
     def set_noise(self, params: EkfParams) -> None:
         """R of eq. (27) and Q of eq. (28) (per second); Q is rebuilt at the next prediction."""
@@ -359,7 +374,7 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         d["_dt_s"] = dt_s
         P_a = d["_P_a"]
         if F is own_F and P_a is None:
-            # _write_jacobian's entries, through the flat view (a 1-D index is the cheapest NumPy write)
+            # _write_jacobian's entries, through a flat memoryview of F (half the cost of NumPy's item writes)
             F_flat[1] = F_flat[29] = dt_s  # [PSI, PSI_DOT], [U, U_DOT]
             F_flat[12], F_flat[16], F_flat[17] = -s * ds, dt_s * c, half_dt2 * c  # row X
             F_flat[18], F_flat[22], F_flat[23] = c * ds, dt_s * s, half_dt2 * s  # row Y
