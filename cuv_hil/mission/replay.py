@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from itertools import repeat
@@ -327,25 +328,36 @@ def _matched(a: Track, b: Track) -> tuple[np.ndarray, np.ndarray]:
 
 def _position_errors_arrays(estimates: Track, truth: Track) -> dict:
     i, j = _matched(estimates, truth)
+    if not len(i):
+        return {"samples": 0}
     est, true = estimates.rows[i], truth.rows[j]
     errors = list(map(math.hypot, (est[:, 0] - true[:, 0]).tolist(), (est[:, 1] - true[:, 1]).tolist()))
-    heading = list(map(math.remainder, (est[:, 2] - true[:, 2]).tolist(), repeat(math.tau)))
-    if not errors:
-        return {"samples": 0}
-    e, h = np.array(errors), np.array(heading)
+    heading = est[:, 2] - true[:, 2]
+    wrap = np.flatnonzero(np.abs(heading) > math.pi)  # remainder(x, tau) is x itself up to half a turn
+    heading[wrap] = list(map(math.remainder, heading[wrap].tolist(), repeat(math.tau)))
+    e = np.array(errors)
     return {
         "samples": len(errors),
         "position_rms_m": math.sqrt(sum((e * e).tolist()) / len(errors)),
         "position_max_m": max(errors),
-        "heading_rms_deg": math.degrees(math.sqrt(sum((h * h).tolist()) / len(heading))),
+        "heading_rms_deg": math.degrees(math.sqrt(sum((heading * heading).tolist()) / len(heading))),
     }
+
+
+#: Python's sum of floats adds them in turn up to 3.11; from 3.12 it compensates (Neumaier)
+_SUM_IN_TURN = sys.version_info < (3, 12)
 
 
 def _effort_arrays(thrusts: Track) -> float:
     if len(thrusts) < 2:
         return 0
     squares = thrusts.rows[:-1] * thrusts.rows[:-1]
-    per_step = np.array(list(map(sum, squares.tolist())))  # Python's sum of each row, as the dict path
+    if _SUM_IN_TURN and squares.shape[1]:  # each row's sum as sum() adds it: column after column
+        per_step = squares[:, 0].copy()
+        for k in range(1, squares.shape[1]):
+            per_step += squares[:, k]
+    else:
+        per_step = np.array(list(map(sum, squares.tolist())), dtype=np.float64)
     return sum((per_step * np.diff(thrusts.t_ns).astype(np.float64) * 1e-9).tolist())
 
 

@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import binascii
 import os
+import pickle
+import queue
 import signal
 import struct
+import threading
 import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -37,8 +40,9 @@ HIL_TOPIC = "/autopilot/link/hil"
 REPLAY_TOPICS = (HIL_TOPIC, "/autopilot/estimate", "/autopilot/output", "/plant/truth")
 _HIL, _ESTIMATE, _OUTPUT, _TRUTH = range(4)
 
-#: datagrams per frame the child sends: a chunk holds ~340; fewer would cost a frame each
-_BATCH = 256
+#: datagrams in the child's first frame (a chunk holds ~340), doubling per frame up to the last:
+#: the loop starts soon, and on a busy host few hand-overs (each may wait for a time slice)
+_FIRST_BATCH, _LAST_BATCH = 256, 16384
 _PIPE_BYTES = 1 << 20  # the child may run ~8 frames ahead of the loop (Linux's default pipe: 64 KiB)
 _F_SETPIPE_SZ = 1031
 
@@ -202,14 +206,19 @@ class ReaderChild:
         os.close(write_fd)
         self.pid: int | None = pid
         self._pipe = os.fdopen(read_fd, "rb")
+        self._frames: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
         self.columns: Columns | None = None
         self.decoded = 0  # messages the child had decoded when it sent what was read last
         self.hil_read = 0  # HIL messages (both directions) read up to the last datagram sent
 
     def batches(self) -> Iterator[tuple[list[int], list[bytes]]]:
         """(times, datagrams) in log order, until the child is done (then ``columns`` is set)."""
+        if self._thread is None:  # a thread empties the pipe as it fills: the child never waits for the loop
+            self._thread = threading.Thread(target=self._drain, name="replay-log-reader", daemon=True)
+            self._thread.start()
         while True:
-            frame = self._receive()
+            frame = self._frames.get()
             kind = frame[0]
             if kind == "rx":
                 _, times, datas, self.decoded, self.hil_read = frame
@@ -225,6 +234,16 @@ class ReaderChild:
             else:
                 raise RuntimeError(f"the replay's log reader failed:\n{frame[1]}")
 
+    def _drain(self) -> None:
+        try:
+            while True:
+                frame = self._receive()
+                self._frames.put(frame)
+                if frame[0] != "rx":
+                    return
+        except Exception as exc:  # noqa: BLE001 - the loop raises it
+            self._frames.put(("bug", str(exc)))
+
     def _receive(self) -> tuple:
         head = self._pipe.read(8)
         if len(head) < 8:
@@ -233,12 +252,9 @@ class ReaderChild:
         body = self._pipe.read(n)
         if len(body) < n:
             raise RuntimeError(f"the replay's log reader (pid {self.pid}) ended in the middle of a frame")
-        import pickle
-
         return pickle.loads(body)
 
     def close(self) -> None:
-        self._pipe.close()
         if self.pid is not None:
             try:
                 os.kill(self.pid, signal.SIGKILL)  # done already (a zombie) or not: it ends now
@@ -246,6 +262,9 @@ class ReaderChild:
                 pass
             os.waitpid(self.pid, 0)
             self.pid = None
+        if self._thread is not None:  # the pipe's writer is gone: the thread's read ends
+            self._thread.join(timeout=10.0)
+        self._pipe.close()
 
     def __enter__(self) -> "ReaderChild":
         return self
@@ -255,8 +274,6 @@ class ReaderChild:
 
 
 def _child(log: FlightLog, wanted: list[str], pipe) -> None:
-    import pickle
-
     def send(frame: tuple) -> None:
         body = pickle.dumps(frame, protocol=pickle.HIGHEST_PROTOCOL)
         pipe.write(struct.pack("<Q", len(body)))
@@ -266,12 +283,14 @@ def _child(log: FlightLog, wanted: list[str], pipe) -> None:
     pending_t: list[int] = []
     pending_d: list[bytes] = []
     rx = [0]
+    batch = [_FIRST_BATCH]
 
     def on_rx(times: list[int], datas: list[bytes], done: int, answers: int) -> None:
         pending_t.extend(times)
         pending_d.extend(datas)
         rx[0] += len(times)
-        if len(pending_t) >= _BATCH:
+        if len(pending_t) >= batch[0]:
+            batch[0] = min(_LAST_BATCH, 2 * batch[0])
             send(("rx", pending_t[:], pending_d[:], done, rx[0] + answers))
             pending_t.clear()
             pending_d.clear()
