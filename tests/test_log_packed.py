@@ -256,3 +256,59 @@ def test_threads_staging_and_appending_at_once_lose_nothing(tmp_path):
     log = open_log(tmp_path / "f.mcap")
     for k in range(4):
         assert sorted(m.data["i"] for m in log.messages(f"/t{k}")) == list(range(5000))
+
+
+def test_staged_records_that_do_not_pack_are_dropped_and_counted_and_the_rest_keep_their_order(tmp_path):
+    clock = SimClock()
+    rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=clock, finalize=False)
+    a, layout = rec.packed_channel_like("/a", {"i": 0})
+    b, _ = rec.packed_channel_like("/b", {"i": 0})
+    good = []
+    # GIVEN staged records among which some have a time that does not pack, data that is not
+    # bytes, or a channel that was never declared, in more than one packed group
+    for i in range(700):
+        clock.set(i * STEP_NS)
+        channel = (a, b)[i % 2]
+        if i % 97 == 5:
+            rec.stage(channel, (-1, 1.5, None, 2**64)[i % 4], layout.struct.pack(i))
+        elif i % 101 == 7:
+            rec.stage(channel, i * STEP_NS, "not bytes")
+        elif i == 300:  # in place of an /a record
+            rec.stage(999, i * STEP_NS, layout.struct.pack(i))
+        else:
+            rec.stage(channel, i * STEP_NS, layout.struct.pack(i))
+            good.append((i % 2, i))
+    stats = rec.close()
+    # THEN each of them is dropped and counted on its topic, and every other record is in, in order
+    bad_a = sum(1 for i in range(700) if (i % 97 == 5 or i % 101 == 7) and i % 2 == 0)
+    bad_b = sum(1 for i in range(700) if (i % 97 == 5 or i % 101 == 7) and i % 2 == 1)
+    assert stats.dropped == {"/a": bad_a, "/b": bad_b, "(channel 999)": 1}
+    assert stats.written == {"/a": 350 - bad_a - 1, "/b": 350 - bad_b}
+    log = open_log(tmp_path / "f.mcap")
+    got = [(m.topic == "/b", m.data["i"]) for m in log.messages()]
+    assert got == [(bool(k), i) for k, i in good]
+
+
+def test_append_many_takes_numpy_integer_times_as_it_always_did(tmp_path):
+    rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=SimClock())
+    a, layout = rec.packed_channel_like("/a", {"x": 1.0})
+    assert rec.append_many([(a, np.int64(5), layout.struct.pack(1.0), 0), (a, 7, layout.struct.pack(2.0), 0)])
+    rec.append(a, np.int64(9), layout.struct.pack(3.0))
+    assert rec.close().written == {"/a": 3}
+    assert [m.t_ns for m in open_log(tmp_path / "f.mcap").messages()] == [5, 7, 9]
+
+
+def test_every_chunk_is_compressed_in_steps_as_it_grows_not_only_the_first(tmp_path):
+    import io
+
+    from cuv_hil.log.segment_writer import SegmentWriter
+
+    writer = SegmentWriter(io.BytesIO(), zstd_level=-1, feed_bytes=4096)
+    writer.start(profile="cuv-hil", library="test")
+    channel_id = writer.register_channel("/a", "json", 0)
+    for chunk in range(3):
+        for i in range(200):  # ~20 kB a chunk: fed to the compressor ~5 times before its flush
+            writer.add_unindexed_many([(channel_id, (chunk * 200 + i) * STEP_NS, bytes(100), 0)])
+        # THEN most of the open chunk was given to the compressor already, in every chunk
+        assert writer.pending_bytes - writer._fed < 4096 + 131
+        writer.flush()

@@ -1,22 +1,26 @@
 """The flight recorder: one process, one MCAP segment, zstd chunks.
 
-The hot path is an append: every ``write``/``append`` packs its MCAP message record into
-the open chunk at once (one ``struct.pack``), so the flush only compresses and writes the
-chunk -- the packing is spread evenly over the ticks instead of bursting on the flush tick.
+The hot path is an append to a list: every ``stage``/``append``/``append_many``/``write``
+puts its record in the *pending* list, and every ``_GROUP_RECORDS`` records (a few ticks'
+worth) the list is packed into the open chunk at once (:meth:`SegmentWriter.add_records`:
+one ``struct.pack`` for all the headers, one ``join``, no Python statement per record), so
+the flush only packs the last few ticks, compresses and writes -- the packing is spread
+over the ticks in small groups instead of bursting on the flush tick.
 JSON channels hold what the caller wrote (orjson); the link taps write *compact* channels
 instead (a datagram's bytes as they crossed the link, a CAN frame's identifier and bytes),
 and the components' per-tick telemetry *packed* channels (:mod:`cuv_hil.log.packed`: one
 ``struct`` record of a message's values, no dict and no JSON on the tick). A component
 appends its records of a tick at once (:meth:`Recorder.append_many`: one lock), and the
-link taps :meth:`Recorder.stage` theirs without the lock (put into the chunk, in call
-order, at the next locked call). The expensive
+link taps :meth:`Recorder.stage` theirs without the lock (in call order with the others;
+the flush check is made by the locked calls). The expensive
 part -- base64 JSON of the raw bytes, decoding every MAVLink message into its fields, the
 JSON of the packed messages -- happens after the flight, in :mod:`cuv_hil.log.expand`: at
 :meth:`Recorder.close` (in place), in ``merge`` and in ``recover`` (a killed process's
 segment).
 
-Durability: every ``flush_period_ns`` of the injected clock (checked on each write and on
-:meth:`Recorder.poll`) and whenever ``chunk_size`` bytes are queued, the queue is written
+Durability: every ``flush_period_ns`` of the injected clock (checked on each locked call --
+``append``, ``append_many``, ``write``, :meth:`Recorder.poll` -- and by ``stage`` once a
+record's own time reaches the due time) and whenever ``chunk_size`` bytes are queued, the queue is written
 as a chunk with its message indexes (:class:`SegmentWriter`, the same layout as
 ``mcap.writer.Writer`` with a cheaper per-message path). The file object has no
 user-space buffer, so those bytes are in the kernel at once and survive a SIGKILL of the
@@ -38,7 +42,7 @@ import operator
 import os
 import platform
 import threading
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -52,7 +56,7 @@ from cuv_hil.errors import UserError
 from cuv_hil.log.errors import LogSchemaError
 from cuv_hil.log.schemas import KNOWN_SCHEMAS, LINK_BYTES, JsonSchema, infer_schema, schema_bytes
 from cuv_hil.log.packed import Layout, PackedFormat, layout_of
-from cuv_hil.log.segment_writer import SegmentWriter
+from cuv_hil.log.segment_writer import SegmentWriter, UnpackableRecord
 
 PROFILE = "cuv-hil"
 METADATA_NAME = "cuv-hil"
@@ -61,18 +65,25 @@ _VERSIONED = ("cuv-hil", "numpy", "pymavlink", "python-can", "mcap", "zstandard"
 _PROTOCOLS = frozenset({"mavlink", "can"})
 _DIRECTIONS = frozenset({"rx", "tx"})
 _TIME_END = 1 << 64
-_STAGED_MAX = 64  # staged records that make stage() put them in the chunk itself
+_INT_ONLY = frozenset({int})
+#: Pending records that a locked call packs into the open chunk (one add_records): ~9 ticks of
+#: a single-process run, ~11 kB -- the fixed cost of a pack is shared by that many records.
+_GROUP_RECORDS = 128
+#: Pending records that make stage() itself take the lock, pack them and check the flush (a
+#: producer that only stages; every loop of this project also makes a locked call a tick).
+_PENDING_MAX = 2 * _GROUP_RECORDS
 #: Message encoding of the compact link channels of a segment (expanded by merge/recover/close).
 COMPACT_LINK_ENCODING = "cuv-hil.link"
 COMPACT_PAYLOADS = frozenset({"mavlink", "mavlink-listed", "bytes", "can"})
 #: Message encoding of a segment's packed telemetry channels (:mod:`cuv_hil.log.packed`).
 PACKED_ENCODING = "cuv-hil.packed"
-#: zstd level of a segment's chunks: compressed in the loop at each flush, so the fastest
-#: level that still shrinks the data well; the finished log is recompressed at MERGE_ZSTD_LEVEL.
-SEGMENT_ZSTD_LEVEL = 1
+#: zstd level of a segment's chunks: compressed in the loop as the chunk grows, so the fastest
+#: level that still shrinks the data well (-1 compresses a real run's records 1.3x faster than 1,
+#: to the same size: ratio 4.09 against 4.08); the finished log is recompressed at MERGE_ZSTD_LEVEL.
+SEGMENT_ZSTD_LEVEL = -1
 #: The open chunk is compressed in steps of this many bytes as it grows (about every 10 ticks
 #: of a two-sided run), so no tick compresses a whole flush period's data at once.
-FEED_BYTES = 16 * 1024
+FEED_BYTES = 32 * 1024
 
 
 def package_versions() -> dict[str, str]:
@@ -197,8 +208,10 @@ class Recorder:
         self._topic_of: dict[int, str] = {}  # channel id -> topic
         self._schemas: dict[str, tuple[int, bytes]] = {}  # name -> (id, schema JSON)
         self._packed: dict[str, tuple[int, str]] = {}  # topic -> (channel id, schema name) of a packed channel
-        # records of stage(), not yet in the chunk: put there, in order, before anything else is
-        self._staged: deque[tuple[int, int, bytes, int]] = deque()
+        # (channel id, t_ns, data, count) records not yet in the chunk, in call order: packed
+        # there in groups (_pack) under the lock; stage() appends to it without the lock (a list's
+        # append, and the slice and del that take a group, are atomic)
+        self._pending: list[tuple[int, int, bytes, int]] = []
         self._written: Counter[str] = Counter()  # flushed to the file
         self._dropped: Counter[str] = Counter()
         self._chunks_flushed = 0
@@ -212,6 +225,7 @@ class Recorder:
         self._writer = SegmentWriter(self._file, zstd_level=zstd_level, feed_bytes=FEED_BYTES)
         self._add = self._writer.add_unindexed
         self._add_many = self._writer.add_unindexed_many
+        self._size = 0  # the open chunk's bytes after the last pack
         self._last_flush_ns = clock.now_ns()
         self._flush_due_ns = self._last_flush_ns + self._flush_period_ns
         self._writing = True  # neither degraded nor closed: the hot path's one test
@@ -240,6 +254,8 @@ class Recorder:
         a :class:`LogSchemaError`.
         """
         with self._lock:
+            if self._pending:
+                self._pack()
             self._declare(topic, schema_name, json_schema)
 
     def _schema_id(self, schema_name: str, json_schema: JsonSchema | None) -> int:
@@ -292,6 +308,8 @@ class Recorder:
         with self._lock:
             channel_id = self._link_channels.get(key)
             if channel_id is None:
+                if self._pending:
+                    self._pack()
                 existing = self._channels.get(topic)
                 if existing is not None:
                     raise LogSchemaError(f"topic {topic!r} is a JSON channel ({existing.schema_name!r}), not compact link bytes")
@@ -322,6 +340,8 @@ class Recorder:
             if topic in self._channels or any(key[0] == topic for key in self._link_channels):
                 raise LogSchemaError(f"topic {topic!r} is already declared, not as a packed channel")
             fmt = PackedFormat(layouts)
+            if self._pending:
+                self._pack()
             channel_id = self._writer.register_channel(
                 topic, PACKED_ENCODING, self._schema_id(schema_name, json_schema), {"layouts": fmt.metadata()}
             )
@@ -368,8 +388,8 @@ class Recorder:
         the message was dropped (degraded recorder).
         """
         with self._lock:
-            if self._staged:
-                self._drain()
+            if self._pending:
+                self._pack()
             channel = self._channels.get(topic)
             if channel is None:
                 if any(key[0] == topic for key in self._link_channels):
@@ -418,8 +438,8 @@ class Recorder:
             raise LogSchemaError(f"write_raw: protocol must be one of {sorted(_PROTOCOLS)}, direction rx|tx")
         message = link_bytes(protocol, link, direction, data, ids)
         with self._lock:
-            if self._staged:
-                self._drain()
+            if self._pending:
+                self._pack()
             channel = self._channels.get(topic) or self._declare(topic, LINK_BYTES, None)
             if channel.schema_name != LINK_BYTES:
                 raise LogSchemaError(f"topic {topic!r} has schema {channel.schema_name!r}, not {LINK_BYTES!r}")
@@ -429,84 +449,117 @@ class Recorder:
         """Add one record on a channel from :meth:`link_channel` or :meth:`packed_channel`
         (the taps' and the telemetry's hot path); ``count``: the messages the link counted for
         it (kept in the record's MCAP sequence field, so the expansion can check it decoded
-        exactly that many; 0 for a packed record)."""
-        with self._lock:  # _queue_one inlined for the common case: this runs ~14 times a tick
-            if self._staged:
-                self._drain()
+        exactly that many; 0 for a packed record). ``data`` must be ``bytes`` (or not change
+        after the call): the record is packed into the chunk with the next group."""
+        with self._lock:  # _queue_one inlined for the common case
             if self._writing and t_ns.__class__ is int and 0 <= t_ns < _TIME_END:
-                size = self._add(channel_id, t_ns, data, t_ns, count)
+                pending = self._pending
+                pending.append((channel_id, t_ns, data, count))
+                if len(pending) >= _GROUP_RECORDS:
+                    self._pack()
                 now_ns = self._clock.now_ns()
-                if now_ns >= self._flush_due_ns or size >= self._chunk_size:
+                if now_ns >= self._flush_due_ns or self._size >= self._chunk_size:
                     self._flush(now_ns)
                 return self._error is None
             return self._queue_one(channel_id, t_ns, data, t_ns, count)
 
     def stage(self, channel_id: int, t_ns: int, data: bytes, count: int = 0) -> None:
-        """:meth:`append` without taking the lock (the link taps' path, ~7 records a tick): the
-        record waits in an atomic deque and goes into the chunk, in call order, at the next
-        call that takes the lock -- the component's telemetry of the tick, a flush, a poll,
-        the close -- or here, once a flush is due or many records wait. Its time is not checked
-        here: a record whose time does not pack (not integer ns in [0, 2**64)) is counted as
-        dropped when it is put in the chunk, not raised (the caller may be another thread's)."""
-        staged = self._staged
-        staged.append((channel_id, t_ns, data, count))
-        if len(staged) >= _STAGED_MAX or self._clock.now_ns() >= self._flush_due_ns:
+        """:meth:`append` without taking the lock and without calling the clock (the link taps'
+        path, ~8 records a tick): the record joins the pending ones, in call order, and the
+        next call that takes the lock -- the component's telemetry of the tick, a flush, a
+        poll, the close -- packs them and flushes what is due. This one takes the lock itself
+        once its own time reaches the flush due time (a producer stamps its records with the
+        clock's time, so a recorder that is only staged to still flushes each period) or
+        ``_PENDING_MAX`` records wait. Its time is not checked here: a record that does not
+        pack (a time not integer ns in [0, 2**64)) is counted as dropped when its group is
+        packed, not raised (the caller may be another thread's)."""
+        pending = self._pending
+        pending.append((channel_id, t_ns, data, count))
+        try:
+            due = t_ns >= self._flush_due_ns
+        except TypeError:  # not a number: its group's pack drops and counts it
+            due = True
+        if due or len(pending) >= _PENDING_MAX:
             with self._lock:
-                self._drain()
+                self._pack()
                 now_ns = self._clock.now_ns()
-                if self._writing and (now_ns >= self._flush_due_ns or self._writer.pending_bytes >= self._chunk_size):
+                if self._writing and (now_ns >= self._flush_due_ns or self._size >= self._chunk_size):
                     self._flush(now_ns)
 
-    def _drain(self) -> None:
-        """Put the staged records into the open chunk (under the lock; only drainers pop)."""
-        staged = self._staged
-        pop = staged.popleft
-        records = [pop() for _ in range(len(staged))]
+    def _pack(self) -> None:
+        """Put the pending records into the open chunk (under the lock; stage() appends meanwhile)."""
+        pending = self._pending
+        n = len(pending)
+        group = pending[:n]
+        del pending[:n]
         if not self._writing:
-            for record in records:
-                self._dropped[self._topic_of[record[0]]] += 1
+            for record in group:
+                self._dropped[self._topic_name(record)] += 1
             return
-        for record in records:
-            t_ns = record[1]
-            if t_ns.__class__ is not int or not 0 <= t_ns < _TIME_END:  # rare: sort them out
-                good = [r for r in records if r[1].__class__ is int and 0 <= r[1] < _TIME_END]
-                for bad in records:
-                    if bad not in good:
-                        self._dropped[self._topic_of[bad[0]]] += 1
-                records = good
-                break
-        self._add_many(records)
+        while True:
+            try:
+                self._size = self._add_many(group)
+                return
+            except UnpackableRecord as exc:  # rare: drop (and count) it, pack the rest
+                self._dropped[self._topic_name(group[exc.index])] += 1
+                group = group[exc.index + 1 :]
+
+    def _topic_name(self, record: tuple) -> str:
+        topic = self._topic_of.get(record[0]) if record else None
+        return topic if topic is not None else f"(channel {record[0] if record else '?'})"
 
     def append_many(self, records: Sequence[tuple[int, int, bytes, int]]) -> bool:
         """:meth:`append` of several ``(channel id, t_ns, data, count)`` records at once (a
-        component's records of one tick: one lock and one flush check for them all)."""
+        component's records of one tick: one lock, one time check and one flush check for them
+        all). A time that is not integer ns in [0, 2**64) is a :class:`LogSchemaError` naming
+        the topic; the records before it are in."""
         with self._lock:
-            if self._staged:
-                self._drain()
             if not self._writing:
                 for channel_id, t_ns, data, count in records:
                     self._queue_one(channel_id, t_ns, data, t_ns, count)
                 return False
-            try:
-                size = self._add_many(records)
-            except struct.error:  # a time that does not pack: the records before it are in
-                self._queue_one(*next(r for r in records if not (r[1].__class__ is int and 0 <= r[1] < _TIME_END))[:3], 0)
-                raise  # not reached: _queue_one raised the LogSchemaError naming the topic
+            times = [r[1] for r in records]
+            if times and not (_INT_ONLY.issuperset(map(type, times)) and min(times) >= 0 and max(times) < _TIME_END):
+                self._check_times(records)
+            pending = self._pending
+            pending += records
+            if len(pending) >= _GROUP_RECORDS:
+                self._pack()
             now_ns = self._clock.now_ns()
-            if now_ns >= self._flush_due_ns or size >= self._chunk_size:
+            if now_ns >= self._flush_due_ns or self._size >= self._chunk_size:
                 self._flush(now_ns)
             return self._error is None
 
+    def _check_times(self, records: Sequence[tuple[int, int, bytes, int]]) -> None:
+        """Raise for the first record whose time struct cannot pack, after queueing those before
+        it (integer types other than int -- numpy's -- pack, as they always did here)."""
+        for i, record in enumerate(records):
+            try:
+                value = operator.index(record[1])
+            except TypeError:
+                value = -1
+            if not 0 <= value < _TIME_END:
+                self._pending += records[:i]
+                _checked_time(self._topic_name(record), record[1])
+
     def _queue_one(self, channel_id: int, t_ns: int, data: bytes, publish_ns: int, sequence: int = 0) -> bool:
         if self._error is not None or self._closed:
-            self._dropped[self._topic_of[channel_id]] += 1
+            self._dropped[self._topic_name((channel_id,))] += 1
             return False
         # refuse a time struct cannot pack with the caller's topic in the error
         if t_ns.__class__ is not int or publish_ns.__class__ is not int or not (0 <= t_ns < _TIME_END and 0 <= publish_ns < _TIME_END):
             t_ns, publish_ns = _checked_time(self._topic_of[channel_id], t_ns), _checked_time(self._topic_of[channel_id], publish_ns)
-        size = self._add(channel_id, t_ns, data, publish_ns, sequence)
+        pending = self._pending
+        if publish_ns == t_ns:
+            pending.append((channel_id, t_ns, data, sequence))
+            if len(pending) >= _GROUP_RECORDS:
+                self._pack()
+        else:  # a publish time of its own: packed alone, after the pending records
+            if pending:
+                self._pack()
+            self._size = self._add(channel_id, t_ns, data, publish_ns, sequence)
         now_ns = self._clock.now_ns()
-        if now_ns >= self._flush_due_ns or size >= self._chunk_size:
+        if now_ns >= self._flush_due_ns or self._size >= self._chunk_size:
             self._flush(now_ns)
         return self._error is None
 
@@ -541,8 +594,8 @@ class Recorder:
     def poll(self) -> None:
         """Flush if a period has passed; call it from a loop that may stop writing for a while."""
         with self._lock:
-            if self._staged:
-                self._drain()
+            if self._pending and not self._writing:
+                self._pack()  # count what was staged after a degradation or the close
             now_ns = self._clock.now_ns()
             if self._error is None and not self._closed and now_ns - self._last_flush_ns >= self._flush_period_ns:
                 self._flush(now_ns)
@@ -550,8 +603,8 @@ class Recorder:
     def flush(self) -> None:
         """Close the chunk in progress and push it to the kernel now."""
         with self._lock:
-            if self._staged:
-                self._drain()
+            if self._pending and not self._writing:
+                self._pack()
             if self._error is None and not self._closed:
                 self._flush(self._clock.now_ns())
 
@@ -566,6 +619,8 @@ class Recorder:
     def _flush(self, now_ns: int) -> None:
         self._last_flush_ns = now_ns
         self._flush_due_ns = now_ns + self._flush_period_ns
+        if self._pending:
+            self._pack()
         pending = self._writer.open_counts
         if not any(pending):
             return
@@ -578,6 +633,7 @@ class Recorder:
             return
         self._written.update(self._per_topic(pending))
         self._chunks_flushed += 1
+        self._size = 0
 
     def _degrade(self, exc: OSError) -> None:
         # the open chunk never reached the file whole: its messages are lost
@@ -603,8 +659,8 @@ class Recorder:
 
     def stats(self) -> RecorderStats:
         with self._lock:
-            if self._staged:
-                self._drain()
+            if self._pending:
+                self._pack()
             warnings = tuple(self._warnings) if self.warning is None else (self.warning, *self._warnings)
             return RecorderStats(
                 written=dict(self._written),
@@ -620,8 +676,8 @@ class Recorder:
         ``finalize`` is set, expand it in place into the flight log's JSON channels;
         idempotent. Never raises on I/O errors."""
         with self._lock:
-            if self._staged:
-                self._drain()
+            if self._pending:
+                self._pack()
             if not self._closed:
                 if self._error is None:
                     durable = self._file.tell()

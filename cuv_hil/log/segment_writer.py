@@ -55,6 +55,15 @@ class _Stream(Protocol):
     def tell(self) -> int: ...
 
 
+class UnpackableRecord(ValueError):
+    """A record of :meth:`SegmentWriter.add_unindexed_many` that does not pack; ``index`` is its
+    place in the records (those before it are in the chunk, counted; it and those after are not)."""
+
+    def __init__(self, index: int, cause: Exception) -> None:
+        super().__init__(f"record {index} does not pack: {cause}")
+        self.index = index
+
+
 def _message_index(channel_id: int, records: list[tuple[int, int]]) -> bytes:
     """A Message Index record, packed at once (``mcap.records.MessageIndex.write`` packs
     each number on its own: ~3 us per message at every flush)."""
@@ -171,8 +180,10 @@ class SegmentWriter:
 
     def add_unindexed_many(self, records) -> int:
         """:meth:`add_unindexed` of ``(channel id, log time, data, sequence)`` records (publish
-        time = log time), in one loop. A time that does not pack raises ``struct.error`` at
-        its record; the records before it are in the chunk, counted. Returns the chunk's size."""
+        time = log time), in one loop. A record that does not pack (a time not integer ns in
+        [0, 2**64), a channel id not registered, data that is not bytes-like) raises
+        :class:`UnpackableRecord` with its index: the records before it are in the chunk,
+        counted, and no part of it is. Returns the chunk's size."""
         pack, opcode, fields = _MESSAGE.pack, _OP_MESSAGE, _MESSAGE_FIELDS
         chunk, counts = self._chunk, self.open_counts
         if self._chunk_messages:
@@ -182,14 +193,17 @@ class SegmentWriter:
         n = 0
         try:
             for channel_id, log_time, data, sequence in records:
-                chunk += pack(opcode, fields + len(data), channel_id, sequence, log_time, log_time)
-                chunk += data
-                counts[channel_id] += 1
+                # the whole record first: a bad time or data raises before the chunk changes
+                record = pack(opcode, fields + len(data), channel_id, sequence, log_time, log_time) + data
+                counts[channel_id] += 1  # an id past the registered ones raises here, before the chunk changes
+                chunk += record
                 n += 1
                 if log_time < lo:
                     lo = log_time
                 if log_time > hi:
                     hi = log_time
+        except (struct.error, TypeError, ValueError, IndexError) as exc:
+            raise UnpackableRecord(n, exc) from exc
         finally:
             if n:
                 self._chunk_start_ns, self._chunk_end_ns = lo, hi
@@ -214,7 +228,6 @@ class SegmentWriter:
 
     def _compress_chunk(self) -> tuple[bytes, int, int]:
         """(compressed data, uncompressed size, CRC of the uncompressed data) of the open chunk."""
-        self._feed_at = self._feed_bytes
         if self._stream_compressor is None:
             data = bytes(self._chunk)
             return self._compressor.compress(data), len(data), zlib.crc32(data)
@@ -224,6 +237,10 @@ class SegmentWriter:
         result = b"".join(self._compressed), self._fed, self._crc
         self._stream_compressor = self._compressor.compressobj()
         self._compressed, self._fed, self._crc = [], 0, 0
+        # after the last _feed: the next chunk is compressed in steps from its start again (set
+        # before that _feed, the step was left at the old chunk's size, and every chunk after
+        # the first was compressed whole at its flush)
+        self._feed_at = self._feed_bytes
         return result
 
     def add_batch(self, records: list[tuple[int, int, bytes, int, int]]) -> None:
