@@ -635,7 +635,7 @@ class EkfEstimator:
         if accel is None or heading is None or last is None or t_ns < last:
             return self._sample_by_parts(sample)
         rate, accel_x = gyro[2], accel[0]
-        if not (_isfinite(rate) and _isfinite(accel_x) and _isfinite(heading)):
+        if (rate - rate) + (accel_x - accel_x) + (heading - heading) != 0.0:  # NaN unless all three are finite
             return self._sample_by_parts(sample)
         self._version += 1
         f = self.filter
@@ -810,14 +810,16 @@ class EkfEstimator:
     # ---- output
 
     def estimate(self) -> NavEstimate | None:
-        f = self.filter
-        if self._estimate_at == self._version and f.held_as_floats:
+        fd = self.filter.__dict__  # state(), covariance() and held_as_floats read straight (once a tick)
+        xl, P = fd["_x_l"], fd["_P_l"]
+        if self._estimate_at == self._version and xl is not None and P is not None:
             return self._estimate
         if not (self._heading_ch.seen and self._yaw_rate_ch.seen):  # _has_estimate
             est = None
         else:
-            psi, psi_dot, north, east, u, u_dot = f.state()
-            P = f.covariance()
+            psi, psi_dot, north, east, u, u_dot = xl if xl is not None else fd["_x_a"].ravel().tolist()
+            if P is None:
+                P = fd["_P_a"].ravel().tolist()
             var_n, var_e = P[X * 7], P[Y * 7]
             var = var_e if var_e > var_n else var_n  # max(var_n, var_e, 0.0), in max's order
             var = 0.0 if 0.0 > var else var

@@ -52,14 +52,18 @@ class HilDecoder:
         fields: this runs every 250 Hz tick, and the intermediate frame cost as much as the rest.
         """
         f = msg.fields_updated
-        imu = f & _IMU_BITS == _IMU_BITS
-        return (
-            msg.time_usec * 1000,  # hil.usec_to_t_ns
-            (msg.xacc, msg.yacc, msg.zacc) if imu else None,
-            (msg.xgyro, msg.ygyro, msg.zgyro) if imu else None,
-            self._level_heading_rad(msg.xmag, msg.ymag, msg.zmag) if f & _MAG_BITS == _MAG_BITS else None,
-            (msg.abs_pressure - self._atmosphere_hpa) * _PA_PER_HPA / self._pa_per_m if f & _ABS_PRESSURE_BIT else None,
-        )
+        if f & _IMU_BITS == _IMU_BITS:
+            accel, gyro = (msg.xacc, msg.yacc, msg.zacc), (msg.xgyro, msg.ygyro, msg.zgyro)
+        else:
+            accel = gyro = None
+        heading = None
+        if f & _MAG_BITS == _MAG_BITS:  # _level_heading_rad written out (a call less per tick)
+            mz = msg.zmag
+            wrapped = _remainder(_atan2(-(msg.ymag - 0.0 * mz), msg.xmag + 0.0 * (0.0 * msg.ymag + mz))
+                                 + self._declination_rad, _TAU)
+            heading = _PI if wrapped == -_PI else wrapped
+        depth = (msg.abs_pressure - self._atmosphere_hpa) * _PA_PER_HPA / self._pa_per_m if f & _ABS_PRESSURE_BIT else None
+        return msg.time_usec * 1000, accel, gyro, heading, depth  # (t_ns: hil.usec_to_t_ns)
 
     def _level_heading_rad(self, mx: float, my: float, mz: float) -> float:
         """``geo.heading_from_mag`` of a level vehicle, the same floats: its roll and pitch terms with
