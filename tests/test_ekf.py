@@ -509,15 +509,27 @@ def test_a_sensor_sample_is_its_measurements_one_by_one_bit_for_bit(params, seed
     assert min(health.invalid[c] for c in ("heading", "yaw_rate", "surge_accel")) > 0 and held > 6000
 
 
-def test_the_three_updates_at_once_are_update_gated_three_times(params):
+@pytest.mark.parametrize("predict", [False, True])
+def test_the_three_updates_at_once_are_update_gated_three_times(params, predict):
     # GIVEN a filter in a random state, and the same state in a second filter
-    for seed in range(20):
+    for seed in range(30):
         f, rng = _random_filter(params, 200 + seed)
         g, _ = _random_filter(params, 200 + seed)
+        f.propagate(0.004)  # (x and P held as floats, as in a run)
+        g.propagate(0.004)
         z = [float(f.x[i, 0] + rng.normal(0, 1.0)) for i in (1, 5, PSI)]
         gates = [float(rng.choice([0.5, 2.0, 50.0])) for _ in range(3)]
-        # WHEN the three scalars go in at once, and one by one until a gate turns one away
-        done = f.update_rate_accel_heading(z[0], 0.01, gates[0], z[1], 0.02, gates[1], z[2], 0.03, gates[2])
+        # WHEN the three scalars go in at once (after a prediction of dt: the tick's call), and one by one
+        # until a gate turns one away
+        dt = float(rng.choice([0.004, 0.01]))
+        if predict:
+            done = f.predict_update_rate_accel_heading(dt, z[0], 0.01, gates[0], z[1], 0.02, gates[1],
+                                                       z[2], 0.03, gates[2])
+            g.propagate(dt)
+            for name in ("x_prior", "P_prior", "F", "Q"):
+                np.testing.assert_array_equal(getattr(f, name), getattr(g, name))
+        else:
+            done = f.update_rate_accel_heading(z[0], 0.01, gates[0], z[1], 0.02, gates[1], z[2], 0.03, gates[2])
         expected = 0
         for (index, variance), zi, gate in zip(((1, 0.01), (5, 0.02), (PSI, 0.03)), z, gates):
             if not g.update_gated(index, zi, variance, gate, index == PSI):

@@ -205,7 +205,7 @@ def unit_row_update(
     return x, P, gain, inv
 
 
-def _gated_rows_source(name: str, rows: tuple[int, ...]) -> str:
+def _gated_rows_source(name: str, rows: tuple[int, ...], predict: bool = False) -> str:
     """Source of ``name(d, z₀, variance₀, gate₀, z₁, …)``: ``update_gated`` for each of ``rows`` in turn.
 
     ``d`` is the filter's ``__dict__``. The state stays in locals from one update to the next
@@ -214,18 +214,43 @@ def _gated_rows_source(name: str, rows: tuple[int, ...]) -> str:
     ``unit_row_update``'s very operations, in its order, so the same bits as the updates one by
     one (a row's own column entry is downdated last, so the others still read it as it was).
     Returns how many were folded in; fewer than the rows: the next one's gate turned it away.
+
+    ``predict``: ``name(d, buffers, dt_s, z₀, …)`` first predicts ``dt_s`` ahead as ``propagate``
+    does on the filter's own F and buffers (its very statements; x and P held as floats, Q built
+    for ``dt_s``: the caller's to check), keeping the prior, and goes on from the locals.
     """
     xs = ", ".join(f"x{i}" for i in range(6))
     ps = ", ".join(f"p{i}" for i in range(36))
     params = ", ".join(f"z{k}, var{k}, gate{k}" for k in range(len(rows)))
-    out = [f"def {name}(d, {params}):",
-           '    x, P = d["_x_l"], d["_P_l"]',
-           "    if x is None:",
-           '        x = d["_x_a"].ravel().tolist()',
-           "    if P is None:",
-           '        P = d["_P_a"].ravel().tolist()',
-           f"    {xs} = x",
-           f"    {ps} = P"]
+    if predict:
+        out = [f"def {name}(d, buffers, dt_s, {params}):",
+               '    psi, psi_dot, north, east, u, u_dot = d["_x_l"]',
+               "    c, s = _cos(psi), _sin(psi)",
+               "    half_dt2 = 0.5 * dt_s * dt_s",
+               "    ds = dt_s * u + half_dt2 * u_dot",
+               "    F, FT, F_flat, P_in, FP, FPFT, FPFT_flat = buffers",
+               '    d["_dt_s"] = dt_s',
+               "    F_flat[1] = F_flat[29] = dt_s",
+               "    F_flat[12], F_flat[16], F_flat[17] = -s * ds, dt_s * c, half_dt2 * c",
+               "    F_flat[18], F_flat[22], F_flat[23] = c * ds, dt_s * s, half_dt2 * s",
+               '    _pack_into(P_in, 0, *d["_P_l"])',
+               "    _dot(F, P_in, FP)",
+               "    _dot(FP, FT, FPFT)",
+               '    _add(FPFT, d["Q"], FPFT)',
+               "    P = FPFT_flat.tolist()",
+               "    wrapped = _remainder(psi + dt_s * psi_dot, _TAU)",
+               "    x = [_PI if wrapped == -_PI else wrapped, psi_dot, north + c * ds, east + s * ds, u + dt_s * u_dot,"
+               " u_dot]",
+               '    d["_x_prior_l"], d["_P_prior_l"] = x, P',
+               '    d["_x_prior_a"] = d["_P_prior_a"] = None']
+    else:
+        out = [f"def {name}(d, {params}):",
+               '    x, P = d["_x_l"], d["_P_l"]',
+               "    if x is None:",
+               '        x = d["_x_a"].ravel().tolist()',
+               "    if P is None:",
+               '        P = d["_P_a"].ravel().tolist()']
+    out += [f"    {xs} = x", f"    {ps} = P"]
 
     def store(k: int) -> list[str]:  # the state after update k, and its record (update_gated's)
         return [f"    x, P = [{xs}], [{ps}]",
@@ -238,7 +263,10 @@ def _gated_rows_source(name: str, rows: tuple[int, ...]) -> str:
         if index == PSI:  # wrap_pi of the residual, as update_gated's angular=True
             out += [f"    y{k} = _remainder(y{k}, _TAU)", f"    if y{k} == -_PI:", f"        y{k} = _PI"]
         out += [f"    s{k} = p{index * 7} + var{k}", f"    if y{k} * y{k} > gate{k} * s{k}:"]
-        out += ["    " + line for line in store(k - 1)] if k else []
+        if k:
+            out += ["    " + line for line in store(k - 1)]
+        elif predict:  # the prediction alone
+            out += ['        d["_x_l"], d["_P_l"] = x, P', '        d["_x_a"] = d["_P_a"] = None']
         out += [f"        return {k}", f"    inv{k} = 1.0 / s{k}"]
         out += [f"    g{i} = p{i * 6 + index} * inv{k}" for i in range(6)]
         for i in range(6):
@@ -254,14 +282,16 @@ def _gated_rows_source(name: str, rows: tuple[int, ...]) -> str:
     return "\n".join(out) + "\n"
 
 
-def _compile_gated_rows(name: str, rows: tuple[int, ...]):
-    namespace = {"_remainder": _remainder, "_TAU": _TAU, "_PI": _PI}
-    exec(compile(_gated_rows_source(name, rows), f"<ekf {name}>", "exec"), namespace)  # noqa: S102
+def _compile_gated_rows(name: str, rows: tuple[int, ...], predict: bool = False):
+    namespace = {"_remainder": _remainder, "_TAU": _TAU, "_PI": _PI, "_cos": _cos, "_sin": _sin,
+                 "_pack_into": _RAW_6X6.pack_into, "_dot": _dot, "_add": _add}
+    exec(compile(_gated_rows_source(name, rows, predict), f"<ekf {name}>", "exec"), namespace)  # noqa: S102
     return namespace[name]
 
 
 # A HIL_SENSOR tick's three scalars in the order the measurements come: gyro z, accel x (the IMU), heading.
 rate_accel_heading_update = _compile_gated_rows("rate_accel_heading_update", (PSI_DOT, U_DOT, PSI))
+predict_rate_accel_heading = _compile_gated_rows("predict_rate_accel_heading", (PSI_DOT, U_DOT, PSI), predict=True)
 
 
 def _prediction_buffers(F: np.ndarray) -> tuple:
@@ -439,6 +469,23 @@ class SurgeYawEkf(ExtendedKalmanFilter):
         """
         return rate_accel_heading_update(self.__dict__, rate, rate_variance, rate_gate_chi2, accel, accel_variance,
                                          accel_gate_chi2, heading, heading_variance, heading_gate_chi2)
+
+    def predict_update_rate_accel_heading(self, dt_s: float, rate: float, rate_variance: float, rate_gate_chi2: float,
+                                          accel: float, accel_variance: float, accel_gate_chi2: float, heading: float,
+                                          heading_variance: float, heading_gate_chi2: float) -> int:
+        """``propagate(dt_s)`` then ``update_rate_accel_heading``: a HIL_SENSOR tick's filter step, one call
+        (``predict_rate_accel_heading``, the same statements) while F and the state are the filter's own."""
+        d = self.__dict__
+        buffers = self._buffers
+        if d["F"] is not buffers[0] or d["_P_l"] is None or d["_x_l"] is None:
+            self.propagate(dt_s)
+            return rate_accel_heading_update(d, rate, rate_variance, rate_gate_chi2, accel, accel_variance,
+                                             accel_gate_chi2, heading, heading_variance, heading_gate_chi2)
+        if dt_s != d["_q_dt_s"]:  # as propagate
+            self.Q = self._q_per_s * dt_s
+            d["_q_dt_s"] = dt_s
+        return predict_rate_accel_heading(d, buffers, dt_s, rate, rate_variance, rate_gate_chi2, accel, accel_variance,
+                                          accel_gate_chi2, heading, heading_variance, heading_gate_chi2)
 
     def _store_update(self, x: list[float], P: list[float], gain: list[float], inv: float, y: float, s: float) -> None:
         d = self.__dict__
@@ -638,16 +685,18 @@ class EkfEstimator:
         if (rate - rate) + (accel_x - accel_x) + (heading - heading) != 0.0:  # NaN unless all three are finite
             return self._sample_by_parts(sample)
         self._version += 1
-        f = self.filter
+        rc, ac, hc = self._yaw_rate_ch, self._surge_accel_ch, self._heading_ch
         if t_ns > last:
-            f.propagate((t_ns - last) * 1e-9)
+            done = self.filter.predict_update_rate_accel_heading(
+                (t_ns - last) * 1e-9, rate, rc.variance, rc.gate_chi2, accel_x, ac.variance, ac.gate_chi2,
+                heading, hc.variance, hc.gate_chi2)
             self._t_ns = t_ns
+        else:
+            done = self.filter.update_rate_accel_heading(rate, rc.variance, rc.gate_chi2, accel_x, ac.variance,
+                                                         ac.gate_chi2, heading, hc.variance, hc.gate_chi2)
         last_imu = self._last_imu_ns
         if last_imu is None or t_ns > last_imu:
             self._last_imu_ns = t_ns
-        rc, ac, hc = self._yaw_rate_ch, self._surge_accel_ch, self._heading_ch
-        done = f.update_rate_accel_heading(rate, rc.variance, rc.gate_chi2, accel_x, ac.variance, ac.gate_chi2,
-                                           heading, hc.variance, hc.gate_chi2)
         if done == 3:
             rc.in_a_row = ac.in_a_row = hc.in_a_row = 0
             rc.seen = ac.seen = hc.seen = True
