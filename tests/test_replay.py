@@ -197,3 +197,126 @@ def test_what_replay_reads_is_what_a_finished_log_keeps_in_chunks_of_its_own(fli
     eager, lazy = read_flight(open_log(flight)), read_flight(open_log(flight, check_chunks=False))
     assert (lazy.rx, lazy.tx, lazy.estimates, lazy.thrusts, lazy.truth) == (eager.rx, eager.tx, eager.estimates, eager.thrusts, eager.truth)
     assert len(lazy.rx) > 400 and lazy.config == eager.config
+
+
+# --------------------------------------------------------------------------- the reader child
+
+
+def _without_timing(result: dict) -> dict:
+    return {k: v for k, v in result.items() if k not in ("wall_time_s", "speed_x")}
+
+
+def test_the_log_read_by_a_child_while_replaying_gives_what_reading_it_first_gives(flight, tmp_path):
+    # GIVEN the flight whole and cut in the middle
+    cut = tmp_path / "cut.mcap"
+    data = flight.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    for path in (flight, cut):
+        # WHEN replayed with the log decoded by a child while the loop runs, and read first in-process
+        steps: dict[str, list] = {}
+        parallel = replay(str(path), progress=lambda step, done, total: steps.setdefault(step, []).append((done, total)))
+        # THEN the verdict and every figure are the same
+        assert _without_timing(parallel) == _without_timing(replay(str(path), parallel=False))
+        # AND the three bars ran, to their ends (the index pass of a cut file stops at the cut)
+        assert set(steps) == {"reading", "decoding", "replaying"}
+        ended = ("decoding", "replaying") if path == cut else tuple(steps)
+        assert all(steps[step][-1][0] == steps[step][-1][1] > 0 for step in ended)
+
+
+def _children(monkeypatch) -> list[int]:
+    import cuv_hil.mission.replay as replay_module
+    from cuv_hil.mission.replay_read import ReaderChild
+
+    pids: list[int] = []
+
+    class Recorded(ReaderChild):
+        def __init__(self, path) -> None:
+            super().__init__(path)
+            pids.append(self.pid)
+
+    monkeypatch.setattr(replay_module, "ReaderChild", Recorded)
+    return pids
+
+
+def _gone(pid: int) -> bool:
+    import os
+
+    try:
+        os.waitpid(pid, os.WNOHANG)
+    except ChildProcessError:
+        return True  # reaped
+    return False
+
+
+def test_no_reader_child_outlives_the_replay_whatever_ends_it(flight, tmp_path, monkeypatch):
+    pids = _children(monkeypatch)
+    # a replay that ends well, one that a config error ends after the fork, one whose file is not a log
+    assert replay(str(flight))["identical"]
+    with pytest.raises(ConfigError):
+        replay(str(flight), overrides={"autopilot.no_such": 1})
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(b"\x89MCAP0\r\n" + b"\xff" * 100)
+    with pytest.raises(UserError):
+        replay(str(garbage))
+    assert len(pids) == 3 and all(_gone(pid) for pid in pids)
+
+
+def test_a_consumer_that_stops_early_ends_the_child(flight):
+    from cuv_hil.mission.replay_read import ReaderChild
+
+    with ReaderChild(flight) as child:
+        child.index()
+        times, datas = next(child.batches())
+        pid = child.pid
+    assert len(times) == len(datas) > 0 and child.pid is None and _gone(pid)
+
+
+def test_a_message_without_the_fields_replay_reads_is_a_one_line_error_both_ways(tmp_path, capsys):
+    from cuv_hil.clock import SimClock
+    from cuv_hil.log import Recorder
+    from cuv_hil.log.errors import DamagedLogError
+
+    from cuv_hil.log.recorder import run_metadata
+
+    # GIVEN a log (of a run, with its config) whose HIL topic holds a message that is JSON but not the link's bytes
+    bad = tmp_path / "bad.mcap"
+    meta = run_metadata(config=load_run_config(), seed=1, argv=(), segment="single-process")
+    with Recorder(bad, metadata=meta, clock=SimClock()) as rec:
+        rec.write_raw("/autopilot/link/hil", 0, b"\xfd\x00", protocol="mavlink", link="hil", direction="rx")
+        rec.write("/autopilot/link/hil", 4_000_000, {"direction": "rx"})
+    # WHEN replayed THEN the message is named, read in a child or first
+    for parallel in (True, False):
+        with pytest.raises(DamagedLogError, match="lacks a field"):
+            replay(str(bad), parallel=parallel)
+    assert main(["replay", str(bad)]) == 2
+    assert capsys.readouterr().err.strip().count("\n") == 0
+
+
+def test_the_comparison_on_arrays_gives_the_per_sample_figures_bit_for_bit():
+    import numpy as np
+
+    from cuv_hil.mission.replay import Replayed, _compare_tracks
+    from cuv_hil.mission.replay_read import Track
+
+    rng = np.random.default_rng(3)
+    n = 5000
+    t = np.cumsum(rng.integers(1, 9, n)) * 4_000_000
+
+    def track(times, width, scale):
+        return Track.of(times.tolist(), [tuple(r) for r in (rng.normal(size=(len(times), width)) * scale).tolist()])
+
+    # headings far past half a turn, the replay missing and adding steps, thrusts of large spread
+    flight = Flight(estimates=track(t, 3, 4.0), thrusts=track(t, 6, 30.0), truth=track(t[::2], 3, 4.0))
+    replayed = Replayed(track(t[5:], 3, 4.0), track(np.concatenate([t[3:], t[-1:] + 7]), 6, 30.0))
+    arrays = _compare_tracks(flight, replayed)
+
+    def as_lists(tr):  # not regular: the per-sample (dict) path
+        return Track(*tr.lists())
+
+    dicts = _compare_tracks(
+        Flight(estimates=as_lists(flight.estimates), thrusts=as_lists(flight.thrusts), truth=as_lists(flight.truth)),
+        Replayed(as_lists(replayed.estimates), as_lists(replayed.thrusts)))
+    assert arrays == dicts and arrays[2]["samples"] > 1000
+    # AND the same tracks with a repeated time take the per-sample path (a dict keeps the last row)
+    twice = Track.of([0, 0, 4], [(1.0, 2.0, 3.0), (4.0, 5.0, 6.0), (7.0, 8.0, 9.0)])
+    assert not twice.regular() and twice.as_dict()[0] == (4.0, 5.0, 6.0)

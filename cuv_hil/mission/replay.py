@@ -22,7 +22,7 @@ import os
 import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from itertools import repeat
+from itertools import chain, repeat
 from typing import Any, Callable
 
 import numpy as np
@@ -41,11 +41,9 @@ from cuv_hil.mission.replay_read import (  # noqa: F401  (HIL_TOPIC, REPLAY_TOPI
     Track,
     check_replayable,
     decode,
+    logged_config,
     topic_total,
 )
-
-_SEGMENTS = ("autopilot", "single-process")
-
 
 @dataclass
 class Flight:
@@ -65,14 +63,6 @@ class Flight:
         self.damage = columns.damage
 
 
-def _logged_config(log: FlightLog) -> dict | None:
-    config = None
-    for name, meta in log.metadata:
-        if name == "cuv-hil" and meta.get("segment") in _SEGMENTS and "config" in meta:
-            config = json.loads(meta["config"])
-    return config
-
-
 def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = None) -> Flight:
     """The replay's view of a log, in this process; a damaged log gives what is readable (and says so).
 
@@ -81,7 +71,7 @@ def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = No
     ``log.merge.OWN_CHUNK_TOPICS``; open the log with ``check_chunks=False`` and no other chunk
     is even decompressed).
     """
-    flight = Flight(config=_logged_config(log))
+    flight = Flight(config=logged_config(log))
     wanted = check_replayable(log)
     total = topic_total(log, wanted)
     every = max(1, total // 100)
@@ -436,9 +426,10 @@ def replay(
     ``parallel``: the log is decoded by a child process while the loop runs (see
     :mod:`cuv_hil.mission.replay_read`); without (or without ``os.fork``), first, here.
     """
-    # only the replay's chunks are decompressed (and checked: damage found there is reported)
-    log = open_log(path, None if progress is None else lambda done, total: progress("reading", done, total), check_chunks=False)
+    reading = None if progress is None else lambda done, total: progress("reading", done, total)
     if not (parallel and hasattr(os, "fork")):
+        # only the replay's chunks are decompressed (and checked: damage found there is reported)
+        log = open_log(path, reading, check_chunks=False)
         flight = read_flight(log, None if progress is None else lambda done, total: progress("decoding", done, total))
         if not flight.rx:
             raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
@@ -448,18 +439,18 @@ def replay(
             progress=None if progress is None else lambda done, total: progress("replaying", done, total),
         )
     else:
-        flight = Flight(config=_logged_config(log))
-        wanted = check_replayable(log)
-        cfg = replay_config(flight, config=config, overrides=overrides)  # a config error before any work
-        total, hil_total = topic_total(log, wanted), topic_total(log, [HIL_TOPIC])
-        with ReaderChild(log, wanted) as child:
+        with ReaderChild(path) as child:  # forked before the imports below: the index pass overlaps them
+            _import_autopilot()
+            logged, total, hil_total = child.index(reading)
+            flight = Flight(config=logged)
+            cfg = replay_config(flight, config=config, overrides=overrides)
+            batches = _reported(child, progress, total, hil_total)
+            first = next(batches, None)  # the child sends none without a received datagram
+            if first is None:
+                raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
             answers, replayed, wall_s = run_replay(flight, cfg, speed=speed, out=out, argv=argv,
-                                                   batches=_reported(child, progress, total, hil_total))
+                                                   batches=chain([first], batches))
             flight.take(child.columns)
-        if not flight.rx:
-            if out is not None and os.path.exists(out):
-                os.remove(out)  # the log of a replay that had no input
-            raise UserError(f"{path}: {HIL_TOPIC} holds no received datagram: nothing to replay")
     result = compare(flight, answers, replayed)
     sim_s = (flight.rx[-1][0] - flight.rx[0][0]) / 1e9
     result.update({
@@ -474,6 +465,13 @@ def replay(
         "defaults_filled": flight.defaults_filled,
     })
     return result
+
+
+def _import_autopilot() -> None:
+    """What building the autopilot imports (~1 s of a 6 s replay), while the child reads the log."""
+    import cuv_hil.autopilot.process  # noqa: F401
+    import cuv_hil.launch  # noqa: F401
+    import cuv_hil.system  # noqa: F401
 
 
 def _reported(child: ReaderChild, progress: Callable[[str, int, int], None] | None, total: int, hil_total: int):

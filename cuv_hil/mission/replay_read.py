@@ -16,6 +16,7 @@ thread (the progress bar's) holds their locks would hang there.
 from __future__ import annotations
 
 import binascii
+import json
 import os
 import pickle
 import queue
@@ -31,14 +32,15 @@ import numpy as np
 import orjson
 
 from cuv_hil.errors import UserError
-from cuv_hil.log import FlightLog
-from cuv_hil.log.errors import DamagedLogError
+from cuv_hil.log import FlightLog, open_log
+from cuv_hil.log.errors import DamagedLogError, ForeignLogError, LogFormatError
 from cuv_hil.log.expand import is_compact, link_message
 
 HIL_TOPIC = "/autopilot/link/hil"
 #: what replay reads of a log: the input and answers, the estimates, the thrusts, the truth
 REPLAY_TOPICS = (HIL_TOPIC, "/autopilot/estimate", "/autopilot/output", "/plant/truth")
 _HIL, _ESTIMATE, _OUTPUT, _TRUTH = range(4)
+_SEGMENTS = ("autopilot", "single-process")  # the segments whose metadata carries the autopilot's config
 
 #: datagrams in the child's first frame (a chunk holds ~340), doubling per frame up to the last:
 #: the loop starts soon, and on a busy host few hand-overs (each may wait for a time slice)
@@ -179,25 +181,29 @@ def decode(log: FlightLog, wanted: list[str], on_rx: RxSink) -> Columns:
 
 
 class ReaderChild:
-    """:func:`decode` in a forked child; :meth:`batches` yields its received datagrams as they come.
+    """The log of ``path`` opened and decoded in a forked child, streamed back.
 
-    Use it as a context manager: leaving it kills and reaps the child, whatever happened."""
+    :meth:`index` waits for what the index pass gave (the logged config, the message totals;
+    the log's errors are raised here), :meth:`batches` yields the received datagrams as they
+    come and sets ``columns`` at the end. Forked first, before the caller imports and builds
+    the autopilot, so the index pass overlaps that too. Use it as a context manager: leaving
+    it kills and reaps the child, whatever happened."""
 
-    def __init__(self, log: FlightLog, wanted: list[str]) -> None:
+    def __init__(self, path: str | os.PathLike) -> None:
         read_fd, write_fd = os.pipe()
         try:
             import fcntl
 
             fcntl.fcntl(write_fd, _F_SETPIPE_SZ, _PIPE_BYTES)
-        except OSError:  # a smaller pipe only makes the child wait for the loop more often
+        except OSError:  # a smaller pipe only makes the child wait for the parent's thread more often
             pass
         pid = os.fork()
-        if pid == 0:  # the child: decode, write, end, never return into the caller's code
+        if pid == 0:  # the child: read, write, end, never return into the caller's code
             status = 1
             try:
                 os.close(read_fd)
                 signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends it at once, with the parent
-                _child(log, wanted, os.fdopen(write_fd, "wb"))
+                _child(path, os.fdopen(write_fd, "wb"))
                 status = 0
             except BaseException:  # noqa: BLE001 - nothing may escape a forked child (the parent reports)
                 pass
@@ -207,41 +213,58 @@ class ReaderChild:
         self.pid: int | None = pid
         self._pipe = os.fdopen(read_fd, "rb")
         self._frames: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread: threading.Thread | None = None
+        # a thread empties the pipe as it fills: the child never waits for the parent's loop
+        self._thread = threading.Thread(target=self._drain, name="replay-log-reader", daemon=True)
+        self._thread.start()
         self.columns: Columns | None = None
         self.decoded = 0  # messages the child had decoded when it sent what was read last
         self.hil_read = 0  # HIL messages (both directions) read up to the last datagram sent
 
+    def index(self, progress: Callable[[int, int], None] | None = None) -> tuple[dict | None, int, int]:
+        """(the logged config, messages of the replay's topics, of the HIL topic); ``progress``: the index pass's bytes."""
+        while True:
+            frame = self._next()
+            if frame[0] == "reading":
+                if progress is not None:
+                    progress(frame[1], frame[2])
+            elif frame[0] == "index":
+                return frame[1], frame[2], frame[3]
+            else:
+                raise RuntimeError(f"the replay's log reader sent {frame[0]!r} before the index")
+
     def batches(self) -> Iterator[tuple[list[int], list[bytes]]]:
         """(times, datagrams) in log order, until the child is done (then ``columns`` is set)."""
-        if self._thread is None:  # a thread empties the pipe as it fills: the child never waits for the loop
-            self._thread = threading.Thread(target=self._drain, name="replay-log-reader", daemon=True)
-            self._thread.start()
         while True:
-            frame = self._frames.get()
-            kind = frame[0]
-            if kind == "rx":
+            frame = self._next()
+            if frame[0] == "rx":
                 _, times, datas, self.decoded, self.hil_read = frame
                 yield times, datas
-            elif kind == "done":
+            elif frame[0] == "done":
                 self.columns = frame[1]
                 self.decoded = self.columns.decoded
                 return
-            elif kind == "damaged":
-                raise DamagedLogError(frame[1], offset=frame[2])
-            elif kind == "user":
-                raise UserError(frame[1])
             else:
-                raise RuntimeError(f"the replay's log reader failed:\n{frame[1]}")
+                raise RuntimeError(f"the replay's log reader sent {frame[0]!r} while streaming")
+
+    def _next(self) -> tuple:
+        frame = self._frames.get()
+        if frame[0] == "error":  # the log's own error, as the reader raised it in the child
+            _, kind, message, offset = frame
+            if kind == "damaged":
+                raise DamagedLogError(message, offset=offset)
+            raise {"format": LogFormatError, "foreign": ForeignLogError}.get(kind, UserError)(message)
+        if frame[0] == "bug":
+            raise RuntimeError(f"the replay's log reader failed:\n{frame[1]}")
+        return frame
 
     def _drain(self) -> None:
         try:
             while True:
                 frame = self._receive()
                 self._frames.put(frame)
-                if frame[0] != "rx":
+                if frame[0] not in ("rx", "reading", "index"):
                     return
-        except Exception as exc:  # noqa: BLE001 - the loop raises it
+        except Exception as exc:  # noqa: BLE001 - the caller raises it
             self._frames.put(("bug", str(exc)))
 
     def _receive(self) -> tuple:
@@ -262,8 +285,7 @@ class ReaderChild:
                 pass
             os.waitpid(self.pid, 0)
             self.pid = None
-        if self._thread is not None:  # the pipe's writer is gone: the thread's read ends
-            self._thread.join(timeout=10.0)
+        self._thread.join(timeout=10.0)  # the pipe's writer is gone: the thread's read ends
         self._pipe.close()
 
     def __enter__(self) -> "ReaderChild":
@@ -273,7 +295,16 @@ class ReaderChild:
         self.close()
 
 
-def _child(log: FlightLog, wanted: list[str], pipe) -> None:
+def logged_config(log: FlightLog) -> dict | None:
+    """The run config the autopilot's (or the single process's) segment logged, if any."""
+    config = None
+    for name, meta in log.metadata:
+        if name == "cuv-hil" and meta.get("segment") in _SEGMENTS and "config" in meta:
+            config = json.loads(meta["config"])
+    return config
+
+
+def _child(path: str | os.PathLike, pipe) -> None:
     def send(frame: tuple) -> None:
         body = pickle.dumps(frame, protocol=pickle.HIGHEST_PROTOCOL)
         pipe.write(struct.pack("<Q", len(body)))
@@ -296,12 +327,18 @@ def _child(log: FlightLog, wanted: list[str], pipe) -> None:
             pending_d.clear()
 
     try:
+        log = open_log(path, lambda done, total: send(("reading", done, total)), check_chunks=False)
+        wanted = check_replayable(log)
+        send(("index", logged_config(log), topic_total(log, wanted), topic_total(log, [HIL_TOPIC])))
         columns = decode(log, wanted, on_rx)
+    except (BrokenPipeError, ConnectionResetError):
+        return  # the parent is gone
     except DamagedLogError as exc:
-        send(("damaged", str(exc), exc.offset))
+        send(("error", "damaged", str(exc), exc.offset))
         return
     except UserError as exc:
-        send(("user", str(exc)))
+        kind = "format" if isinstance(exc, LogFormatError) else "foreign" if isinstance(exc, ForeignLogError) else "user"
+        send(("error", kind, str(exc), None))
         return
     except Exception:  # noqa: BLE001 - a bug: the parent raises it with this traceback
         send(("bug", traceback.format_exc()))
