@@ -110,9 +110,11 @@ def _truth(t_ns: int) -> Truth:
                  (0.0,) * 6, (1.0, -1.0, 0.5, 0.5, 0.0, 0.0), (0.05, 0.0, 0.0))
 
 
-def test_the_plant_telemetry_logs_every_sample_status_and_command_with_its_values(tmp_path):
+@pytest.mark.parametrize("statuses_by", ["statuses()", "tick(readings)"])
+def test_the_plant_telemetry_logs_every_sample_status_and_command_with_its_values(tmp_path, statuses_by):
     # GIVEN a plant telemetry on a real recorder, fed 30 ticks: samples of every sensor, the ESC
-    # readings the gateway replaces in place (one fresh status every 4 ticks), commands that change
+    # readings the gateway replaces in place (one fresh status every 4 ticks), commands that change;
+    # the statuses handed over on their own or with the tick (the bridge's way)
     params = load(ROOT / "configs" / "esc" / "default.yaml", EscParams)
     bus_params = BusParams(interface="virtual", channel=f"test-taps-{next(_channels)}")
     esc_bus, gw_bus = open_bus(bus_params), open_bus(bus_params)
@@ -133,13 +135,16 @@ def test_the_plant_telemetry_logs_every_sample_status_and_command_with_its_value
                 samples = [ImuSample(t_ns, (0.1 * i, 0.0, -9.81), (0.0, 0.0, 0.001 * i))]
                 if i % 5 == 0:
                     samples.append(PressureSample(t_ns, 1013.0 + i, 14.0))
-                tel.tick(_truth(t_ns), samples, bank.duty_pct)
-                fed["samples"] += samples
                 if i % 4 == 3:  # a status the gateway took, written in place in its list
                     old = gateway.statuses[i % 6]
                     if old is not None:
                         gateway.statuses[i % 6] = old._replace(t_ns=t_ns)
-                tel.statuses(gateway.statuses)
+                if statuses_by == "statuses()":
+                    tel.tick(_truth(t_ns), samples, bank.duty_pct)
+                    tel.statuses(gateway.statuses)
+                else:
+                    tel.tick(_truth(t_ns), samples, bank.duty_pct, gateway.statuses)
+                fed["samples"] += samples
                 fed["statuses"] += [(j, r.t_ns) for j, r in enumerate(gateway.statuses) if r is not None]
                 failsafe = i >= 25
                 raw = None if i == 20 else tuple(int(v) for v in bank.duty_raw)
@@ -165,6 +170,9 @@ def test_the_plant_telemetry_logs_every_sample_status_and_command_with_its_value
     # AND the truth's duties are the bank's
     truth = [m.data for m in log.messages("/plant/truth")]
     assert len(truth) == 30 and truth[-1]["esc_duty_pct"] == [duty_pct_of(d) for d in bank.duty_raw]
+    # AND a tick's statuses follow its other records in the file (same time: file order is log order)
+    order = [m.topic for m in log.messages() if m.t_ns == 11 * TICK_NS]
+    assert order[0] == "/plant/truth" and order[-2].startswith("/esc/") and order[-1] == "/plant/esc/command"
 
 
 def test_the_banks_duty_tuple_follows_its_duties():

@@ -229,8 +229,7 @@ class PlantBridge:
         self._hash.update(_TRUTH_RECORD.pack(truth.t_ns, *truth.eta, *truth.nu))
         self.gateway.poll(t_ns)  # the ESCs' Status frames of the last tick
         if self.telemetry is not None:
-            self.telemetry.tick(truth, samples, self.escs.duty_pct)
-            self.telemetry.statuses(self.gateway.statuses)
+            self.telemetry.tick(truth, samples, self.escs.duty_pct, self.gateway.statuses)  # statuses last
         return hil.t_ns_to_usec(t_ns)
 
     def _await_answer(self, time_usec: int, t_ns: int, should_stop: Callable[[], bool], *, first: bool) -> bool:

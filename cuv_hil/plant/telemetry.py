@@ -67,7 +67,9 @@ class PlantTelemetry:
         link.tap = MavlinkTap(self._rec, "/plant/link/hil", "hil", self._now)
         gateway.tap = CanTap(self._rec, "/plant/can", "esc", self._now)
 
-    def tick(self, truth: Truth, samples: list, esc_duty_pct) -> None:
+    def tick(self, truth: Truth, samples: list, esc_duty_pct, readings=None) -> None:
+        """The tick's truth, samples and (at 25 Hz) pose and fix; with the gateway's ``readings``,
+        also what :meth:`statuses` logs of them, after the rest (one call, one append)."""
         t_ns = truth.t_ns
         data = _TRUTH.pack(*truth.eta, *truth.nu, *truth.nu_dot, *truth.thrust_n, *esc_duty_pct, *truth.current_ned_mps)
         if self._truth_id is None:
@@ -95,6 +97,8 @@ class PlantTelemetry:
                 self._fix_id = declare_packed(self._rec, "/plant/fix", schemas.location_fix(t_ns, "ned", lat, lon, -z),
                                               data, schema_name=schemas.LOCATION_FIX)
             records.append((self._fix_id, t_ns, data, 0))
+        if readings is not None and readings != self._readings_seen:
+            self._status_records(readings, records)
         self._append_many(records)
         self._ticks += 1
 
@@ -127,6 +131,13 @@ class PlantTelemetry:
         """Each ESC status the gateway took since the last call, on ``/esc/<index>/status``."""
         if readings == self._readings_seen:  # the same reading objects (most ticks): nothing new
             return
+        records: list = []
+        self._status_records(readings, records)
+        for record in records:
+            self._stage(*record)
+
+    def _status_records(self, readings, records: list) -> None:
+        """Append to ``records`` those of the readings not logged yet."""
         self._readings_seen = list(readings)  # a copy: the gateway replaces its entries in place
         for index, reading in enumerate(readings):
             if reading is None or reading.t_ns == self._status_t_ns[index]:
@@ -142,7 +153,7 @@ class PlantTelemetry:
                     "voltage_v": s.voltage, "current_a": s.current, "temperature_k": s.temperature, "rpm": s.rpm,
                     "power_rating_pct": s.power_rating_pct,
                 }, data)
-            self._stage(channel_id, reading.t_ns, data)
+            records.append((channel_id, reading.t_ns, data, 0))
 
     def event(self, t_ns: int, kind: str) -> None:
         self._rec.write("/plant/events", t_ns, {"event": kind})
