@@ -123,6 +123,12 @@ def same_message(a, b) -> bool:
     return type(a) is type(b) and va.keys() == vb.keys() and all(same(va[k], vb[k]) for k in va)
 
 
+def decoded(msg):
+    """``msg`` once one of its fields was read (a lazily parsed message then has them all)."""
+    getattr(msg, msg.fieldnames[0])
+    return msg
+
+
 def _outcome(call):
     try:
         return ("frame", bytes(call()))
@@ -445,4 +451,5 @@ def test_a_link_counts_and_accepts_exactly_what_it_did_with_pymavlink_alone():
     # THEN the counters and the accepted messages are the same, message for message
     fast, ref = (link.counters.as_dict() for link in links)
     assert fast == ref and fast["received"] > 500 and fast["bad"] > 100 and fast["unexpected_source"] > 50
-    assert len(outs[0]) == len(outs[1]) and all(same_message(a, b) for a, b in zip(*outs))
+    # (the link parses HIL_STATE_QUATERNION lazily: a read of a field decodes it)
+    assert len(outs[0]) == len(outs[1]) and all(same_message(decoded(a), b) for a, b in zip(*outs))

@@ -20,7 +20,7 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 from cuv_hil.autopilot.params import AllocationParams, PwmMapParams, ThrusterFitParams
 
@@ -54,18 +54,33 @@ def thrust_to_duty_pct(thrust_n: float, fit: ThrusterFitParams) -> float:
     return _copysign(full if full < d else d, thrust_n)  # min(d, full)
 
 
-def thrusts_to_duty_pct(thrust_n: Thrusts, fit: ThrusterFitParams) -> tuple[float, ...]:
-    """``thrust_to_duty_pct`` of each thruster (the control step's form: the fit read once for all six)."""
-    floor, offset, slope, full = fit.min_thrust_n, fit.offset_n, fit.slope_n_per_pct, fit.max_duty_pct
-    out = []
-    for t in thrust_n:
-        magnitude = abs(t)
-        if not magnitude >= floor or t == 0.0:
-            out.append(0.0)
-        else:
-            d = (magnitude + offset) / slope
-            out.append(_copysign(full if full < d else d, t))
-    return tuple(out)
+def _thrusts_to_duty_pct_source() -> str:
+    """``thrust_to_duty_pct``'s expressions written out for six thrusters (no loop, call or append per thruster)."""
+    lines = [
+        "def thrusts_to_duty_pct(thrust_n, fit):",
+        "    if len(thrust_n) != 6:",
+        "        return tuple(thrust_to_duty_pct(t, fit) for t in thrust_n)",
+        "    floor, offset, slope, full = fit.min_thrust_n, fit.offset_n, fit.slope_n_per_pct, fit.max_duty_pct",
+        "    t0, t1, t2, t3, t4, t5 = thrust_n",
+    ]
+    for i in range(6):
+        lines += [
+            f"    magnitude = abs(t{i})",
+            f"    if not magnitude >= floor or t{i} == 0.0:  # NaN fails every comparison: off",
+            f"        d{i} = 0.0",
+            "    else:",
+            "        d = (magnitude + offset) / slope",
+            f"        d{i} = copysign(full if full < d else d, t{i})  # min(d, full)",
+        ]
+    lines.append("    return (d0, d1, d2, d3, d4, d5)")
+    return "\n".join(lines) + "\n"
+
+
+_namespace: dict = {"copysign": _copysign, "thrust_to_duty_pct": thrust_to_duty_pct}
+exec(compile(_thrusts_to_duty_pct_source(), "<cuv_hil thrusts_to_duty_pct>", "exec"), _namespace)  # noqa: S102
+thrusts_to_duty_pct: Callable[[Thrusts, ThrusterFitParams], tuple[float, ...]] = _namespace["thrusts_to_duty_pct"]
+thrusts_to_duty_pct.__doc__ = (
+    "``thrust_to_duty_pct`` of each thruster (the control step's form: the fit read once for all six).")
 
 
 def duty_pct_to_pwm_us(duty_pct: float, pwm: PwmMapParams, reversed_: bool = False) -> int:

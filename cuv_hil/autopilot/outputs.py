@@ -6,8 +6,8 @@ in −1…1 with ``mode`` bit 128 set while armed. Thruster i goes to output cha
 ``channels[i]``; channels not driven are 0 (no pulse) / 0.0.
 
 SERVO_OUTPUT_RAW is the default answer to every 250 Hz tick, so its encoder does the work of
-``duty_pct_to_pwm_us``, ``by_channel`` and ``hil.servo_output_raw`` in one pass on numbers taken
-once per (output, PWM) configuration (``_ServoPlan``), and builds pymavlink's message object the
+``duty_pct_to_pwm_us``, ``by_channel`` and ``hil.servo_output_raw`` in one generated function per
+(output, PWM) configuration (``_servo_plan``), and builds pymavlink's message object the
 way its ``__init__`` does (same class, same attributes in the same order; tests compare both the
 object and its packed bytes with ``hil.servo_output_raw``'s).
 """
@@ -30,18 +30,6 @@ def by_channel(values: Sequence, channels: Sequence[int], fill) -> list:
     for v, c in zip(values, channels):
         out[c - 1] = v
     return out
-
-
-class _ServoPlan:
-    """One (output, PWM) configuration's numbers for the SERVO_OUTPUT_RAW encoder."""
-
-    __slots__ = ("out", "pwm", "neutral_us", "full_scale_us", "routes")
-
-    def __init__(self, out: OutputParams, pwm: PwmMapParams) -> None:
-        self.out, self.pwm = out, pwm  # the configuration it was made for (compared by identity)
-        self.neutral_us, self.full_scale_us = pwm.neutral_us, pwm.full_scale_us
-        # (thruster, 0-based servo field, reversed): six distinct channels in 1..16 (OutputParams checks)
-        self.routes = tuple((i, c - 1, rev) for i, (rev, c) in enumerate(zip(pwm.reversed, out.channels)))
 
 
 _SERVO = mavlink2.MAVLink_servo_output_raw_message
@@ -79,35 +67,82 @@ def new_servo_output_raw(time_usec: int, pwm_us: Sequence[int]):
     return m
 
 
+def _servo_plan(out: OutputParams, pwm: PwmMapParams) -> Callable:
+    """The SERVO_OUTPUT_RAW encoder of one (output, PWM) configuration: ``(time_usec, duty_pct) -> message``.
+
+    ``duty_pct_to_pwm_us`` per thruster, ``by_channel`` and :func:`new_servo_output_raw` written
+    out as one generated function (the numbers of the configuration are its constants: a tick
+    then runs no loop and no lookups): the same floats and the same message object.
+    """
+    lines = [
+        "def encode(time_usec, duty):",
+        "    h = NEW(HEADER)",  # MAVLink_header(ID), its __init__'s stores in its order
+        "    h.mlen = 0",
+        "    h.seq = 0",
+        "    h.srcSystem = 0",
+        "    h.srcComponent = 0",
+        "    h.msgId = ID",
+        "    h.incompat_flags = 0",
+        "    h.compat_flags = 0",
+        "    m = NEW(CLS)",
+        "    m._header = h",
+        "    m._payload = None",
+        '    m._msgbuf = bytearray(b"")',
+        "    m._crc = None",
+        "    m._fieldnames = FIELDNAMES",
+        "    m._type = NAME",
+        "    m._signed = False",
+        "    m._link_id = None",
+        "    m._instances = None",
+        "    m._instance_field = INSTANCE_FIELD",
+        "    m._instance_offset = INSTANCE_OFFSET",
+        "    m.time_usec = time_usec % U32",
+        "    m.port = 0",
+    ]
+    # (thruster, 1-based servo field, reversed): six distinct channels in 1..16 (OutputParams checks)
+    routes = {c: (i, rev) for i, (rev, c) in enumerate(zip(pwm.reversed, out.channels))}
+    for channel in range(1, 17):
+        if channel not in routes:
+            lines.append(f"    m.servo{channel}_raw = 0")
+            continue
+        i, rev = routes[channel]
+        lines += [  # duty_pct_to_pwm_us: NaN -> neutral, clipped to +-100 %
+            f"    d = {'-' if rev else ''}duty[{i}]",
+            "    if d != d:",
+            "        d = 0.0",
+            "    elif d < -100.0:",
+            "        d = -100.0",
+            "    elif d > 100.0:",
+            "        d = 100.0",
+            f"    m.servo{channel}_raw = round(NEUTRAL + d / 100.0 * FULL_SCALE)",
+        ]
+    lines.append("    return m")
+    namespace = {
+        "NEW": _new, "CLS": _SERVO, "HEADER": _Header, "ID": _SERVO_ID, "FIELDNAMES": _SERVO_FIELDNAMES,
+        "NAME": _SERVO_NAME, "INSTANCE_FIELD": _SERVO_INSTANCE_FIELD, "INSTANCE_OFFSET": _SERVO_INSTANCE_OFFSET,
+        "U32": _U32, "NEUTRAL": pwm.neutral_us, "FULL_SCALE": pwm.full_scale_us,
+    }
+    exec(compile("\n".join(lines) + "\n", "<cuv_hil SERVO_OUTPUT_RAW encoder>", "exec"), namespace)  # noqa: S102
+    return namespace["encode"]
+
+
 class _ServoOutputRaw:
     """The SERVO_OUTPUT_RAW encoder: ``(time_usec, duty_pct, armed, out, pwm) -> message``.
 
-    Keeps the plan of the configuration it was last called with (a PARAM_SET gives the process
-    new, equal-valued or changed params objects: a new plan is made when they are not the same).
+    Keeps the encoder of the configuration it was last called with (a PARAM_SET gives the process
+    new, equal-valued or changed params objects: a new one is made when they are not the same).
     """
 
     def __init__(self) -> None:
-        self._plan: _ServoPlan | None = None
+        self._out: OutputParams | None = None
+        self._pwm: PwmMapParams | None = None
+        self._encode: Callable | None = None
 
     def __call__(self, time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):
-        plan = self._plan
-        if plan is None or plan.out is not out or plan.pwm is not pwm:
-            plan = self._plan = _ServoPlan(out, pwm)
-        duty = duty_pct if armed else _OFF
-        neutral, full_scale = plan.neutral_us, plan.full_scale_us
-        values = [0] * 16
-        for i, field, rev in plan.routes:  # duty_pct_to_pwm_us, written out
-            d = duty[i]
-            if rev:
-                d = -d
-            if d != d:  # NaN: neutral
-                d = 0.0
-            elif d < -100.0:
-                d = -100.0
-            elif d > 100.0:
-                d = 100.0
-            values[field] = round(neutral + d / 100.0 * full_scale)
-        return new_servo_output_raw(time_usec, values)
+        if out is not self._out or pwm is not self._pwm:
+            self._encode = _servo_plan(out, pwm)
+            self._out, self._pwm = out, pwm
+        return self._encode(time_usec, duty_pct if armed else _OFF)
 
 
 def _servo_output_raw(time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):

@@ -46,6 +46,7 @@ GCS_TIME: dict[str, Callable[["AutopilotProcess"], Callable[[], int]]] = {
     "wall": lambda process: process.io_clock.now_ns,
     "simulated": lambda process: lambda: process.t_ns,
 }
+_DISARMED, _MANUAL = Mode.DISARMED, Mode.MANUAL  # (``Mode.X`` is a lookup through the enum's metaclass: ~0.2 us)
 _GCS_IDLE_POLL_S = 0.01  # idle wait on the HIL link while a GCS is attached: its requests are served this soon
 
 
@@ -163,7 +164,7 @@ class AutopilotProcess:
         self._serve_gcs()
 
     def handle(self, msg) -> None:
-        handler = self._handlers.get(msg.get_msgId())
+        handler = self._handlers.get(msg._header.msgId)  # msg.get_msgId()
         if handler is None:
             self.counters.other += 1
         else:
@@ -208,14 +209,14 @@ class AutopilotProcess:
             else:
                 for m in sample_measurements(sample):
                     self._feed(m)
-        while self._schedule and self._schedule[0][0] <= self.t_ns:
+        t_ns = self.t_ns
+        while self._schedule and self._schedule[0][0] <= t_ns:
             self.request_mode(self._schedule.pop(0)[1])
-        self.thrust_n = self._thrust_demand_n(self.t_ns)
+        thrust = self.thrust_n = self._thrust_demand_n(t_ns)
         params = self.params  # read per tick: a PARAM_SET may replace it
         allocation = params.navigation.allocation
-        fit = allocation.fit
-        duty = self.duty_pct = thrusts_to_duty_pct(self.thrust_n, fit)
-        answer = self._encode(time_usec, duty, self.mode.armed, params.output, allocation.pwm)
+        duty = self.duty_pct = thrusts_to_duty_pct(thrust, allocation.fit)
+        answer = self._encode(time_usec, duty, self.mode is not _DISARMED, params.output, allocation.pwm)  # .armed
         self.link.send(answer)
         self._last_answer = answer
         self.counters.steps += 1
@@ -286,14 +287,15 @@ class AutopilotProcess:
         return self.t_ns - self._manual_t_ns <= self.params.manual.manual_control_timeout_s * 1e9
 
     def _thrust_demand_n(self, t_ns: int) -> Six:
-        if self.mode is Mode.DISARMED:
+        mode = self.mode
+        if mode is _DISARMED:
             return _ZERO6
-        if self.mode is Mode.MANUAL:
-            if self._sticks_fresh():
+        if mode is _MANUAL:
+            if self._manual_t_ns is not None and self._sticks_fresh():
                 x, z, r = self._manual_sticks
                 return manual.sticks_thrust_n(x, z, r, self.params.manual.max_thrust_n)
             return manual.profile_thrust_n(self._profile_starts_ns, self._profile_thrusts, t_ns)
-        return self.navigator.thrust_demand_n(self.mode, t_ns)
+        return self.navigator.thrust_demand_n(mode, t_ns)
 
     # --------------------------------------------------------------- summary
 

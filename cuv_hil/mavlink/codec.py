@@ -36,6 +36,7 @@ checks every message of the dialect the generator takes against pymavlink.
 
 from __future__ import annotations
 
+import struct
 from typing import Callable, Iterable
 
 import cuv_hil.mavlink  # noqa: F401  (MAVLINK20 before any mavutil import)
@@ -47,6 +48,7 @@ from cuv_hil.mavlink import esc_status
 MAGIC_V2 = 0xFD
 HEADER_LEN = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3)
 FRAME_OVERHEAD = HEADER_LEN + 2  # + CRC
+_FRAME_HEAD = struct.Struct("<7B3s")  # magic, len, incompat, compat, seq, sysid, compid; msgid
 
 # The HIL link's messages (docs/hil.md), both directions, and the sticks a pilot may send on it.
 HOT_MESSAGE_IDS: tuple[int, ...] = (
@@ -142,8 +144,8 @@ def _generate(cls: type) -> tuple[Packer, Decoder, Decoder, Callable[[object], N
     source = f"""
 def pack_frame(m, seq, sysid, compid):
     p = PACK({", ".join(values)}).rstrip(b"\\x00") or b"\\x00"
-    body = bytes((len(p), 0, 0, seq, sysid, compid)) + ID_BYTES + p
-    return b"\\xfd" + body + CRC(body + EXTRA).to_bytes(2, "little")
+    frame = FRAME_HEAD(0xFD, len(p), 0, 0, seq, sysid, compid, ID_BYTES) + p
+    return frame + CRC(EXTRA, CRC(frame[1:])).to_bytes(2, "little")
 
 def decode(frame, mlen, crc):
     t = UNPACK_FROM(frame, 10) if mlen == SIZE else UNPACK(frame[10:-2] + PAD[mlen:]){meta}{field_lines}
@@ -166,6 +168,7 @@ def fill(m):
         "CRC": mcrf4xx,
         "EXTRA": bytes((cls.crc_extra,)),
         "ID_BYTES": id_bytes,
+        "FRAME_HEAD": _FRAME_HEAD.pack,
         "NEW": object.__new__,
         "CLS": cls,
         "HEADER": mavlink2.MAVLink_header,

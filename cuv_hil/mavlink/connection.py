@@ -136,7 +136,16 @@ class Link:
     # ------------------------------------------------------------------ sending
 
     def send(self, msg: MAVLinkMessage) -> None:
-        self.send_many((msg,))
+        """One message as one write: ``send_many((msg,))`` without its loop (the answer of every tick)."""
+        mav = self._mav
+        data = self._codec.pack(msg)
+        mav.seq = (mav.seq + 1) & 0xFF
+        if type(data) is not bytes:  # pymavlink's pack (a fallback) gives its bytearray
+            data = bytes(data)
+        if self.write_bytes(data):
+            self.counters.sent += 1
+            if self.tap is not None:
+                self.tap.sent(data, (msg,))
 
     def send_many(self, msgs: Sequence[MAVLinkMessage]) -> None:
         """Write the messages as one write (one datagram on UDP: a tick's messages travel together)."""
@@ -304,9 +313,23 @@ class Link:
         mav = self._mav
         # Whole good hot frames with nothing of a stream's earlier read pending: the fast codec.
         msgs = self._codec.parse(data) if len(mav.buf) == mav.buf_index else None
-        if msgs is None:
-            msgs = self._parse_pymavlink(data)
         peer = self.peer
+        if msgs is not None:  # the codec's: no bad data, no unknown message, only the source to check
+            counters = self.counters
+            if peer is None:
+                out.extend(msgs)
+                counters.received += len(msgs)
+                return
+            system, component = peer
+            for msg in msgs:
+                header = msg._header
+                if header.srcSystem == system and header.srcComponent == component:
+                    counters.received += 1
+                    out.append(msg)
+                else:
+                    counters.unexpected_source += 1
+            return
+        msgs = self._parse_pymavlink(data)
         for msg in msgs:
             if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
                 self.counters.bad += 1

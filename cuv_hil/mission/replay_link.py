@@ -49,7 +49,16 @@ class ReplayLink:
     # ------------------------------------------------------------------ sending
 
     def send(self, msg) -> None:
-        self.send_many((msg,))
+        """``send_many((msg,))`` without its loop (the answer of every tick)."""
+        mav = self._mav
+        data = self._codec.pack(msg)
+        mav.seq = (mav.seq + 1) & 0xFF
+        if type(data) is not bytes:  # pymavlink's pack (a fallback) gives its bytearray
+            data = bytes(data)
+        self.sent.append(data)
+        self.counters.sent += 1
+        if self.tap is not None:
+            self.tap.sent(data, (msg,))
 
     def send_many(self, msgs: Sequence) -> None:
         data = pack_frames(self._codec, self._mav, msgs)
@@ -73,16 +82,27 @@ class ReplayLink:
         mav = self._mav
         # whole good frames of the HIL messages, nothing pending (as Link); None: pymavlink parses
         msgs = self._codec.parse(data) if len(mav.buf) == mav.buf_index else None
-        if msgs is None:
-            try:
-                msgs = mav.parse_buffer(data) or ()
-            except Exception:  # pymavlink raises on some malformed headers even when robust (as Link)
-                msgs = ()
-                counters.bad += 1
-                self._reset_parser()
-            if mav.buf_len() > 0:  # a datagram is complete or lost: a frame cut short is dropped
-                counters.bad += 1
-                self._reset_parser()
+        if msgs is not None:  # the codec's: no bad data, no unknown message, only the source to check
+            system, component = self.peer
+            for msg in msgs:
+                header = msg._header
+                if header.srcSystem == system and header.srcComponent == component:
+                    out.append(msg)
+                else:
+                    counters.unexpected_source += 1
+            counters.received += len(out)
+            if self.tap is not None:
+                self.tap.received(data, out)
+            return out
+        try:
+            msgs = mav.parse_buffer(data) or ()
+        except Exception:  # pymavlink raises on some malformed headers even when robust (as Link)
+            msgs = ()
+            counters.bad += 1
+            self._reset_parser()
+        if mav.buf_len() > 0:  # a datagram is complete or lost: a frame cut short is dropped
+            counters.bad += 1
+            self._reset_parser()
         peer = self.peer
         for msg in msgs:
             if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
