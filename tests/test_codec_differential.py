@@ -297,11 +297,11 @@ def test_parse_makes_pymavlinks_message_from_any_peers_framing(cls, lazy):
             expected, left = pymavlink_parse(data)
             got = fast.parse(data)
             assert got is not None and left == 0 and len(got) == len(expected) == 1, (cls.msgname, data)
-            if lazy and codec.spec_for(cls.id).lazy_ok:  # THEN all but the fields as pymavlink's, and the first read of one decodes them all
+            if lazy and codec.spec_for(cls.id).lazy_ok:  # THEN the header and bytes as pymavlink's, and the first read decodes the rest
                 state, reference = dict(vars(got[0])), vars(expected[0])
-                assert state.pop("_cuv_undecoded") is True and state.keys() == reference.keys() - set(cls.fieldnames)
+                assert state.pop("_cuv_undecoded") is True and state.keys() == {"_header", "_msgbuf"}
                 assert all(same(state[k], reference[k]) for k in state), (cls.msgname, state, reference)
-                name = rng.choice(cls.fieldnames)
+                name = rng.choice(cls.fieldnames + ["_payload", "_crc", "_type", "_fieldnames", "_instance_field"])
                 assert same(getattr(got[0], name), getattr(expected[0], name))
             assert same_message(got[0], expected[0]), (cls.msgname, vars(got[0]), vars(expected[0]))
             assert got[0].get_srcSystem() == system and got[0].get_srcComponent() == component

@@ -263,13 +263,18 @@ def test_a_lazy_message_decodes_at_its_first_read_and_keeps_what_was_set_before(
     (expected,) = pymavlink_parse(frame)
     (got,) = fast.parse(frame)
     # THEN before any read: no fields, but the header and bytes the tap and the counters use
-    assert "lat" not in vars(got) and got._msgbuf == expected._msgbuf and got.get_srcComponent() == 51
-    assert got.get_msgId() == expected.get_msgId() and got.get_seq() == 9
+    assert vars(got).keys() == {"_header", "_msgbuf", "_cuv_undecoded"} and got._msgbuf == expected._msgbuf
+    assert got.get_msgId() == expected.get_msgId() and got.get_seq() == 9 and got.get_srcComponent() == 51
+    assert "lat" not in vars(got)
     # WHEN a field is set and then another read THEN the set one stays, the others are the frame's
     got.lat = 12345
     assert got.lon == expected.lon and got.lat == 12345 and "_cuv_undecoded" not in vars(got)
     got.lat = expected.lat
     assert same_message(got, expected) and got == expected and str(got) == str(expected)
+    # AND pymavlink's accessors read what they read of its own message
+    (other,) = fast.parse(frame)
+    assert other.get_type() == "HIL_STATE_QUATERNION" and other.get_crc() == expected.get_crc()
+    assert other.get_payload() == expected.get_payload() and same_message(other, expected)
     # AND a name no message has is the AttributeError it always was
     (other,) = fast.parse(frame)
     with pytest.raises(AttributeError, match="'MAVLink_hil_state_quaternion_message' object has no attribute 'nope'"):

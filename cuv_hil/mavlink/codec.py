@@ -22,9 +22,10 @@ unknown id, a cut frame, a bad CRC, a payload longer than the message):
 pymavlink's parser.
 
 A link may ask for some messages to be parsed lazily (``lazy_ids``, :data:`LAZY_MESSAGE_IDS`):
-the object is made with everything but its fields (header, ``_msgbuf``, ``_payload``, ``_crc``),
-and the class gets a ``__getattr__`` that decodes them from ``_msgbuf`` at the first read of
-one (``to_dict``, ``str``, ``==``, ``pack`` all read them; a message with a field named as
+the object is made with its header and ``_msgbuf`` only (what the link's source check, the
+dispatch on ``get_msgId()`` and the tap read), and the class gets a ``__getattr__`` that sets the
+rest (``_payload``, ``_crc``, ``_type``, ..., the fields) from ``_msgbuf`` at the first read of
+any (``to_dict``, ``str``, ``==``, ``pack`` all read them; a message with a field named as
 a class attribute, RAW_IMU's ``id``, is always decoded at once). Until then ``vars()`` of it lacks the
 fields and holds the marker ``_cuv_undecoded``; afterwards it is the object ``decode`` makes.
 
@@ -141,6 +142,15 @@ def _generate(cls: type) -> tuple[Packer, Decoder, Decoder, Callable[[object], N
     m._instances = None
     m._instance_field = INSTANCE_FIELD
     m._instance_offset = INSTANCE_OFFSET"""
+    # a lazy message gets its header (the link's source check, get_msgId) and its bytes (the tap's)
+    # at once, the rest of what pymavlink's decode sets (``meta`` after them) at the first read
+    header = meta[: meta.index("    m._payload")].replace("    msgbuf = bytearray(frame)\n", "")
+    later = {  # the rest of ``meta``'s attributes, from the message's own bytes
+        "_payload": "msgbuf[6:-2]", "_crc": "msgbuf[-2] | msgbuf[-1] << 8", "_fieldnames": "FIELDNAMES",
+        "_type": "NAME", "_signed": "False", "_link_id": "None", "_instances": "None",
+        "_instance_field": "INSTANCE_FIELD", "_instance_offset": "INSTANCE_OFFSET",
+    }
+    meta_fill_lines = "".join(f"\n    if {name!r} not in d:\n        m.{name} = {value}" for name, value in later.items())
     source = f"""
 def pack_frame(m, seq, sysid, compid):
     p = PACK({", ".join(values)}).rstrip(b"\\x00") or b"\\x00"
@@ -151,12 +161,13 @@ def decode(frame, mlen, crc):
     t = UNPACK_FROM(frame, 10) if mlen == SIZE else UNPACK(frame[10:-2] + PAD[mlen:]){meta}{field_lines}
     return m
 
-def decode_lazy(frame, mlen, crc):{meta}
+def decode_lazy(frame, mlen, crc):{header}
+    m._msgbuf = bytearray(frame)
     m._cuv_undecoded = True
     return m
 
 def fill(m):
-    msgbuf, mlen, d = m._msgbuf, m._header.mlen, m.__dict__
+    msgbuf, mlen, d = m._msgbuf, m._header.mlen, m.__dict__{meta_fill_lines}
     t = UNPACK(bytes(msgbuf[10:10 + mlen]) + PAD[mlen:]){fill_lines}
 """
     namespace = {
@@ -187,8 +198,8 @@ def _install_decode_on_read(spec: MessageSpec) -> None:
 
     Python calls ``__getattr__`` only for an attribute the instance lacks: a message pymavlink
     made (or one already decoded) never gets here but for a name it does not have, which raises
-    AttributeError as before. A lazy message (``decode_lazy``: everything but its fields, and the
-    marker ``_cuv_undecoded``) gets its fields from its own ``_msgbuf`` then, except those set
+    AttributeError as before. A lazy message (``decode_lazy``: its header and bytes, and the
+    marker ``_cuv_undecoded``) gets the rest from its own ``_msgbuf`` then, except what was set
     since, and is from then on the object ``decode`` makes."""
     cls, fill = spec.cls, spec.fill
     if cls.__dict__.get("__getattr__") is not None:
