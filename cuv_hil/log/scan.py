@@ -33,7 +33,7 @@ _RECORD_HEADER = struct.Struct("<BQ")
 RECORD_HEADER_BYTES = _RECORD_HEADER.size  # opcode and length before each record's body
 _MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MESSAGE_BYTES = _MESSAGE_HEADER.size
-_ID_AND_TIME = struct.Struct("<H4xQ")  # a message header's channel id and log time (sequence skipped)
+_MESSAGE_START = struct.Struct("<BQH4xQ")  # a record header, then a message's channel id and log time (sequence skipped)
 _CHANNEL_ID = struct.Struct("<H")
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size and CRC, compression's length
 _INDEX_HEAD = struct.Struct("<HI")  # message index: channel id, entries' byte length
@@ -433,13 +433,16 @@ def read_block_columns(
         m = _message(body, 0, len(body))
         return ([m.channel_id], [m.log_time], [m.data]) if m.channel_id in channel_ids else ([], [], [])
     data = chunk_records(Chunk.read(ReadDataStream(io.BytesIO(body))))
-    unpack_head, unpack_id_time = _RECORD_HEADER.unpack_from, _ID_AND_TIME.unpack_from
+    unpack_head, unpack_message = _RECORD_HEADER.unpack_from, _MESSAGE_START.unpack_from
     header_size, message_size, message_op, end, pos = _RECORD_HEADER.size, _MESSAGE_BYTES, Opcode.MESSAGE, len(data), 0
     ids: list[int] = []
     times: list[int] = []
     datas: list[bytes] = []
     while pos < end:
-        opcode, length = unpack_head(data, pos)
+        try:  # a record's header and a message's channel and time at once (a record near the end: apart)
+            opcode, length, channel_id, log_time = unpack_message(data, pos)
+        except struct.error:
+            opcode, length = unpack_head(data, pos)
         start = pos + header_size
         pos = start + length
         if pos > end:
@@ -447,7 +450,6 @@ def read_block_columns(
         if opcode == message_op:
             if length < message_size:
                 raise ValueError(f"message record of {length} bytes")
-            channel_id, log_time = unpack_id_time(data, start)
             if channel_id in channel_ids:
                 ids.append(channel_id)
                 times.append(log_time)
