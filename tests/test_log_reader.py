@@ -155,3 +155,12 @@ def test_cli_info_reads_the_merged_layout(merged, capsys):
     assert main(["log", "info", str(merged)]) == 0
     out = capsys.readouterr().out
     assert "/autopilot/link/hil" in out and "/plant/sensors/imu" in out
+
+
+def test_message_runs_give_what_raw_messages_gives_in_its_order(merged):
+    # the merged file's two chunk groups overlap in time: all topics take the time merge, a few the run path
+    for topics in (None, ["/plant/truth", "/autopilot/estimate"], "/autopilot/link/hil"):
+        runs = [(cid, t, bytes(d)) for ids, times, datas in open_log(merged, check_chunks=False).message_runs(topics)
+                for cid, t, d in zip(ids, times, datas)]
+        raw = [(m.channel_id, m.log_time, bytes(m.data)) for _, m in open_log(merged).raw_messages(topics)]
+        assert runs == raw and len(raw) >= 5000
