@@ -275,3 +275,53 @@ def test_a_sensor_sample_is_fed_as_its_measurements(params, kind):
         assert whole.estimator.estimate() == parts.estimator.estimate()
         assert whole.estimator.health(t) == parts.estimator.health(t)
     assert whole.thrust_demand_n(Mode.DEPTH_HOLD, t) == parts.thrust_demand_n(Mode.DEPTH_HOLD, t)
+
+
+class _ByParts:
+    """A navigator without ``update_sample`` (as a wrapper such as the paper trace's): fed one by one."""
+
+    def __init__(self, inner: Navigator) -> None:
+        self._inner = inner
+
+    def update(self, measurement) -> None:
+        self._inner.update(measurement)
+
+    def inputs(self, t_ns: int):
+        return self._inner.inputs(t_ns)
+
+    def thrust_demand_n(self, mode, t_ns: int):
+        return self._inner.thrust_demand_n(mode, t_ns)
+
+
+def test_the_process_feeds_a_tick_whole_or_by_parts_to_the_same_answers():
+    # GIVEN two autopilots on the replay link, in AUTO on a point, one navigator taking samples whole
+    from cuv_hil.config import with_overrides
+    from cuv_hil.mavlink import hil
+    from cuv_hil.mission.replay import build_replay_autopilot
+    from cuv_hil.system import load_run_config
+
+    config = with_overrides(load_run_config(), {
+        "autopilot.gcs": None, "autopilot.mode_schedule": [{"at_s": 0.05, "mode": "AUTO"}],
+        "autopilot.reference": {"kind": "point", "north_m": 5.0, "east_m": -3.0, "depth_m": 1.0}})
+    whole, whole_link = build_replay_autopilot(config)
+    parts, parts_link = build_replay_autopilot(config)
+    parts.navigator = _ByParts(parts.navigator)
+    rng = np.random.default_rng(3)
+    all_bits = hil.ACCEL_BITS | hil.GYRO_BITS | hil.MAG_BITS | hil.ABS_PRESSURE_BIT
+    # WHEN the same HIL_SENSOR stream arrives (every fifth with the pressure, some fields missing, a NaN)
+    for k in range(500):
+        fields = [float(v) for v in rng.normal(0, 0.05, 9)]
+        fields[6:9] = [0.2 + fields[6], 0.01 + fields[7], 0.4]
+        if k == 300:
+            fields[5] = math.nan
+        updated = all_bits if k % 5 == 0 else all_bits & ~hil.ABS_PRESSURE_BIT
+        if k % 37 == 7:
+            updated = hil.MAG_BITS
+        msg = hil.mavlink2.MAVLink_hil_sensor_message(
+            1_000_000 + k * 4000, *fields, 1013.25 + 10.0, 0.0, 0.0, 15.0, updated, 0)
+        whole.handle(msg)
+        parts.handle(msg)
+    # THEN the same answers, modes and counters (measurements counted alike)
+    assert whole.mode is parts.mode is Mode.AUTO and any(whole.thrust_n)  # steering on the estimate
+    assert whole_link.sent == parts_link.sent
+    assert whole.counters == parts.counters and whole.counters.measurements > 1000
