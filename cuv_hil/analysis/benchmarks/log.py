@@ -103,41 +103,66 @@ def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progr
 
 
 def _replay_rows(flight_path: Path, flight_min: float, progress: Progress, runs: int = 3) -> list[Row]:
-    """Replay of a real flight through a fresh autopilot (``cuv-hil replay``'s loop), median of ``runs``.
+    """Replay of a real flight through a fresh autopilot, median of ``runs``.
 
-    The figure is the loop (datagrams in, answers out, as ``replay`` runs it); reading the log
-    (the reader's index pass and the decoding of its topics) and the comparison are timed apart.
+    The figure is the whole command, ``cuv-hil replay FILE --json`` in a fresh interpreter
+    (start-up, imports, reading the log in its child while the loop runs, the comparison);
+    its parts are timed apart in this process, the log read first as without the child: the
+    index pass, the decoding of the replay's topics, the loop, the comparison. Interleaved per
+    run, so a busy spell of the shared host hits whole and parts alike.
     """
+    import resource
+    import subprocess
+    import sys
+
     from cuv_hil.mission.replay import compare, read_flight, replay_config, run_replay
 
-    progress(f"replaying it ({runs} runs)")
-    t0 = time.perf_counter()
-    log = open_log(flight_path, check_chunks=False)  # as replay opens it: only its chunks are read
-    t1 = time.perf_counter()
-    flight = read_flight(log)
-    t2 = time.perf_counter()
-    config = replay_config(flight)
-    sim_s = (flight.rx[-1][0] - flight.rx[0][0]) / 1e9 if flight.rx else 0.0
-    walls, cpus, verdicts = [], [], []
+    progress(f"replaying it ({runs} runs: the whole command, then its parts)")
+    command = [sys.executable, "-c", "import sys; from cuv_hil.cli import main; sys.exit(main(sys.argv[1:]))",
+               "replay", str(flight_path), "--json"]
+    whole, whole_cpu, index, decoding, decoding_cpu, loop, loop_cpu, comparison, verdicts = ([] for _ in range(9))
+    sim_s, datagrams = 0.0, 0
     for _ in range(runs):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        done = subprocess.run(command, capture_output=True, text=True, timeout=1800)
+        whole.append(time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the command and its reader child
+        whole_cpu.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+        if done.returncode != 0:
+            raise RuntimeError(f"cuv-hil replay failed: {done.stderr.strip()}")
+        result = json.loads(done.stdout)
+        sim_s, datagrams = result["sim_time_s"], result["datagrams"]
+        verdicts.append(result["identical"])
+        t0 = time.perf_counter()
+        log = open_log(flight_path, check_chunks=False)  # as replay opens it: only its chunks are read
+        t1, c1 = time.perf_counter(), time.process_time()
+        flight = read_flight(log)
+        decoding.append(time.perf_counter() - t1)
+        decoding_cpu.append(time.process_time() - c1)
+        index.append(t1 - t0)
+        config = replay_config(flight)
         c0 = time.process_time()
         answers, replayed, wall_s = run_replay(flight, config)
-        cpus.append(time.process_time() - c0)
-        walls.append(wall_s)
+        loop_cpu.append(time.process_time() - c0)
+        loop.append(wall_s)
         t3 = time.perf_counter()
         verdicts.append(compare(flight, answers, replayed)["identical"])
-        compare_s = time.perf_counter() - t3
-    wall_s, cpu_s = sorted(walls)[runs // 2], sorted(cpus)[runs // 2]
-    speed = sim_s / wall_s
-    identical = all(verdicts)
-    per_tick_us = wall_s / max(1, len(flight.rx)) * 1e6
+        comparison.append(time.perf_counter() - t3)
+    med = statistics.median
+    speed, loop_speed = sim_s / med(whole), sim_s / med(loop)
+    identical = "identical" if all(verdicts) else "DIFFER"
     return [
         # named for the flight asked for: the logged input spans a tick or two less
         Row(f"replay of a {flight_min:g}-minute flight", speed, "x real time", ">= 100 x", speed >= 100,
-            f"median of {runs}: {len(flight.rx)} datagrams in {wall_s:.1f} s ({per_tick_us:.0f} us each; "
-            f"CPU {sim_s / cpu_s:.0f} x); outputs and estimates {'identical' if identical else 'DIFFER'}"),
-        Row("replay: reading the log first", (t2 - t0), "s",
-            note=f"index pass {t1 - t0:.1f} s + decoding the replay's topics {t2 - t1:.1f} s; comparison {compare_s:.1f} s"),
+            f"the whole command, median of {runs}: cuv-hil replay FILE in {med(whole):.1f} s wall, {med(whole_cpu):.1f} s CPU with its "
+            f"reader child (x {sim_s / med(whole_cpu):.0f} in CPU); outputs and estimates {identical}"),
+        Row("replay: its loop", loop_speed, "x real time",
+            note=f"median of {runs}: {datagrams} datagrams in {med(loop):.1f} s ({med(loop) / max(1, datagrams) * 1e6:.0f} us "
+            f"each; CPU {sim_s / med(loop_cpu):.0f} x)"),
+        Row("replay: reading the log, in-process", med(index) + med(decoding), "s",
+            note=f"index pass {med(index):.2f} s + decoding the replay's topics {med(decoding):.2f} s "
+            f"({med(decoding_cpu):.2f} s CPU; the command does it in a child during the loop); comparison {med(comparison):.2f} s"),
     ]
 
 
