@@ -65,7 +65,6 @@ _VERSIONED = ("cuv-hil", "numpy", "pymavlink", "python-can", "mcap", "zstandard"
 _PROTOCOLS = frozenset({"mavlink", "can"})
 _DIRECTIONS = frozenset({"rx", "tx"})
 _TIME_END = 1 << 64
-_INT_ONLY = frozenset({int})
 #: Pending records that a locked call packs into the open chunk (one add_records): ~9 ticks of
 #: a single-process run, ~11 kB -- the fixed cost of a pack is shared by that many records.
 _GROUP_RECORDS = 128
@@ -77,13 +76,15 @@ COMPACT_LINK_ENCODING = "cuv-hil.link"
 COMPACT_PAYLOADS = frozenset({"mavlink", "mavlink-listed", "bytes", "can"})
 #: Message encoding of a segment's packed telemetry channels (:mod:`cuv_hil.log.packed`).
 PACKED_ENCODING = "cuv-hil.packed"
-#: zstd level of a segment's chunks: compressed in the loop as the chunk grows, so the fastest
-#: level that still shrinks the data well (-1 compresses a real run's records 1.3x faster than 1,
-#: to the same size: ratio 4.09 against 4.08); the finished log is recompressed at MERGE_ZSTD_LEVEL.
-SEGMENT_ZSTD_LEVEL = -1
-#: The open chunk is compressed in steps of this many bytes as it grows (about every 10 ticks
-#: of a two-sided run), so no tick compresses a whole flush period's data at once.
-FEED_BYTES = 32 * 1024
+#: zstd level of a segment's chunks: compressed in the loop as the chunk grows, so a fast
+#: level that still shrinks the data well. On a real run's records (a second's chunk, fed in
+#: FEED_BYTES steps, minimum of 15) level 1 took 4.5 us a tick in 16 kB steps, ratio 4.35; -2
+#: in 64 kB steps 2.4 us, ratio 4.09. The finished log is recompressed at MERGE_ZSTD_LEVEL.
+SEGMENT_ZSTD_LEVEL = -2
+#: The open chunk is compressed in steps of this many bytes as it grows (about every 40 ticks
+#: of a single-process run, 6 times a lockstep chunk), so no tick compresses a whole flush
+#: period's data at once; fewer, larger steps cost less (each ends a zstd block).
+FEED_BYTES = 64 * 1024
 
 
 def package_versions() -> dict[str, str]:
@@ -518,9 +519,11 @@ class Recorder:
                 for channel_id, t_ns, data, count in records:
                     self._queue_one(channel_id, t_ns, data, t_ns, count)
                 return False
-            times = [r[1] for r in records]
-            if times and not (_INT_ONLY.issuperset(map(type, times)) and min(times) >= 0 and max(times) < _TIME_END):
-                self._check_times(records)
+            for record in records:  # a plain loop: cheaper here than min/max/map over the times
+                t_ns = record[1]
+                if t_ns.__class__ is not int or not 0 <= t_ns < _TIME_END:
+                    self._check_times(records)
+                    break
             pending = self._pending
             pending += records
             if len(pending) >= _GROUP_RECORDS:

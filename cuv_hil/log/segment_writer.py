@@ -215,10 +215,11 @@ class SegmentWriter:
 
     def _feed(self) -> None:
         """Give the chunk's new bytes to the stream compressor (zstd runs without the GIL)."""
-        piece = bytes(memoryview(self._chunk)[self._fed :])
-        self._crc = zlib.crc32(piece, self._crc)
         stream = self._stream_compressor
-        out = stream.compress(piece)
+        # a view, not a copy; released before the chunk grows again (zstd copies what it keeps)
+        with memoryview(self._chunk) as chunk, chunk[self._fed :] as piece:
+            self._crc = zlib.crc32(piece, self._crc)
+            out = stream.compress(piece)
         if out:
             self._compressed.append(out)
         # end the block now: zstd would otherwise buffer up to 128 kB and compress it in one go
