@@ -124,8 +124,8 @@ def same_message(a, b) -> bool:
 
 
 def decoded(msg):
-    """``msg`` once one of its fields was read (a lazily parsed message then has them all)."""
-    getattr(msg, msg.fieldnames[0])
+    """``msg`` once pymavlink's ``get_type()`` was read (a link's lazily set message then has all it has)."""
+    msg.get_type()
     return msg
 
 
@@ -278,7 +278,7 @@ def test_sequence_numbers_wrap_as_pymavlinks_send():
 @pytest.mark.parametrize("cls", HANDLED, ids=[c.msgname for c in HANDLED])
 def test_parse_makes_pymavlinks_message_from_any_peers_framing(cls, lazy):
     rng = random.Random(f"parse {cls.id}")
-    fast = codec.FrameCodec(mavlink2.MAVLink(None), HANDLED_IDS, lazy_ids=HANDLED_IDS if lazy else ())
+    fast = codec.FrameCodec(mavlink2.MAVLink(None), HANDLED_IDS, lazy_ids=HANDLED_IDS if lazy else (), lazy_rest=lazy)
     size = cls.unpacker.size
     for _ in range(_trials(cls)):
         msg = random_message(cls, rng)
@@ -297,11 +297,13 @@ def test_parse_makes_pymavlinks_message_from_any_peers_framing(cls, lazy):
             expected, left = pymavlink_parse(data)
             got = fast.parse(data)
             assert got is not None and left == 0 and len(got) == len(expected) == 1, (cls.msgname, data)
-            if lazy and codec.spec_for(cls.id).lazy_ok:  # THEN the header and bytes as pymavlink's, and the first read decodes the rest
+            if lazy:  # THEN the header and bytes as pymavlink's (and the fields, if they cannot wait), the first read sets the rest
                 state, reference = dict(vars(got[0])), vars(expected[0])
-                assert state.pop("_cuv_undecoded") is True and state.keys() == {"_header", "_msgbuf"}
+                now = {"_header", "_msgbuf"} | (set() if codec.spec_for(cls.id).lazy_ok else set(cls.fieldnames))
+                assert state.pop("_cuv_undecoded") is True and state.keys() == now
                 assert all(same(state[k], reference[k]) for k in state), (cls.msgname, state, reference)
-                name = rng.choice(cls.fieldnames + ["_payload", "_crc", "_type", "_fieldnames", "_instance_field"])
+                later = ["_payload", "_crc", "_type", "_fieldnames", "_instance_field"]
+                name = rng.choice(later + (cls.fieldnames if codec.spec_for(cls.id).lazy_ok else []))
                 assert same(getattr(got[0], name), getattr(expected[0], name))
             assert same_message(got[0], expected[0]), (cls.msgname, vars(got[0]), vars(expected[0]))
             assert got[0].get_srcSystem() == system and got[0].get_srcComponent() == component
@@ -451,5 +453,5 @@ def test_a_link_counts_and_accepts_exactly_what_it_did_with_pymavlink_alone():
     # THEN the counters and the accepted messages are the same, message for message
     fast, ref = (link.counters.as_dict() for link in links)
     assert fast == ref and fast["received"] > 500 and fast["bad"] > 100 and fast["unexpected_source"] > 50
-    # (the link parses HIL_STATE_QUATERNION lazily: a read of a field decodes it)
+    # (a link sets what its messages' readers do not read first lazily: a read of it decodes it)
     assert len(outs[0]) == len(outs[1]) and all(same_message(decoded(a), b) for a, b in zip(*outs))

@@ -307,3 +307,18 @@ def test_a_message_with_a_field_named_as_a_class_attribute_is_never_lazy():
     frame = bytes(msg.pack(mavlink2.MAVLink(None)))
     (got,) = codec.FrameCodec(mavlink2.MAVLink(None), (cls.id,), lazy_ids=(cls.id,)).parse(frame)
     assert vars(got)["id"] == 3 and "_cuv_undecoded" not in vars(got)
+    (got,) = codec.FrameCodec(mavlink2.MAVLink(None), (cls.id,), lazy_ids=(cls.id,), lazy_rest=True).parse(frame)
+    assert vars(got)["id"] == 3 and got.id == 3 and "_type" not in vars(got) and got.get_type() == "RAW_IMU"
+
+
+def test_a_links_messages_carry_their_fields_and_get_the_rest_at_the_first_read():
+    # GIVEN a link's codec (lazy_rest): a HIL_SENSOR has its header, bytes and fields at once
+    mav = mavlink2.MAVLink(None, 1, 51)
+    frame = bytes(hil.hil_sensor(4000, accel_mps2=(0.1, 0.0, -9.8), gyro_rads=(0.0, 0.0, 0.1)).pack(mav))
+    fast = codec.FrameCodec(mavlink2.MAVLink(None), lazy_ids=codec.LAZY_MESSAGE_IDS, lazy_rest=True)
+    (expected,) = pymavlink_parse(frame)
+    (got,) = fast.parse(frame)
+    assert vars(got).keys() == {"_header", "_msgbuf", "_cuv_undecoded"} | set(expected.fieldnames)
+    assert got.xacc == expected.xacc and got.time_usec == 4000 and "_type" not in vars(got)
+    # WHEN pymavlink's accessors read the rest THEN it is pymavlink's message
+    assert got.get_type() == "HIL_SENSOR" and got.get_crc() == expected.get_crc() and same_message(got, expected)

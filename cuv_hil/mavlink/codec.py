@@ -21,7 +21,9 @@ unknown id, a cut frame, a bad CRC, a payload longer than the message):
 :meth:`FrameCodec.parse` then answers ``None`` and the caller hands the whole datagram to
 pymavlink's parser.
 
-A link may ask for some messages to be parsed lazily (``lazy_ids``, :data:`LAZY_MESSAGE_IDS`):
+A link may ask for the attributes of its messages nobody on the hot path reads to be set
+lazily (``lazy_rest``: the header, ``_msgbuf`` and the fields at once, the rest as below), and
+for some messages to be parsed lazily as a whole (``lazy_ids``, :data:`LAZY_MESSAGE_IDS`):
 the object is made with its header and ``_msgbuf`` only (what the link's source check, the
 dispatch on ``get_msgId()`` and the tap read), and the class gets a ``__getattr__`` that sets the
 rest (``_payload``, ``_crc``, ``_type``, ..., the fields) from ``_msgbuf`` at the first read of
@@ -73,8 +75,8 @@ Decoder = Callable[[bytes, int, int], object]  # (frame, payload length, CRC) ->
 class MessageSpec:
     """One message's generated packer and builder (from its pymavlink class)."""
 
-    __slots__ = ("msg_id", "cls", "size", "crc_extra", "unpack", "pad", "pack_frame", "decode", "decode_lazy", "fill",
-                 "lazy_ok")
+    __slots__ = ("msg_id", "cls", "size", "crc_extra", "unpack", "pad", "pack_frame", "decode", "decode_lazy",
+                 "decode_fields", "fill", "lazy_ok")
 
     def __init__(self, cls: type) -> None:
         self.msg_id = cls.id
@@ -83,9 +85,10 @@ class MessageSpec:
         self.crc_extra = bytes((cls.crc_extra,))
         self.unpack = cls.unpacker.unpack
         self.pad = bytes(self.size)
-        self.pack_frame, self.decode, self.decode_lazy, self.fill = _generate(cls)
+        self.pack_frame, self.decode, self.decode_lazy, self.decode_fields, self.fill = _generate(cls)
         # a field named as a class attribute (RAW_IMU's ``id``) would read the class's until decoded
         self.lazy_ok = not any(hasattr(cls, name) for name in cls.fieldnames)
+        assert not any(hasattr(cls, name) for name in _LATER_ATTRIBUTES), cls.msgname  # pymavlink sets them per object
 
 
 def _wire_fields(cls: type) -> list[tuple[str, int, bool]]:
@@ -95,6 +98,15 @@ def _wire_fields(cls: type) -> list[tuple[str, int, bool]]:
         (name, length, types[name] == "char")
         for name, length in zip(cls.ordered_fieldnames, cls.lengths)
     ]
+
+
+# What pymavlink's decode sets besides the header, the bytes and the fields, as a lazy message
+# gets it at its first read: from the message's own bytes, or the class's constants.
+_LATER_ATTRIBUTES = {
+    "_payload": "msgbuf[6:-2]", "_crc": "msgbuf[-2] | msgbuf[-1] << 8", "_fieldnames": "FIELDNAMES",
+    "_type": "NAME", "_signed": "False", "_link_id": "None", "_instances": "None",
+    "_instance_field": "INSTANCE_FIELD", "_instance_offset": "INSTANCE_OFFSET",
+}
 
 
 def _generate(cls: type) -> tuple[Packer, Decoder, Decoder, Callable[[object], None]]:
@@ -145,12 +157,7 @@ def _generate(cls: type) -> tuple[Packer, Decoder, Decoder, Callable[[object], N
     # a lazy message gets its header (the link's source check, get_msgId) and its bytes (the tap's)
     # at once, the rest of what pymavlink's decode sets (``meta`` after them) at the first read
     header = meta[: meta.index("    m._payload")].replace("    msgbuf = bytearray(frame)\n", "")
-    later = {  # the rest of ``meta``'s attributes, from the message's own bytes
-        "_payload": "msgbuf[6:-2]", "_crc": "msgbuf[-2] | msgbuf[-1] << 8", "_fieldnames": "FIELDNAMES",
-        "_type": "NAME", "_signed": "False", "_link_id": "None", "_instances": "None",
-        "_instance_field": "INSTANCE_FIELD", "_instance_offset": "INSTANCE_OFFSET",
-    }
-    meta_fill_lines = "".join(f"\n    if {name!r} not in d:\n        m.{name} = {value}" for name, value in later.items())
+    meta_fill_lines = "".join(f"\n    if {name!r} not in d:\n        m.{name} = {value}" for name, value in _LATER_ATTRIBUTES.items())
     source = f"""
 def pack_frame(m, seq, sysid, compid):
     p = PACK({", ".join(values)}).rstrip(b"\\x00") or b"\\x00"
@@ -163,6 +170,12 @@ def decode(frame, mlen, crc):
 
 def decode_lazy(frame, mlen, crc):{header}
     m._msgbuf = bytearray(frame)
+    m._cuv_undecoded = True
+    return m
+
+def decode_fields(frame, mlen, crc):
+    t = UNPACK_FROM(frame, 10) if mlen == SIZE else UNPACK(frame[10:-2] + PAD[mlen:]){header}
+    m._msgbuf = bytearray(frame){field_lines}
     m._cuv_undecoded = True
     return m
 
@@ -190,7 +203,7 @@ def fill(m):
         "INSTANCE_OFFSET": cls.instance_offset,
     }
     exec(compile(source, f"<cuv_hil generated MAVLink codec {cls.msgname}>", "exec"), namespace)  # noqa: S102
-    return namespace["pack_frame"], namespace["decode"], namespace["decode_lazy"], namespace["fill"]
+    return namespace["pack_frame"], namespace["decode"], namespace["decode_lazy"], namespace["decode_fields"], namespace["fill"]
 
 
 def _install_decode_on_read(spec: MessageSpec) -> None:
@@ -238,16 +251,24 @@ class FrameCodec:
     """
 
     def __init__(
-        self, mav: mavlink2.MAVLink, message_ids: Iterable[int] = HOT_MESSAGE_IDS, lazy_ids: Iterable[int] = ()
+        self,
+        mav: mavlink2.MAVLink,
+        message_ids: Iterable[int] = HOT_MESSAGE_IDS,
+        lazy_ids: Iterable[int] = (),
+        lazy_rest: bool = False,
     ) -> None:
         self._mav = mav
         specs = [spec_for(i) for i in message_ids]
-        lazy = {i for i in lazy_ids if spec_for(i).lazy_ok}  # the others are decoded at once
+        lazy = {i for i in lazy_ids if spec_for(i).lazy_ok}  # the others' fields are decoded at once
         self._by_class = {s.cls: s.pack_frame for s in specs}
-        # id -> (decoder, the message's size, its CRC_EXTRA); a lazy message's fields wait for a read
-        self._decoders = {s.msg_id: (s.decode_lazy if s.msg_id in lazy else s.decode, s.size, s.crc_extra) for s in specs}
+        # id -> (decoder, the message's size, its CRC_EXTRA): a lazy message's fields wait for a read;
+        # with ``lazy_rest``, every message's attributes but its header, bytes and fields do too
+        self._decoders = {
+            s.msg_id: (s.decode_lazy if s.msg_id in lazy else s.decode_fields if lazy_rest else s.decode, s.size, s.crc_extra)
+            for s in specs
+        }
         for s in specs:
-            if s.msg_id in lazy:
+            if s.msg_id in lazy or lazy_rest:
                 _install_decode_on_read(s)
         # pymavlink skips the CRC check when its flag (MAV_IGNORE_CRC at its import) is set:
         # leave such a process to pymavlink

@@ -117,7 +117,7 @@ class Link:
             self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_RCVBUF_BYTES)
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
-        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS)
+        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True)
         self._pollers: dict[tuple[int, ...], select.poll] = {}
         self._spin_pause = 0  # waits left that do not spin (after a spin that ran out)
         self._spin_backoff = 1  # the pause after the next spin that runs out (doubles while they do)

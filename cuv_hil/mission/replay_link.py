@@ -36,7 +36,7 @@ class ReplayLink:
         self.sent: list[bytes] = []
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
-        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS)
+        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True)
 
     @property
     def mav(self) -> mavlink2.MAVLink:
