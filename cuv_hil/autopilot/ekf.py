@@ -687,9 +687,18 @@ class EkfEstimator:
         self._version += 1
         rc, ac, hc = self._yaw_rate_ch, self._surge_accel_ch, self._heading_ch
         if t_ns > last:
-            done = self.filter.predict_update_rate_accel_heading(
-                (t_ns - last) * 1e-9, rate, rc.variance, rc.gate_chi2, accel_x, ac.variance, ac.gate_chi2,
-                heading, hc.variance, hc.gate_chi2)
+            dt_s = (t_ns - last) * 1e-9
+            f = self.filter
+            fd = f.__dict__
+            buffers = fd["_buffers"]
+            if fd["F"] is buffers[0] and fd["_P_l"] is not None and fd["_x_l"] is not None and dt_s == fd["_q_dt_s"]:
+                # predict_update_rate_accel_heading's usual case without its call (a frame less per tick)
+                done = predict_rate_accel_heading(fd, buffers, dt_s, rate, rc.variance, rc.gate_chi2, accel_x,
+                                                  ac.variance, ac.gate_chi2, heading, hc.variance, hc.gate_chi2)
+            else:
+                done = f.predict_update_rate_accel_heading(dt_s, rate, rc.variance, rc.gate_chi2, accel_x,
+                                                           ac.variance, ac.gate_chi2, heading, hc.variance,
+                                                           hc.gate_chi2)
             self._t_ns = t_ns
         else:
             done = self.filter.update_rate_accel_heading(rate, rc.variance, rc.gate_chi2, accel_x, ac.variance,
