@@ -2,12 +2,17 @@
 
 The input is what the autopilot received on the HIL link: the raw datagrams of
 ``/autopilot/link/hil`` (direction ``rx``), in log order, with their simulated times.
-They are sent over a loopback UDP socket to a new :class:`AutopilotProcess` built by
-``system.build_autopilot`` from the logged config (or another one, or with overrides),
-which is stepped in this process after each datagram (without its GCS link, whose
-input is not replayed), as fast as possible or paced at
-``speed`` x the logged time. Its answers are compared byte for byte with the logged
-ones (``/autopilot/link/hil``, ``tx``); its estimates with the logged estimates.
+They are fed through a :class:`ReplayLink` (no socket) to a new :class:`AutopilotProcess`
+built as ``system.build_autopilot`` builds it from the logged config (or another one, or
+with overrides), which is stepped in this process after each datagram (without its GCS
+link, whose input is not replayed), as fast as possible or paced at ``speed`` x the logged
+time. Its answers are compared byte for byte with the logged ones (``/autopilot/link/hil``,
+``tx``); its estimates with the logged estimates.
+
+``replay`` reads the log in a forked child while the loop runs
+(:mod:`cuv_hil.mission.replay_read`): decoding the four topics costs about what the loop
+does, and the loop takes one core of two. The comparison reads arrays (:func:`compare`),
+with the figures of the per-sample computation, bit for bit.
 
 The replay is open loop: the plant does not react to changed outputs, so what a changed
 parameter does is seen in the estimate (against the logged truth), in the commands and
@@ -427,7 +432,13 @@ def replay(
     :mod:`cuv_hil.mission.replay_read`); without (or without ``os.fork``), first, here.
     """
     reading = None if progress is None else lambda done, total: progress("reading", done, total)
-    if not (parallel and hasattr(os, "fork")):
+    child = None
+    if parallel and hasattr(os, "fork"):
+        try:
+            child = ReaderChild(path)  # forked before the imports below: the index pass overlaps them
+        except OSError:  # no process or pipe to be had: the log is read first, here
+            child = None
+    if child is None:
         # only the replay's chunks are decompressed (and checked: damage found there is reported)
         log = open_log(path, reading, check_chunks=False)
         flight = read_flight(log, None if progress is None else lambda done, total: progress("decoding", done, total))
@@ -439,7 +450,7 @@ def replay(
             progress=None if progress is None else lambda done, total: progress("replaying", done, total),
         )
     else:
-        with ReaderChild(path) as child:  # forked before the imports below: the index pass overlaps them
+        with child:
             _import_autopilot()
             logged, total, hil_total = child.index(reading)
             flight = Flight(config=logged)

@@ -215,10 +215,14 @@ class ReaderChild:
         self._frames: queue.SimpleQueue = queue.SimpleQueue()
         # a thread empties the pipe as it fills: the child never waits for the parent's loop
         self._thread = threading.Thread(target=self._drain, name="replay-log-reader", daemon=True)
-        self._thread.start()
         self.columns: Columns | None = None
         self.decoded = 0  # messages the child had decoded when it sent what was read last
         self.hil_read = 0  # HIL messages (both directions) read up to the last datagram sent
+        try:
+            self._thread.start()
+        except BaseException:
+            self.close()
+            raise
 
     def index(self, progress: Callable[[int, int], None] | None = None) -> tuple[dict | None, int, int]:
         """(the logged config, messages of the replay's topics, of the HIL topic); ``progress``: the index pass's bytes."""
@@ -285,7 +289,8 @@ class ReaderChild:
                 pass
             os.waitpid(self.pid, 0)
             self.pid = None
-        self._thread.join(timeout=10.0)  # the pipe's writer is gone: the thread's read ends
+        if self._thread.is_alive():
+            self._thread.join(timeout=10.0)  # the pipe's writer is gone: the thread's read ends
         self._pipe.close()
 
     def __enter__(self) -> "ReaderChild":
