@@ -6,7 +6,8 @@
 rate; the answer is six thrust demands in newtons (HL, HR, VFL, VFR, VBL, VBR) and a flat dict
 of setpoints, errors and outputs for the flight log. Modes are ``modes.Mode`` (the mode
 machine's own enum); MANUAL and DISARMED are the process loop's business and get zero here.
-``update``/``inputs``/``thrust_demand_n`` serve the process loop's ``Navigator`` protocol.
+``update``/``inputs``/``thrust_demand_n`` serve the process loop's ``Navigator`` protocol; a HIL_SENSOR
+tick's measurements come at once through ``update_sample`` (``measurements.SensorSample``).
 
 Modes served:
 - DEPTH_HOLD: verticals hold the depth at engagement (or ``set_depth_target``): PI on depth
