@@ -3,6 +3,8 @@
 Two estimators share this interface, chosen by the object handed to the ``Navigator``:
 ``ekf.EkfEstimator`` (the paper's §3 filter plus a heave filter) and
 ``raw_estimator.RawEstimator`` (the paper's "without EKF": raw measurements, dead reckoning).
+An estimator may also take a HIL_SENSOR tick whole, ``on_sensor_sample(sample) -> int`` (the EKF
+does; the navigator feeds the others the sample's measurements one by one).
 """
 
 from __future__ import annotations
