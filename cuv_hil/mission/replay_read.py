@@ -2,10 +2,12 @@
 
 A 10-minute flight holds 750 000 messages of the four topics replay reads. Decoding them
 costs about as much as the replay's loop, so ``replay`` has a forked child decode them
-(:class:`ReaderChild`) while the loop runs on the other core: the child streams the
-datagrams the autopilot received, a chunk's worth at a time, and ships the answers,
-estimates, thrusts and truth at the end as arrays (:class:`Track`), which the comparison
-reads with numpy. :func:`decode` is the one decoder; ``read_flight`` runs it in-process.
+(:class:`ReaderChild`, forked before the autopilot is imported and built, so its index pass
+overlaps that) while the loop runs on the other core: the child streams the datagrams the
+autopilot received in frames of doubling size, which a thread of the parent takes off the
+pipe as they come, and ships the answers, estimates, thrusts and truth at the end as arrays
+(:class:`Track`), which the comparison reads with numpy. :func:`decode` is the one decoder;
+``read_flight`` runs it in-process.
 
 The child is bounded: it reads one file and ends; the parent kills and reaps it on any
 error or Ctrl-C (:meth:`ReaderChild.close`), and a child whose parent died ends at its next
@@ -45,7 +47,7 @@ _SEGMENTS = ("autopilot", "single-process")  # the segments whose metadata carri
 #: datagrams in the child's first frame (a chunk holds ~340), doubling per frame up to the last:
 #: the loop starts soon, and on a busy host few hand-overs (each may wait for a time slice)
 _FIRST_BATCH, _LAST_BATCH = 256, 16384
-_PIPE_BYTES = 1 << 20  # the child may run ~8 frames ahead of the loop (Linux's default pipe: 64 KiB)
+_PIPE_BYTES = 1 << 20  # what the child may write before the parent's thread reads (Linux's default: 64 KiB)
 _F_SETPIPE_SZ = 1031
 
 
