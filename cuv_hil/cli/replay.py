@@ -45,12 +45,15 @@ def parse_params(items: list[str]) -> dict:
 
 def _replay(args: argparse.Namespace) -> int:
     from cuv_hil.mission.replay import replay
-    from cuv_hil.system import load_run_config
 
     if args.speed is not None and not args.speed > 0:
         raise UserError(f"--speed {args.speed}: must be > 0")
     overrides = parse_params(args.param)
-    config = load_run_config(args.config) if args.config else None
+    config = None
+    if args.config:  # cuv_hil.system is imported here only for --config: replay imports it while its reader indexes the log
+        from cuv_hil.system import load_run_config
+
+        config = load_run_config(args.config)
     out = args.out
     if out is None and (overrides or config is not None):
         out = str(Path(args.file).with_suffix(".replay.mcap"))
