@@ -170,8 +170,9 @@ class Recorder:
     """Write one MCAP segment. ``log_time`` of every message is the caller's ``t_ns``
     (simulated time); ``publish_time`` is the same unless given.
 
-    The hot path packs each message into the open chunk; the chunk is compressed and
-    written at the flush, at most once per ``flush_period_ns``. Channels declared with
+    The hot path appends each message to the pending records, packed into the open chunk
+    a group at a time; the chunk is compressed as it grows and written at the flush, at
+    most once per ``flush_period_ns``. Channels declared with
     :meth:`packed_channel` hold packed telemetry records, those declared
     with :meth:`link_channel` compact raw records (a datagram's bytes, a CAN frame's
     identifier and bytes) that :mod:`cuv_hil.log.expand` turns into the JSON channels of a
