@@ -455,3 +455,30 @@ def test_a_link_counts_and_accepts_exactly_what_it_did_with_pymavlink_alone():
     assert fast == ref and fast["received"] > 500 and fast["bad"] > 100 and fast["unexpected_source"] > 50
     # (a link sets what its messages' readers do not read first lazily: a read of it decodes it)
     assert len(outs[0]) == len(outs[1]) and all(same_message(decoded(a), b) for a, b in zip(*outs))
+
+
+@pytest.mark.parametrize("cls", HANDLED, ids=[c.msgname for c in HANDLED])
+def test_a_tuple_parsed_message_carries_its_wire_tuple_and_becomes_pymavlinks_at_a_read(cls):
+    # GIVEN a codec that hands every message on with its unpacked payload (as the HIL link does HIL_SENSOR)
+    rng = random.Random(f"tuple {cls.id}")
+    fast = codec.FrameCodec(mavlink2.MAVLink(None), HANDLED_IDS, tuple_ids=HANDLED_IDS)
+    for _ in range(_trials(cls)):
+        msg = random_message(cls, rng)
+        system, component, seq = _identity(rng)
+        try:
+            frame = bytes(msg.pack(_mav(system, component, seq)))
+        except Exception:  # noqa: BLE001 (a value the wire cannot carry)
+            continue
+        expected, _ = pymavlink_parse(frame)
+        got = fast.parse(frame)[0]
+        # THEN the wire tuple is the payload's, the header, bytes, time and shadowed fields are set at once
+        state = dict(vars(got))
+        assert state.pop("_cuv_undecoded") is True
+        wire = state.pop("_cuv_fields")
+        unpacked = cls.unpacker.unpack(frame[10:-2] + bytes(cls.unpacker.size - frame[1]))
+        assert len(wire) == len(unpacked) and all(same(a, b) for a, b in zip(wire, unpacked))
+        eager = {n for n in cls.fieldnames if hasattr(cls, n) or n == "time_usec"}
+        assert state.keys() == {"_header", "_msgbuf"} | eager
+        assert all(same(state[k], vars(expected[0])[k]) for k in state), cls.msgname
+        # AND a read makes it pymavlink's message (no tuple left)
+        assert same_message(decoded(got), expected[0]) and str(got) == str(expected[0])

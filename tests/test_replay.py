@@ -18,6 +18,7 @@ from cuv_hil.log import open_log
 from cuv_hil.mavlink import hil
 from cuv_hil.mavlink.connection import Link
 from cuv_hil.mission.replay import Flight, replay, replay_config
+from cuv_hil.mavlink.codec import FrameCodec
 from cuv_hil.mission.replay_link import ReplayLink
 from cuv_hil.system import load_run_config
 
@@ -167,6 +168,15 @@ def test_replay_link_parses_and_packs_exactly_as_the_udp_link():
             sender.settimeout(2.0)
             wire.append(sender.recv(65536))
         assert replay_link.sent == wire and replay_link.counters.sent == udp.counters.sent == 3
+        # AND an answer whose payload its encoder packed goes out as the same bytes on both
+        for msg in answers:
+            payload = FrameCodec(hil.mavlink2.MAVLink(None, 1, 1)).pack(msg)[10:-2]
+            udp.send_packed(msg.id, payload, lambda msg=msg: msg)
+            replay_link.send_packed(msg.id, payload, lambda msg=msg: msg)
+        for _ in answers:
+            wire.append(sender.recv(65536))
+        assert replay_link.sent == wire and replay_link.counters.sent == udp.counters.sent == 6
+        assert [f[4] for f in wire] == [0, 1, 2, 3, 4, 5] and wire[3][5:-2] == wire[0][5:-2]
     finally:
         sender.close()
         udp.close()
@@ -320,3 +330,36 @@ def test_the_comparison_on_arrays_gives_the_per_sample_figures_bit_for_bit():
     # AND the same tracks with a repeated time take the per-sample path (a dict keeps the last row)
     twice = Track.of([0, 0, 4], [(1.0, 2.0, 3.0), (4.0, 5.0, 6.0), (7.0, 8.0, 9.0)])
     assert not twice.regular() and twice.as_dict()[0] == (4.0, 5.0, 6.0)
+
+
+def test_a_packed_answer_is_the_frame_count_and_tap_call_of_its_message():
+    # GIVEN two replay links with taps, one sent messages, one their packed payloads
+    class Tap:
+        def __init__(self):
+            self.calls = []
+
+        def sent(self, data, msgs):
+            self.calls.append((data, [_fields(m) for m in msgs]))
+
+        def received(self, data, msgs):
+            pass
+
+    plain, packed = (ReplayLink(name="ap", source_system=1, source_component=1, peer=(1, 51)) for _ in range(2))
+    plain.tap, packed.tap = Tap(), Tap()
+    made = []
+    for k in range(300):
+        msg = hil.servo_output_raw(4000 + k, [1100 + 3 * k] * 6)
+        payload = FrameCodec(hil.mavlink2.MAVLink(None, 1, 1)).pack(msg)[10:-2]
+        plain.send(msg)
+        packed.send_packed(msg.id, payload, lambda msg=msg: made.append(msg) or msg)
+    # THEN the same bytes (sequence wrapping), counts and tap calls; the message made only for the tap
+    assert packed.sent == plain.sent and packed.counters == plain.counters and packed.tap.calls == plain.tap.calls
+    assert len(made) == 300
+    # AND without a tap no message is made; with signing the message goes through pymavlink's pack
+    packed.tap = None
+    packed.send_packed(msg.id, payload, lambda: made.append(msg) or msg)
+    assert len(made) == 300 and packed.sent[-1][10:-2] == payload
+    packed.mav.signing.sign_outgoing = True
+    packed.mav.signing.secret_key = bytes(32)
+    packed.send_packed(msg.id, payload, lambda: made.append(msg) or msg)
+    assert len(made) == 301 and packed.sent[-1][2] & 1  # signed (incompat flag)

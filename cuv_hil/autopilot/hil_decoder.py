@@ -30,6 +30,11 @@ _MG_TO_MPS2 = 9.80665 / 1000.0
 _IMU_BITS = hil.ACCEL_BITS | hil.GYRO_BITS  # an IMU sample needs both
 _MAG_BITS, _ABS_PRESSURE_BIT = hil.MAG_BITS, hil.ABS_PRESSURE_BIT
 _atan2, _remainder, _PI, _TAU = math.atan2, math.remainder, math.pi, math.tau
+# HIL_SENSOR's wire order, as ``sensor_sample_fields`` unpacks it (pymavlink's class says it)
+_SENSOR_WIRE = ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag", "abs_pressure",
+                "diff_pressure", "pressure_alt", "temperature", "fields_updated", "id")
+if tuple(hil.mavlink2.MAVLink_hil_sensor_message.ordered_fieldnames) != _SENSOR_WIRE:
+    raise ImportError("pymavlink's HIL_SENSOR wire order is not the one sensor_sample_fields reads")
 
 
 class HilDecoder:
@@ -50,7 +55,12 @@ class HilDecoder:
         ``hil.parse_hil_sensor``'s reading of ``fields_updated`` (accel and gyro each need all
         three bits, the magnetometer too, the pressure its bit), straight from the message's
         fields: this runs every 250 Hz tick, and the intermediate frame cost as much as the rest.
+        A message the link's codec handed on with its wire tuple (``_cuv_fields``, not yet read
+        otherwise) is read from the tuple: the same values.
         """
+        t = msg.__dict__.get("_cuv_fields")
+        if t is not None:
+            return self.sensor_sample_fields(t)
         f = msg.fields_updated
         if f & _IMU_BITS == _IMU_BITS:
             accel, gyro = (msg.xacc, msg.yacc, msg.zacc), (msg.xgyro, msg.ygyro, msg.zgyro)
@@ -64,6 +74,21 @@ class HilDecoder:
             heading = _PI if wrapped == -_PI else wrapped
         depth = (msg.abs_pressure - self._atmosphere_hpa) * _PA_PER_HPA / self._pa_per_m if f & _ABS_PRESSURE_BIT else None
         return msg.time_usec * 1000, accel, gyro, heading, depth  # (t_ns: hil.usec_to_t_ns)
+
+    def sensor_sample_fields(self, t: tuple) -> SensorSample:
+        """:meth:`sensor_sample` of HIL_SENSOR's unpacked payload (wire order, ``_SENSOR_WIRE``)."""
+        time_usec, xacc, yacc, zacc, xgyro, ygyro, zgyro, xmag, ymag, zmag, abs_pressure, _, _, _, f, _ = t
+        if f & _IMU_BITS == _IMU_BITS:
+            accel, gyro = (xacc, yacc, zacc), (xgyro, ygyro, zgyro)
+        else:
+            accel = gyro = None
+        heading = None
+        if f & _MAG_BITS == _MAG_BITS:
+            wrapped = _remainder(_atan2(-(ymag - 0.0 * zmag), xmag + 0.0 * (0.0 * ymag + zmag))
+                                 + self._declination_rad, _TAU)
+            heading = _PI if wrapped == -_PI else wrapped
+        depth = (abs_pressure - self._atmosphere_hpa) * _PA_PER_HPA / self._pa_per_m if f & _ABS_PRESSURE_BIT else None
+        return time_usec * 1000, accel, gyro, heading, depth
 
     def _level_heading_rad(self, mx: float, my: float, mz: float) -> float:
         """``geo.heading_from_mag`` of a level vehicle, the same floats: its roll and pitch terms with

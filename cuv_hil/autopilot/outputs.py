@@ -14,6 +14,7 @@ object and its packed bytes with ``hil.servo_output_raw``'s).
 
 from __future__ import annotations
 
+import struct
 from typing import Callable, Sequence
 
 import cuv_hil.mavlink  # noqa: F401  (MAVLINK20 before pymavlink's dialects are used)
@@ -67,14 +68,17 @@ def new_servo_output_raw(time_usec: int, pwm_us: Sequence[int]):
     return m
 
 
-def _servo_plan(out: OutputParams, pwm: PwmMapParams) -> Callable:
-    """The SERVO_OUTPUT_RAW encoder of one (output, PWM) configuration: ``(time_usec, duty_pct) -> message``.
+def _servo_plan(out: OutputParams, pwm: PwmMapParams) -> tuple[Callable, Callable]:
+    """The SERVO_OUTPUT_RAW encoders of one (output, PWM) configuration: ``(time_usec, duty_pct) -> message``
+    and ``(time_usec, duty_pct) -> payload`` (the message's packed, truncated payload, as the codec packs it).
 
     ``duty_pct_to_pwm_us`` per thruster, ``by_channel`` and :func:`new_servo_output_raw` written
     out as one generated function (the numbers of the configuration are its constants: a tick
-    then runs no loop and no lookups): the same floats and the same message object.
+    then runs no loop and no lookups): the same floats and the same message object. The payload
+    encoder computes the same values and packs them without a message object (the link frames
+    it, ``Link.send_packed``; the object is made only if someone reads it).
     """
-    lines = [
+    message = [
         "def encode(time_usec, duty):",
         "    h = NEW(HEADER)",  # MAVLink_header(ID), its __init__'s stores in its order
         "    h.mlen = 0",
@@ -99,14 +103,16 @@ def _servo_plan(out: OutputParams, pwm: PwmMapParams) -> Callable:
         "    m.time_usec = time_usec % U32",
         "    m.port = 0",
     ]
+    values = ["def payload(time_usec, duty):"]
     # (thruster, 1-based servo field, reversed): six distinct channels in 1..16 (OutputParams checks)
     routes = {c: (i, rev) for i, (rev, c) in enumerate(zip(pwm.reversed, out.channels))}
     for channel in range(1, 17):
         if channel not in routes:
-            lines.append(f"    m.servo{channel}_raw = 0")
+            message.append(f"    m.servo{channel}_raw = 0")
+            values.append(f"    s{channel} = 0")
             continue
         i, rev = routes[channel]
-        lines += [  # duty_pct_to_pwm_us: NaN -> neutral, clipped to +-100 %
+        clip = [  # duty_pct_to_pwm_us: NaN -> neutral, clipped to +-100 %
             f"    d = {'-' if rev else ''}duty[{i}]",
             "    if d != d:",
             "        d = 0.0",
@@ -114,16 +120,22 @@ def _servo_plan(out: OutputParams, pwm: PwmMapParams) -> Callable:
             "        d = -100.0",
             "    elif d > 100.0:",
             "        d = 100.0",
-            f"    m.servo{channel}_raw = round(NEUTRAL + d / 100.0 * FULL_SCALE)",
         ]
-    lines.append("    return m")
+        message += clip + [f"    m.servo{channel}_raw = round(NEUTRAL + d / 100.0 * FULL_SCALE)"]
+        values += clip + [f"    s{channel} = round(NEUTRAL + d / 100.0 * FULL_SCALE)"]
+    message.append("    return m")
+    # the codec's pack_frame arguments, in wire order (``ordered_fieldnames``), and its truncation
+    wire = ", ".join("time_usec % U32" if name == "time_usec" else "0" if name == "port" else f"s{name[5:-4]}"
+                     for name in _SERVO.ordered_fieldnames)
+    values.append(f'    return PACK({wire}).rstrip(b"\\x00") or b"\\x00"')
     namespace = {
         "NEW": _new, "CLS": _SERVO, "HEADER": _Header, "ID": _SERVO_ID, "FIELDNAMES": _SERVO_FIELDNAMES,
         "NAME": _SERVO_NAME, "INSTANCE_FIELD": _SERVO_INSTANCE_FIELD, "INSTANCE_OFFSET": _SERVO_INSTANCE_OFFSET,
-        "U32": _U32, "NEUTRAL": pwm.neutral_us, "FULL_SCALE": pwm.full_scale_us,
+        "U32": _U32, "NEUTRAL": pwm.neutral_us, "FULL_SCALE": pwm.full_scale_us, "PACK": _SERVO.unpacker.pack,
     }
-    exec(compile("\n".join(lines) + "\n", "<cuv_hil SERVO_OUTPUT_RAW encoder>", "exec"), namespace)  # noqa: S102
-    return namespace["encode"]
+    source = "\n".join(message) + "\n\n" + "\n".join(values) + "\n"
+    exec(compile(source, "<cuv_hil SERVO_OUTPUT_RAW encoder>", "exec"), namespace)  # noqa: S102
+    return namespace["encode"], namespace["payload"]
 
 
 class _ServoOutputRaw:
@@ -133,16 +145,30 @@ class _ServoOutputRaw:
     new, equal-valued or changed params objects: a new one is made when they are not the same).
     """
 
+    msg_id = _SERVO_ID
+
     def __init__(self) -> None:
         self._out: OutputParams | None = None
         self._pwm: PwmMapParams | None = None
         self._encode: Callable | None = None
+        self._payload: Callable | None = None
 
     def __call__(self, time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):
         if out is not self._out or pwm is not self._pwm:
-            self._encode = _servo_plan(out, pwm)
+            self._encode, self._payload = _servo_plan(out, pwm)
             self._out, self._pwm = out, pwm
         return self._encode(time_usec, duty_pct if armed else _OFF)
+
+    def payload(self, time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):
+        """The packed payload of the message ``__call__`` makes (what the codec packs of it), or
+        ``None`` if a value does not fit its field (the message then goes the way of pymavlink's pack)."""
+        if out is not self._out or pwm is not self._pwm:
+            self._encode, self._payload = _servo_plan(out, pwm)
+            self._out, self._pwm = out, pwm
+        try:
+            return self._payload(time_usec, duty_pct if armed else _OFF)
+        except struct.error:
+            return None
 
 
 def _servo_output_raw(time_usec: int, duty_pct: Sequence[float], armed: bool, out: OutputParams, pwm: PwmMapParams):

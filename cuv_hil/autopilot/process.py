@@ -109,6 +109,9 @@ class AutopilotProcess:
         self._profile_starts_ns = tuple(round(s.start_s * 1e9) for s in params.manual.profile)
         self._profile_thrusts = tuple(s.thrust_n for s in params.manual.profile)
         self._encode = ENCODERS[params.output.message]
+        # an encoder that packs the answer's payload itself: the link frames it (no message object a tick)
+        self._encode_payload = getattr(self._encode, "payload", None)
+        self._answer_args: tuple = ()
         self._schedule = [(round(r.at_s * 1e9), Mode[r.mode]) for r in params.mode_schedule]
         self._handlers: dict[int, Callable] = {
             hil.ID_HIL_SENSOR: self._on_sensor,
@@ -194,7 +197,11 @@ class AutopilotProcess:
         time_usec = msg.time_usec
         if time_usec == self._last_sensor_usec and self._last_answer is not None:
             self.counters.duplicates += 1
-            self.link.send(self._last_answer)
+            last = self._last_answer
+            if type(last) is bytes:  # a packed payload (of the message ``_answer_message`` makes)
+                self.link.send_packed(self._encode.msg_id, last, self._answer_message)
+            else:
+                self.link.send(last)
             return
         if time_usec < self._last_sensor_usec:
             self.counters.out_of_order += 1
@@ -216,12 +223,22 @@ class AutopilotProcess:
         params = self.params  # read per tick: a PARAM_SET may replace it
         allocation = params.navigation.allocation
         duty = self.duty_pct = thrusts_to_duty_pct(thrust, allocation.fit)
-        answer = self._encode(time_usec, duty, self.mode is not _DISARMED, params.output, allocation.pwm)  # .armed
-        self.link.send(answer)
+        args = (time_usec, duty, self.mode is not _DISARMED, params.output, allocation.pwm)  # .armed
+        answer = self._encode_payload(*args) if self._encode_payload is not None else None
+        if answer is not None:
+            self._answer_args = args
+            self.link.send_packed(self._encode.msg_id, answer, self._answer_message)
+        else:
+            answer = self._encode(*args)
+            self.link.send(answer)
         self._last_answer = answer
         self.counters.steps += 1
         if self.telemetry is not None:
             self.telemetry.step(self.t_ns, self.mode, self.thrust_n, duty, self.navigator)
+
+    def _answer_message(self):
+        """The message of the last answer sent as a packed payload (for a tap, or a signing link)."""
+        return self._encode(*self._answer_args)
 
     def _feed_sensor(self, msg, time_usec: int, decode: Callable) -> None:
         """A measurement of a tick not yet stepped; one of a re-sent tick is a duplicate."""

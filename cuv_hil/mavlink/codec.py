@@ -67,6 +67,11 @@ HOT_MESSAGE_IDS: tuple[int, ...] = (
 # The hot messages a link decodes only when read: the plant's truth reaches the autopilot every
 # tick but steers it only with perfect sensors (the tap logs its bytes, not its fields).
 LAZY_MESSAGE_IDS: tuple[int, ...] = (mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION,)
+# The hot messages a link hands on with their unpacked wire tuple (``_cuv_fields``, wire order) and
+# lazy fields: the autopilot's tick reads HIL_SENSOR's fields from the tuple, nobody else reads
+# them (the tap its bytes and ``time_usec``, set at once with the fields a class attribute shadows).
+TUPLE_MESSAGE_IDS: tuple[int, ...] = (mavlink2.MAVLINK_MSG_ID_HIL_SENSOR,)
+_EAGER_FIELDS = ("time_usec",)  # read by the link tap's clock (``telemetry.hil_sensor_time_ns``)
 
 Packer = Callable[[object, int, int, int], bytes]  # (message, seq, sysid, compid) -> frame
 Decoder = Callable[[bytes, int, int], object]  # (frame, payload length, CRC) -> message
@@ -76,7 +81,8 @@ class MessageSpec:
     """One message's generated packer and builder (from its pymavlink class)."""
 
     __slots__ = ("msg_id", "cls", "size", "crc_extra", "unpack", "pad", "pack_frame", "decode", "decode_lazy",
-                 "decode_fields", "fill", "lazy_ok")
+                 "decode_fields", "fill", "lazy_ok", "frame_payload",
+                 "decode_tuple")
 
     def __init__(self, cls: type) -> None:
         self.msg_id = cls.id
@@ -85,7 +91,8 @@ class MessageSpec:
         self.crc_extra = bytes((cls.crc_extra,))
         self.unpack = cls.unpacker.unpack
         self.pad = bytes(self.size)
-        self.pack_frame, self.decode, self.decode_lazy, self.decode_fields, self.fill = _generate(cls)
+        (self.pack_frame, self.decode, self.decode_lazy, self.decode_fields, self.fill, self.frame_payload,
+         self.decode_tuple) = _generate(cls)
         # a field named as a class attribute (RAW_IMU's ``id``) would read the class's until decoded
         self.lazy_ok = not any(hasattr(cls, name) for name in cls.fieldnames)
         assert not any(hasattr(cls, name) for name in _LATER_ATTRIBUTES), cls.msgname  # pymavlink sets them per object
@@ -109,7 +116,7 @@ _LATER_ATTRIBUTES = {
 }
 
 
-def _generate(cls: type) -> tuple[Packer, Decoder, Decoder, Callable[[object], None]]:
+def _generate(cls: type) -> tuple[Packer, Decoder, Decoder, Decoder, Callable[[object], None], Callable, Decoder]:
     """Source for the packer, the decoders and the lazy filler, compiled once (as mavgen writes pymavlink's)."""
     values: list[str] = []  # the packer's struct arguments, as pymavlink's generated pack() passes them
     fields: dict[str, str] = {}  # each field's value in the decoder, as pymavlink's decode() makes it
@@ -130,6 +137,10 @@ def _generate(cls: type) -> tuple[Packer, Decoder, Decoder, Callable[[object], N
     # Attributes set one by one in the order pymavlink's __init__s set them (the header's too):
     # CPython then keeps them inline with the class's shared keys (a whole __dict__ is twice as slow).
     field_lines = "".join(f"\n    m.{name} = {fields[name]}" for name in cls.fieldnames)
+    # the tuple decoder's fields set at once: those a class attribute would shadow (RAW_IMU's and
+    # HIL_SENSOR's ``id``) and those the tap reads
+    eager_lines = "".join(f"\n    m.{name} = {fields[name]}" for name in cls.fieldnames
+                          if hasattr(cls, name) or name in _EAGER_FIELDS)
     fill_lines = "".join(f"\n    if {name!r} not in d:\n        m.{name} = {fields[name]}" for name in cls.fieldnames)
     # pymavlink's decode: the header from the frame, the payload zero-padded to the message's size
     meta = """
@@ -164,6 +175,10 @@ def pack_frame(m, seq, sysid, compid):
     frame = FRAME_HEAD(0xFD, len(p), 0, 0, seq, sysid, compid, ID_BYTES) + p
     return frame + CRC(EXTRA, CRC(frame[1:])).to_bytes(2, "little")
 
+def frame_payload(p, seq, sysid, compid):
+    frame = FRAME_HEAD(0xFD, len(p), 0, 0, seq, sysid, compid, ID_BYTES) + p
+    return frame + CRC(EXTRA, CRC(frame[1:])).to_bytes(2, "little")
+
 def decode(frame, mlen, crc):
     t = UNPACK_FROM(frame, 10) if mlen == SIZE else UNPACK(frame[10:-2] + PAD[mlen:]){meta}{field_lines}
     return m
@@ -179,8 +194,16 @@ def decode_fields(frame, mlen, crc):
     m._cuv_undecoded = True
     return m
 
+def decode_tuple(frame, mlen, crc):
+    t = UNPACK_FROM(frame, 10) if mlen == SIZE else UNPACK(frame[10:-2] + PAD[mlen:]){header}
+    m._msgbuf = bytearray(frame){eager_lines}
+    m._cuv_fields = t
+    m._cuv_undecoded = True
+    return m
+
 def fill(m):
-    msgbuf, mlen, d = m._msgbuf, m._header.mlen, m.__dict__{meta_fill_lines}
+    msgbuf, mlen, d = m._msgbuf, m._header.mlen, m.__dict__
+    d.pop("_cuv_fields", None){meta_fill_lines}
     t = UNPACK(bytes(msgbuf[10:10 + mlen]) + PAD[mlen:]){fill_lines}
 """
     namespace = {
@@ -203,7 +226,8 @@ def fill(m):
         "INSTANCE_OFFSET": cls.instance_offset,
     }
     exec(compile(source, f"<cuv_hil generated MAVLink codec {cls.msgname}>", "exec"), namespace)  # noqa: S102
-    return namespace["pack_frame"], namespace["decode"], namespace["decode_lazy"], namespace["decode_fields"], namespace["fill"]
+    return (namespace["pack_frame"], namespace["decode"], namespace["decode_lazy"], namespace["decode_fields"],
+            namespace["fill"], namespace["frame_payload"], namespace["decode_tuple"])
 
 
 def _install_decode_on_read(spec: MessageSpec) -> None:
@@ -256,19 +280,24 @@ class FrameCodec:
         message_ids: Iterable[int] = HOT_MESSAGE_IDS,
         lazy_ids: Iterable[int] = (),
         lazy_rest: bool = False,
+        tuple_ids: Iterable[int] = (),
     ) -> None:
         self._mav = mav
         specs = [spec_for(i) for i in message_ids]
         lazy = {i for i in lazy_ids if spec_for(i).lazy_ok}  # the others' fields are decoded at once
         self._by_class = {s.cls: s.pack_frame for s in specs}
+        self._framers = {s.msg_id: s.frame_payload for s in specs}
         # id -> (decoder, the message's size, its CRC_EXTRA): a lazy message's fields wait for a read;
         # with ``lazy_rest``, every message's attributes but its header, bytes and fields do too
+        # ``tuple_ids``: the header, bytes, wire tuple and the fields that cannot wait at once, the rest at a read
+        tuples = set(tuple_ids)
         self._decoders = {
-            s.msg_id: (s.decode_lazy if s.msg_id in lazy else s.decode_fields if lazy_rest else s.decode, s.size, s.crc_extra)
+            s.msg_id: (s.decode_tuple if s.msg_id in tuples else s.decode_lazy if s.msg_id in lazy
+                       else s.decode_fields if lazy_rest else s.decode, s.size, s.crc_extra)
             for s in specs
         }
         for s in specs:
-            if s.msg_id in lazy or lazy_rest:
+            if s.msg_id in lazy or s.msg_id in tuples or lazy_rest:
                 _install_decode_on_read(s)
         # pymavlink skips the CRC check when its flag (MAV_IGNORE_CRC at its import) is set:
         # leave such a process to pymavlink
@@ -284,6 +313,16 @@ class FrameCodec:
             return pack_frame(msg, mav.seq, mav.srcSystem, mav.srcComponent)
         except Exception:  # a value out of range, a short array, an id > 255: pymavlink's own error (or frame)
             return msg.pack(mav)
+
+    def pack_payload(self, msg_id: int, payload: bytes) -> bytes | None:
+        """The frame of a hot message whose payload is packed and truncated already (``pack`` of the
+        message with these fields gives the same bytes), with ``mav.seq``; ``None`` when the
+        message must go through ``pack`` (signing, or not a hot message)."""
+        mav = self._mav
+        frame_payload = self._framers.get(msg_id)
+        if frame_payload is None or mav.signing.sign_outgoing:
+            return None
+        return frame_payload(payload, mav.seq, mav.srcSystem, mav.srcComponent)
 
     def parse(self, data: bytes) -> list | None:
         """The messages of a buffer of whole hot frames, or ``None``: then pymavlink parses it all."""

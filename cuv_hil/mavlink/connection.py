@@ -24,14 +24,14 @@ import select
 import socket
 import time
 from dataclasses import asdict, dataclass
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before mavutil is imported)
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from cuv_hil.errors import UserError
-from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, FrameCodec
+from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, TUPLE_MESSAGE_IDS, FrameCodec
 
 MAVLinkMessage = mavlink2.MAVLink_message
 _STREAM_READ = 65536
@@ -117,7 +117,7 @@ class Link:
             self._conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_RCVBUF_BYTES)
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
-        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True)
+        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
         self._pollers: dict[tuple[int, ...], select.poll] = {}
         self._spin_pause = 0  # waits left that do not spin (after a spin that ran out)
         self._spin_backoff = 1  # the pause after the next spin that runs out (doubles while they do)
@@ -146,6 +146,21 @@ class Link:
             self.counters.sent += 1
             if self.tap is not None:
                 self.tap.sent(data, (msg,))
+
+    def send_packed(self, msg_id: int, payload: bytes, message: Callable[[], MAVLinkMessage]) -> None:
+        """``send(message())`` for a hot message whose payload its encoder packed already (the
+        answer of every tick): the same frame and counts; ``message()`` is made only for the tap
+        (or for ``send`` itself when the codec cannot frame the payload: signing)."""
+        data = self._codec.pack_payload(msg_id, payload)
+        if data is None:
+            self.send(message())
+            return
+        mav = self._mav
+        mav.seq = (mav.seq + 1) & 0xFF
+        if self.write_bytes(data):
+            self.counters.sent += 1
+            if self.tap is not None:
+                self.tap.sent(data, (message(),))
 
     def send_many(self, msgs: Sequence[MAVLinkMessage]) -> None:
         """Write the messages as one write (one datagram on UDP: a tick's messages travel together)."""

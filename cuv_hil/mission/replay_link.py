@@ -9,12 +9,12 @@ socket, a poll and a kernel round trip per datagram.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Sequence
 
 import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink's dialects are used)
 from pymavlink.dialects.v20 import common as mavlink2
 
-from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, FrameCodec
+from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, TUPLE_MESSAGE_IDS, FrameCodec
 from cuv_hil.mavlink.connection import LinkCounters, LinkTap, pack_frames
 
 
@@ -36,7 +36,7 @@ class ReplayLink:
         self.sent: list[bytes] = []
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
-        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True)
+        self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
 
     @property
     def mav(self) -> mavlink2.MAVLink:
@@ -59,6 +59,19 @@ class ReplayLink:
         self.counters.sent += 1
         if self.tap is not None:
             self.tap.sent(data, (msg,))
+
+    def send_packed(self, msg_id: int, payload: bytes, message: Callable[[], object]) -> None:
+        """``send(message())`` for a payload packed already, as ``Link.send_packed``."""
+        data = self._codec.pack_payload(msg_id, payload)
+        if data is None:
+            self.send(message())
+            return
+        mav = self._mav
+        mav.seq = (mav.seq + 1) & 0xFF
+        self.sent.append(data)
+        self.counters.sent += 1
+        if self.tap is not None:
+            self.tap.sent(data, (message(),))
 
     def send_many(self, msgs: Sequence) -> None:
         data = pack_frames(self._codec, self._mav, msgs)
