@@ -195,20 +195,23 @@ class AutopilotProcess:
 
     def _on_sensor(self, msg) -> None:
         time_usec = msg.time_usec
-        if time_usec == self._last_sensor_usec and self._last_answer is not None:
-            self.counters.duplicates += 1
-            last = self._last_answer
-            if type(last) is bytes:  # a packed payload (of the message ``_answer_message`` makes)
-                self.link.send_packed(self._encode.msg_id, last, self._answer_message)
-            else:
-                self.link.send(last)
-            return
-        if time_usec < self._last_sensor_usec:
-            self.counters.out_of_order += 1
-            return
+        last_usec = self._last_sensor_usec
+        if time_usec <= last_usec:
+            if time_usec < last_usec:
+                self.counters.out_of_order += 1
+                return
+            if self._last_answer is not None:
+                self.counters.duplicates += 1
+                last = self._last_answer
+                if type(last) is bytes:  # a packed payload (of the message ``_answer_message`` makes)
+                    self.link.send_packed(self._encode.msg_id, last, self._answer_message)
+                else:
+                    self.link.send(last)
+                return
         self._last_sensor_usec = time_usec
-        self.t_ns = hil.usec_to_t_ns(time_usec)
-        if not self.params.perfect_sensors:  # with perfect sensors, HIL_STATE_QUATERNION fed them
+        self.t_ns = t_ns = time_usec * 1000  # hil.usec_to_t_ns (a call less per tick)
+        params = self.params  # read per tick: a PARAM_SET may replace it
+        if not params.perfect_sensors:  # with perfect sensors, HIL_STATE_QUATERNION fed them
             sample = self.decoder.sensor_sample(msg)
             update_sample = getattr(self.navigator, "update_sample", None)
             if update_sample is not None:  # the tick's IMU, heading and depth in one call, no Measurement objects
@@ -216,15 +219,15 @@ class AutopilotProcess:
             else:
                 for m in sample_measurements(sample):
                     self._feed(m)
-        t_ns = self.t_ns
-        while self._schedule and self._schedule[0][0] <= t_ns:
-            self.request_mode(self._schedule.pop(0)[1])
+        schedule = self._schedule
+        while schedule and schedule[0][0] <= t_ns:
+            self.request_mode(schedule.pop(0)[1])
         thrust = self.thrust_n = self._thrust_demand_n(t_ns)
-        params = self.params  # read per tick: a PARAM_SET may replace it
         allocation = params.navigation.allocation
         duty = self.duty_pct = thrusts_to_duty_pct(thrust, allocation.fit)
         args = (time_usec, duty, self.mode is not _DISARMED, params.output, allocation.pwm)  # .armed
-        answer = self._encode_payload(*args) if self._encode_payload is not None else None
+        encode_payload = self._encode_payload
+        answer = encode_payload(*args) if encode_payload is not None else None
         if answer is not None:
             self._answer_args = args
             self.link.send_packed(self._encode.msg_id, answer, self._answer_message)
@@ -234,7 +237,7 @@ class AutopilotProcess:
         self._last_answer = answer
         self.counters.steps += 1
         if self.telemetry is not None:
-            self.telemetry.step(self.t_ns, self.mode, self.thrust_n, duty, self.navigator)
+            self.telemetry.step(t_ns, self.mode, thrust, duty, self.navigator)
 
     def _answer_message(self):
         """The message of the last answer sent as a packed payload (for a tap, or a signing link)."""
