@@ -363,3 +363,60 @@ def test_a_packed_answer_is_the_frame_count_and_tap_call_of_its_message():
     packed.mav.signing.secret_key = bytes(32)
     packed.send_packed(msg.id, payload, lambda: made.append(msg) or msg)
     assert len(made) == 301 and packed.sent[-1][2] & 1  # signed (incompat flag)
+
+
+def test_a_message_the_process_ignores_is_counted_but_not_made_unless_a_tap_logs():
+    # GIVEN ticks with the plant's truth (and a stranger's), on links told the truth goes unread, and on one not told
+    plant, stranger = mavlink2.MAVLink(None, 1, 51), mavlink2.MAVLink(None, 7, 9)
+
+    def frames(mav, *msgs) -> bytes:
+        out = b""
+        for m in msgs:
+            out += bytes(m.pack(mav))
+            mav.seq = (mav.seq + 1) & 0xFF
+        return out
+
+    truth = hil.hil_state_quaternion(4000, euler_rad=(0.0, 0.0, 0.3), rates_rads=(0.0, 0.0, 0.0), lat_deg=-43.6, lon_deg=172.7,
+                                     alt_m=0.0, vel_ned_mps=(0.0, 0.0, 0.0), accel_body_mps2=(0.0, 0.0, -9.81))
+    sensor = hil.hil_sensor(4000, accel_mps2=(0.1, 0.0, -9.81))
+    datagrams = [frames(plant, truth, sensor), frames(stranger, truth), frames(plant, truth),
+                 frames(plant, truth, sensor)[:-3], frames(plant, sensor)] * 3
+    port = free_udp_port()
+    udp = Link(f"udpin:127.0.0.1:{port}", name="ap", source_system=1, source_component=1, peer=(1, 51))
+    told, plain = (ReplayLink(name="ap", source_system=1, source_component=1, peer=(1, 51)) for _ in range(2))
+    told.set_unread((hil.ID_HIL_STATE_QUATERNION,))
+    udp.set_unread((hil.ID_HIL_STATE_QUATERNION,))
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sender.connect(("127.0.0.1", port))
+        skipped = 0
+        for k, data in enumerate(datagrams):
+            # WHEN the same datagram reaches each (a tap on the told replay link for the last third)
+            if k == 10:
+                told.tap = plain.tap = _NullTap()
+            sender.send(data)
+            assert udp.wait(2.0)
+            got_udp, got_told, got_plain = udp.receive(), told.feed(data), plain.feed(data)
+            # THEN the same counts; the truth handed on only while a tap logs (the sensor always)
+            assert told.counters == plain.counters == udp.counters
+            every = [_fields(m) for m in got_plain]
+            unread = [f for f in every if f[0] != "HIL_STATE_QUATERNION"]
+            told_fields = [_fields(m) for m in got_told]
+            assert [f for f in told_fields if f[0] != "HIL_STATE_QUATERNION"] == unread
+            if told.tap is None:  # (a datagram the fast codec refuses goes to pymavlink whole: its truth is handed on)
+                assert [_fields(m) for m in got_udp] == told_fields
+                skipped += len(every) - len(told_fields)
+            else:
+                assert told_fields == every
+        assert skipped == 4 and plain.counters.unexpected_source == 3 and plain.counters.bad == 3
+    finally:
+        sender.close()
+        udp.close()
+
+
+class _NullTap:
+    def sent(self, data, msgs) -> None:
+        pass
+
+    def received(self, data, msgs) -> None:
+        self.last = (data, list(msgs))

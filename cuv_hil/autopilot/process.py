@@ -129,6 +129,9 @@ class AutopilotProcess:
         self.duty_pct: Six = tuple(thrust_to_duty_pct(f, fit) for f in _ZERO6)  # of thrust_n, as last sent
         self._heard_ns: int | None = None  # io_clock time of the last message from the plant
         self._lost = False
+        set_unread = getattr(link, "set_unread", None)
+        if set_unread is not None and not params.perfect_sensors:  # (not a runtime parameter)
+            set_unread((hil.ID_HIL_STATE_QUATERNION,))  # _on_truth would do nothing with it
         self.request_mode(params.start_mode)  # a refusal leaves DISARMED and says why in last_refusal
 
     # ------------------------------------------------------------------ loop

@@ -299,6 +299,8 @@ class FrameCodec:
         for s in specs:
             if s.msg_id in lazy or s.msg_id in tuples or lazy_rest:
                 _install_decode_on_read(s)
+        self._skipping = self._decoders  # the table of ``parse(skip=True)`` (``set_unread``)
+        self.skipped: list[tuple[int, int]] = []  # the (system, component) of the frames the last skipping parse left
         # pymavlink skips the CRC check when its flag (MAV_IGNORE_CRC at its import) is set:
         # leave such a process to pymavlink
         self._parse_enabled = not mavlink2.MAVLINK_IGNORE_CRC
@@ -324,13 +326,27 @@ class FrameCodec:
             return None
         return frame_payload(payload, mav.seq, mav.srcSystem, mav.srcComponent)
 
-    def parse(self, data: bytes) -> list | None:
-        """The messages of a buffer of whole hot frames, or ``None``: then pymavlink parses it all."""
+    def set_unread(self, msg_ids: Iterable[int]) -> None:
+        """Messages nobody reads unless a tap logs them (the truth of an autopilot that steers by
+        its sensors): ``parse(skip=True)`` checks their frames but makes no object of them, and
+        leaves their senders in ``skipped`` for the link's counts."""
+        unread = set(msg_ids)
+        self._skipping = {i: (None, e[1], e[2]) if i in unread else e for i, e in self._decoders.items()}
+
+    def parse(self, data: bytes, skip: bool = False) -> list | None:
+        """The messages of a buffer of whole hot frames, or ``None``: then pymavlink parses it all.
+
+        ``skip``: the frames of the ``set_unread`` messages are checked as any, and their
+        (system, component) put in ``skipped`` instead of a message in the answer."""
         if not self._parse_enabled or self._mav.signing.secret_key is not None:
             return None
         if type(data) is not bytes:  # a bytearray or memoryview: the decoders slice and concatenate bytes
             data = bytes(data)
-        decoders = self._decoders
+        if skip:
+            decoders = self._skipping
+            skipped = self.skipped = []
+        else:
+            decoders = self._decoders
         out = []
         pos = 0
         n = len(data)
@@ -346,6 +362,10 @@ class FrameCodec:
             crc = frame[-2] | frame[-1] << 8
             if mcrf4xx(entry[2], mcrf4xx(frame[1:-2])) != crc:
                 return None
-            out.append(entry[0](frame, mlen, crc))
+            decode = entry[0]
+            if decode is not None:
+                out.append(decode(frame, mlen, crc))
+            else:
+                skipped.append((frame[5], frame[6]))
             pos = end
         return out

@@ -119,6 +119,7 @@ class Link:
         self._mav.robust_parsing = True
         self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
         self._pollers: dict[tuple[int, ...], select.poll] = {}
+        self._unread = False
         self._spin_pause = 0  # waits left that do not spin (after a spin that ran out)
         self._spin_backoff = 1  # the pause after the next spin that runs out (doubles while they do)
         self.spin_misses = 0  # spins that ran out or found the core contended (wall-time dependent: not in the run's counters)
@@ -132,6 +133,13 @@ class Link:
     def local_port(self) -> int | None:
         """The local UDP port (a ``udpout:`` link's port is chosen by the OS); None otherwise."""
         return self._conn.port.getsockname()[1] if self._datagrams else None
+
+    def set_unread(self, msg_ids: Sequence[int]) -> None:
+        """Messages the reader ignores (the autopilot's truth when it steers by its sensors): while
+        no tap logs the link, their frames are checked and counted as received, but not made into
+        messages nor handed on by ``receive``."""
+        self._codec.set_unread(msg_ids)
+        self._unread = bool(msg_ids)
 
     # ------------------------------------------------------------------ sending
 
@@ -327,10 +335,17 @@ class Link:
     def _parse(self, data: bytes, out: list[MAVLinkMessage]) -> None:
         mav = self._mav
         # Whole good hot frames with nothing of a stream's earlier read pending: the fast codec.
-        msgs = self._codec.parse(data) if len(mav.buf) == mav.buf_index else None
+        skip = self._unread and self.tap is None  # a tap logs every message's bytes
+        msgs = (self._codec.parse(data, True) if skip else self._codec.parse(data)) if len(mav.buf) == mav.buf_index else None
         peer = self.peer
         if msgs is not None:  # the codec's: no bad data, no unknown message, only the source to check
             counters = self.counters
+            if skip and self._codec.skipped:  # counted as the messages they are, handed to nobody
+                for source in self._codec.skipped:
+                    if peer is None or source == peer:
+                        counters.received += 1
+                    else:
+                        counters.unexpected_source += 1
             if peer is None:
                 out.extend(msgs)
                 counters.received += len(msgs)

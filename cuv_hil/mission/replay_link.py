@@ -34,6 +34,7 @@ class ReplayLink:
         self.counters = LinkCounters()
         self.tap: LinkTap | None = None
         self.sent: list[bytes] = []
+        self._unread = False
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
         self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
@@ -41,6 +42,11 @@ class ReplayLink:
     @property
     def mav(self) -> mavlink2.MAVLink:
         return self._mav
+
+    def set_unread(self, msg_ids) -> None:
+        """As ``Link.set_unread``: messages the process ignores are counted but not made while no tap logs."""
+        self._codec.set_unread(msg_ids)
+        self._unread = bool(msg_ids)
 
     @property
     def local_port(self) -> None:
@@ -94,9 +100,16 @@ class ReplayLink:
         counters = self.counters
         mav = self._mav
         # whole good frames of the HIL messages, nothing pending (as Link); None: pymavlink parses
-        msgs = self._codec.parse(data) if len(mav.buf) == mav.buf_index else None
+        skip = self._unread and self.tap is None  # a tap logs every message's bytes
+        msgs = (self._codec.parse(data, True) if skip else self._codec.parse(data)) if len(mav.buf) == mav.buf_index else None
         if msgs is not None:  # the codec's: no bad data, no unknown message, only the source to check
             system, component = self.peer
+            if skip and self._codec.skipped:  # counted as the messages they are, handed to nobody
+                for source in self._codec.skipped:
+                    if source == self.peer:
+                        counters.received += 1
+                    else:
+                        counters.unexpected_source += 1
             for msg in msgs:
                 header = msg._header
                 if header.srcSystem == system and header.srcComponent == component:
