@@ -215,7 +215,9 @@ class AutopilotProcess:
         self.t_ns = t_ns = time_usec * 1000  # hil.usec_to_t_ns (a call less per tick)
         params = self.params  # read per tick: a PARAM_SET may replace it
         if not params.perfect_sensors:  # with perfect sensors, HIL_STATE_QUATERNION fed them
-            sample = self.decoder.sensor_sample(msg)
+            fields = msg.__dict__.get("_cuv_fields")  # the link's wire tuple (sensor_sample's own test, a call less)
+            decoder = self.decoder
+            sample = decoder.sensor_sample_fields(fields) if fields is not None else decoder.sensor_sample(msg)
             update_sample = getattr(self.navigator, "update_sample", None)
             if update_sample is not None:  # the tick's IMU, heading and depth in one call, no Measurement objects
                 self.counters.measurements += update_sample(sample)

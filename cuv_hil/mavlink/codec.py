@@ -316,6 +316,11 @@ class FrameCodec:
         except Exception:  # a value out of range, a short array, an id > 255: pymavlink's own error (or frame)
             return msg.pack(mav)
 
+    def framer(self, msg_id: int) -> Callable[[bytes, int, int, int], bytes] | None:
+        """``pack_payload``'s framing of ``msg_id`` as a function ``(payload, seq, sysid, compid) -> frame``
+        for a link's hot answer (the caller checks ``mav.signing.sign_outgoing``); None if not a hot message."""
+        return self._framers.get(msg_id)
+
     def pack_payload(self, msg_id: int, payload: bytes) -> bytes | None:
         """The frame of a hot message whose payload is packed and truncated already (``pack`` of the
         message with these fields gives the same bytes), with ``mav.seq``; ``None`` when the

@@ -41,6 +41,9 @@ _SPIN_CONTENDED_MIN_S = 50e-6  # a spin shorter than this never counts as conten
 _READABLE = select.POLLIN | select.POLLPRI | select.POLLERR | select.POLLHUP  # what select() calls readable
 
 
+_NO_FRAMER = object()  # send_packed: a message the codec does not frame
+
+
 @dataclass
 class LinkCounters:
     sent: int = 0  # messages written
@@ -120,6 +123,7 @@ class Link:
         self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
         self._pollers: dict[tuple[int, ...], select.poll] = {}
         self._unread = False
+        self._framers: dict[int, Callable] = {}  # send_packed's, by message id
         self._spin_pause = 0  # waits left that do not spin (after a spin that ran out)
         self._spin_backoff = 1  # the pause after the next spin that runs out (doubles while they do)
         self.spin_misses = 0  # spins that ran out or found the core contended (wall-time dependent: not in the run's counters)
@@ -159,11 +163,14 @@ class Link:
         """``send(message())`` for a hot message whose payload its encoder packed already (the
         answer of every tick): the same frame and counts; ``message()`` is made only for the tap
         (or for ``send`` itself when the codec cannot frame the payload: signing)."""
-        data = self._codec.pack_payload(msg_id, payload)
-        if data is None:
+        mav = self._mav
+        frame_payload = self._framers.get(msg_id)
+        if frame_payload is None:
+            frame_payload = self._framers[msg_id] = self._codec.framer(msg_id) or _NO_FRAMER
+        if frame_payload is _NO_FRAMER or mav.signing.sign_outgoing:
             self.send(message())
             return
-        mav = self._mav
+        data = frame_payload(payload, mav.seq, mav.srcSystem, mav.srcComponent)  # codec.pack_payload, a call less
         mav.seq = (mav.seq + 1) & 0xFF
         if self.write_bytes(data):
             self.counters.sent += 1

@@ -18,6 +18,9 @@ from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, TUPLE_MESSAGE_IDS, FrameCode
 from cuv_hil.mavlink.connection import LinkCounters, LinkTap, pack_frames
 
 
+_NO_FRAMER = object()  # send_packed: a message the codec does not frame
+
+
 class ReplayLink:
     """A ``Link`` for ``AutopilotProcess`` whose input is fed (``feed``) and whose output is kept (``sent``).
 
@@ -35,6 +38,7 @@ class ReplayLink:
         self.tap: LinkTap | None = None
         self.sent: list[bytes] = []
         self._unread = False
+        self._framers: dict[int, Callable] = {}  # send_packed's, by message id
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
         self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
@@ -68,11 +72,14 @@ class ReplayLink:
 
     def send_packed(self, msg_id: int, payload: bytes, message: Callable[[], object]) -> None:
         """``send(message())`` for a payload packed already, as ``Link.send_packed``."""
-        data = self._codec.pack_payload(msg_id, payload)
-        if data is None:
+        mav = self._mav
+        frame_payload = self._framers.get(msg_id)
+        if frame_payload is None:
+            frame_payload = self._framers[msg_id] = self._codec.framer(msg_id) or _NO_FRAMER
+        if frame_payload is _NO_FRAMER or mav.signing.sign_outgoing:
             self.send(message())
             return
-        mav = self._mav
+        data = frame_payload(payload, mav.seq, mav.srcSystem, mav.srcComponent)  # codec.pack_payload, a call less
         mav.seq = (mav.seq + 1) & 0xFF
         self.sent.append(data)
         self.counters.sent += 1
