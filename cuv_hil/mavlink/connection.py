@@ -74,6 +74,20 @@ def pack_frames(codec, mav: mavlink2.MAVLink, msgs: Sequence[MAVLinkMessage]) ->
     return b"".join(frames)
 
 
+def packed_frame(codec, framers: dict[int, Callable], mav: mavlink2.MAVLink, msg_id: int, payload: bytes) -> bytes | None:
+    """The frame of a hot message's payload its encoder packed already, with the next sequence
+    number of ``mav``; None (nothing advanced) when the codec does not frame it or signing is
+    on: the caller then sends the message itself. ``framers``: the link's cache, by message id."""
+    frame_payload = framers.get(msg_id)
+    if frame_payload is None:
+        frame_payload = framers[msg_id] = codec.framer(msg_id) or _NO_FRAMER
+    if frame_payload is _NO_FRAMER or mav.signing.sign_outgoing:
+        return None
+    data = frame_payload(payload, mav.seq, mav.srcSystem, mav.srcComponent)  # codec.pack_payload, a call less
+    mav.seq = (mav.seq + 1) & 0xFF
+    return data
+
+
 def _is_loopback(host: str) -> bool:
     try:
         return host == "localhost" or ipaddress.ip_address(host).is_loopback
@@ -163,15 +177,10 @@ class Link:
         """``send(message())`` for a hot message whose payload its encoder packed already (the
         answer of every tick): the same frame and counts; ``message()`` is made only for the tap
         (or for ``send`` itself when the codec cannot frame the payload: signing)."""
-        mav = self._mav
-        frame_payload = self._framers.get(msg_id)
-        if frame_payload is None:
-            frame_payload = self._framers[msg_id] = self._codec.framer(msg_id) or _NO_FRAMER
-        if frame_payload is _NO_FRAMER or mav.signing.sign_outgoing:
+        data = packed_frame(self._codec, self._framers, self._mav, msg_id, payload)
+        if data is None:
             self.send(message())
             return
-        data = frame_payload(payload, mav.seq, mav.srcSystem, mav.srcComponent)  # codec.pack_payload, a call less
-        mav.seq = (mav.seq + 1) & 0xFF
         if self.write_bytes(data):
             self.counters.sent += 1
             if self.tap is not None:

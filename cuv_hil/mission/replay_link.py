@@ -15,10 +15,7 @@ import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink's dialect
 from pymavlink.dialects.v20 import common as mavlink2
 
 from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, TUPLE_MESSAGE_IDS, FrameCodec
-from cuv_hil.mavlink.connection import LinkCounters, LinkTap, pack_frames
-
-
-_NO_FRAMER = object()  # send_packed: a message the codec does not frame
+from cuv_hil.mavlink.connection import LinkCounters, LinkTap, pack_frames, packed_frame
 
 
 class ReplayLink:
@@ -72,15 +69,10 @@ class ReplayLink:
 
     def send_packed(self, msg_id: int, payload: bytes, message: Callable[[], object]) -> None:
         """``send(message())`` for a payload packed already, as ``Link.send_packed``."""
-        mav = self._mav
-        frame_payload = self._framers.get(msg_id)
-        if frame_payload is None:
-            frame_payload = self._framers[msg_id] = self._codec.framer(msg_id) or _NO_FRAMER
-        if frame_payload is _NO_FRAMER or mav.signing.sign_outgoing:
+        data = packed_frame(self._codec, self._framers, self._mav, msg_id, payload)
+        if data is None:
             self.send(message())
             return
-        data = frame_payload(payload, mav.seq, mav.srcSystem, mav.srcComponent)  # codec.pack_payload, a call less
-        mav.seq = (mav.seq + 1) & 0xFF
         self.sent.append(data)
         self.counters.sent += 1
         if self.tap is not None:
