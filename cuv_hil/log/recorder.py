@@ -390,10 +390,10 @@ class Recorder:
         the message was dropped (degraded recorder).
         """
         with self._lock:
-            if self._pending:
-                self._pack()
             channel = self._channels.get(topic)
             if channel is None:
+                if self._pending:  # the records so far before the new channel's record (as channel() does)
+                    self._pack()
                 if any(key[0] == topic for key in self._link_channels):
                     raise LogSchemaError(f"topic {topic!r} holds compact link bytes, not {schema_name or 'JSON'}")
                 if topic in self._packed:
@@ -440,9 +440,11 @@ class Recorder:
             raise LogSchemaError(f"write_raw: protocol must be one of {sorted(_PROTOCOLS)}, direction rx|tx")
         message = link_bytes(protocol, link, direction, data, ids)
         with self._lock:
-            if self._pending:
-                self._pack()
-            channel = self._channels.get(topic) or self._declare(topic, LINK_BYTES, None)
+            channel = self._channels.get(topic)
+            if channel is None:
+                if self._pending:  # the records so far before the new channel's record
+                    self._pack()
+                channel = self._declare(topic, LINK_BYTES, None)
             if channel.schema_name != LINK_BYTES:
                 raise LogSchemaError(f"topic {topic!r} has schema {channel.schema_name!r}, not {LINK_BYTES!r}")
             return self._queue_one(channel.id, t_ns, orjson.dumps(message), t_ns if publish_ns is None else publish_ns)
