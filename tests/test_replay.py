@@ -365,6 +365,30 @@ def test_a_packed_answer_is_the_frame_count_and_tap_call_of_its_message():
     assert len(made) == 301 and packed.sent[-1][2] & 1  # signed (incompat flag)
 
 
+def test_a_packed_answer_is_not_made_for_a_tap_that_only_counts_it():
+    # GIVEN a replay link whose tap counts the messages of each write, as the flight recorder's does
+    class CountingTap:
+        def __init__(self):
+            self.counts = []
+
+        def sent(self, data, msgs):
+            self.counts.append(len(msgs))
+
+        def received(self, data, msgs):
+            pass
+
+    link = ReplayLink(name="ap", source_system=1, source_component=1, peer=(1, 51))
+    link.tap = CountingTap()
+    made = []
+    msg = hil.servo_output_raw(4000, [1500] * 6)
+    payload = FrameCodec(hil.mavlink2.MAVLink(None, 1, 1)).pack(msg)[10:-2]
+    # WHEN answers are sent packed
+    for _ in range(5):
+        link.send_packed(msg.id, payload, lambda: made.append(msg) or msg)
+    # THEN each write counts one message and none was made
+    assert link.tap.counts == [1] * 5 and link.counters.sent == 5 and made == []
+
+
 def test_a_message_the_process_ignores_is_counted_but_not_made_unless_a_tap_logs():
     # GIVEN ticks with the plant's truth (and a stranger's), on links told the truth goes unread, and on one not told
     plant, stranger = mavlink2.MAVLink(None, 1, 51), mavlink2.MAVLink(None, 7, 9)

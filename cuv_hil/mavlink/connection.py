@@ -18,6 +18,7 @@ Both are dropped; receiving never raises because of a peer's bytes.
 
 from __future__ import annotations
 
+import collections.abc
 import ipaddress
 import os
 import select
@@ -86,6 +87,26 @@ def packed_frame(codec, framers: dict[int, Callable], mav: mavlink2.MAVLink, msg
     data = frame_payload(payload, mav.seq, mav.srcSystem, mav.srcComponent)  # codec.pack_payload, a call less
     mav.seq = (mav.seq + 1) & 0xFF
     return data
+
+
+class OneMessage(collections.abc.Sequence):
+    """The one message of a packed send, as a tap's ``msgs``: made by ``make`` only when read (a
+    flight recorder's tap counts the messages of a write and reads none; building the answer's
+    message object for it cost more than the rest of the tap)."""
+
+    __slots__ = ("_make", "_msg")
+
+    def __init__(self, make: Callable[[], MAVLinkMessage]) -> None:
+        self._make = make
+        self._msg: MAVLinkMessage | None = None
+
+    def __len__(self) -> int:
+        return 1
+
+    def __getitem__(self, index):
+        if self._msg is None:
+            self._msg = self._make()
+        return (self._msg,)[index]
 
 
 def _is_loopback(host: str) -> bool:
@@ -184,7 +205,7 @@ class Link:
         if self.write_bytes(data):
             self.counters.sent += 1
             if self.tap is not None:
-                self.tap.sent(data, (message(),))
+                self.tap.sent(data, OneMessage(message))
 
     def send_many(self, msgs: Sequence[MAVLinkMessage]) -> None:
         """Write the messages as one write (one datagram on UDP: a tick's messages travel together)."""

@@ -15,7 +15,7 @@ import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink's dialect
 from pymavlink.dialects.v20 import common as mavlink2
 
 from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, TUPLE_MESSAGE_IDS, FrameCodec
-from cuv_hil.mavlink.connection import LinkCounters, LinkTap, pack_frames, packed_frame
+from cuv_hil.mavlink.connection import LinkCounters, LinkTap, OneMessage, pack_frames, packed_frame
 
 
 class ReplayLink:
@@ -76,7 +76,7 @@ class ReplayLink:
         self.sent.append(data)
         self.counters.sent += 1
         if self.tap is not None:
-            self.tap.sent(data, (message(),))
+            self.tap.sent(data, OneMessage(message))
 
     def send_many(self, msgs: Sequence) -> None:
         data = pack_frames(self._codec, self._mav, msgs)
