@@ -101,11 +101,18 @@ class _Seams:
         nav = process.navigator
         process.decoder.sensor = self._timed("decode", process.decoder.sensor)
         process.decoder.sensor_sample = self._timed("decode", process.decoder.sensor_sample)
+        # the link's HIL_SENSOR wire tuple, as the process decodes it on the hot path
+        process.decoder.sensor_sample_fields = self._timed("decode", process.decoder.sensor_sample_fields)
         nav.update = self._timed("estimator", nav.update)
         nav.update_sample = self._timed("estimator", nav.update_sample)  # a HIL_SENSOR's measurements at once
         nav.thrust_demand_n = self._timed("navigator", nav.thrust_demand_n)
-        process._encode = self._timed("outputs", process._encode)
+        encode = process._encode
+        process._encode = self._timed("outputs", encode)
+        process._encode.msg_id = getattr(encode, "msg_id", None)  # the packed answer is framed by its message id
+        if process._encode_payload is not None:  # the answer's payload packed without a message object
+            process._encode_payload = self._timed("outputs", process._encode_payload)
         link.send = self._timed("link", link.send)
+        link.send_packed = self._timed("link", link.send_packed)
 
     def _timed(self, part: str, fn):
         ns, calls, now = self.ns, self.calls, time.perf_counter_ns
