@@ -559,3 +559,22 @@ def test_a_copied_filter_predicts_as_the_original(params):
     np.testing.assert_array_equal(g.P, f.P)
     np.testing.assert_array_equal(g.x, f.x)
     assert g.F is not f.F
+
+
+def test_pose_is_the_estimates_position_and_heading_without_building_it(params):
+    # GIVEN a filter fed moving, noisy readings (heading first alone: no estimate yet)
+    est = EkfEstimator(params.ekf, params.depth_filter)
+    rng = np.random.default_rng(7)
+    est.on_measurement(HeadingMeasurement(0, 0.3))
+    assert est.pose() is None and est.estimate() is None
+    for k in range(1, 400):
+        t = k * IMU_NS
+        est.on_measurement(ImuMeasurement(t, (0.2 + 0.05 * rng.normal(), 0.0, -9.81), (0.0, 0.0, 0.02 + 0.01 * rng.normal())))
+        est.on_measurement(HeadingMeasurement(t, 0.3 + 0.008 * k + 0.01 * rng.normal()))
+        if k % DVL_EVERY == 0:
+            est.on_measurement(VelocityMeasurement(t, (0.004 * k, 0.0, 0.0)))
+        # WHEN the pose is read, before or after the estimate THEN it is the estimate's three values, bit for bit
+        pose = est.pose()
+        e = est.estimate()
+        assert pose == (e.north_m, e.east_m, e.heading_rad) == est.pose()
+    assert e.north_m != 0.0 and e.east_m != 0.0

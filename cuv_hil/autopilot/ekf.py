@@ -893,6 +893,14 @@ class EkfEstimator:
         self._estimate, self._estimate_at = est, self._version
         return est
 
+    def pose(self) -> tuple[float, float, float] | None:
+        """(north_m, east_m, heading_rad) of :meth:`estimate` without building it (None when it is
+        None): what replay compares each tick, where nothing else may have asked for the estimate."""
+        if not (self._heading_ch.seen and self._yaw_rate_ch.seen):  # _has_estimate
+            return None
+        x = self.filter.state()
+        return x[X], x[Y], x[PSI]
+
     def _has_estimate(self) -> bool:
         return self._heading_ch.seen and self._yaw_rate_ch.seen
 

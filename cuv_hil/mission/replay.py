@@ -103,12 +103,18 @@ class Replayed:
     thrusts: Track = field(default_factory=Track)
 
 
+def _pose_of(est) -> tuple[float, float, float] | None:
+    return None if est is None else (est.north_m, est.east_m, est.heading_rad)
+
+
 class _Taker:
     """Collects each step's thrusts, and the estimate as telemetry logs it, as the loop runs."""
 
     def __init__(self, process) -> None:
         self.process = process
-        self.estimator = getattr(process.navigator, "estimator", None)
+        self.estimator = estimator = getattr(process.navigator, "estimator", None)
+        # the three values compared, read without building the estimate where the estimator can
+        self._pose = getattr(estimator, "pose", None) or (lambda: _pose_of(estimator.estimate()))
         self.thr_t: list[int] = []
         self.thr_rows: list[tuple] = []
         self.est_t: list[int] = []
@@ -119,10 +125,10 @@ class _Taker:
         t_ns = process.t_ns
         self.thr_t.append(t_ns)
         self.thr_rows.append(tuple(process.thrust_n))
-        est = self.estimator.estimate() if self.estimator is not None else None
-        if est is not None:
+        pose = self._pose() if self.estimator is not None else None
+        if pose is not None:
             self.est_t.append(t_ns)
-            self.est_rows.append((est.north_m, est.east_m, est.heading_rad))
+            self.est_rows.append(pose)
 
     def replayed(self) -> Replayed:
         return Replayed(Track.of(self.est_t, self.est_rows), Track.of(self.thr_t, self.thr_rows))
