@@ -75,6 +75,39 @@ def pack_frames(codec, mav: mavlink2.MAVLink, msgs: Sequence[MAVLinkMessage]) ->
     return b"".join(frames)
 
 
+def parse_fast(codec, mav: mavlink2.MAVLink, data: bytes, peer: tuple[int, int] | None, counters: "LinkCounters",
+               out: list, skip: bool) -> bool:
+    """A received datagram's messages through the fast codec, those from ``peer`` (all when None)
+    appended to ``out`` and counted as a link counts them; False, with nothing done, when the
+    datagram is pymavlink's to parse (a stream's earlier read pending, or anything but whole
+    good unsigned frames of hot messages). ``skip``: the link's unread messages (``set_unread``)
+    are counted as the messages they are but not made."""
+    if len(mav.buf) != mav.buf_index:
+        return False
+    msgs = codec.parse(data, True) if skip else codec.parse(data)
+    if msgs is None:
+        return False
+    if skip and codec.skipped:  # counted, handed to nobody
+        for source in codec.skipped:
+            if peer is None or source == peer:
+                counters.received += 1
+            else:
+                counters.unexpected_source += 1
+    if peer is None:
+        out.extend(msgs)
+        counters.received += len(msgs)
+        return True
+    system, component = peer
+    for msg in msgs:
+        header = msg._header
+        if header.srcSystem == system and header.srcComponent == component:
+            counters.received += 1
+            out.append(msg)
+        else:
+            counters.unexpected_source += 1
+    return True
+
+
 def packed_frame(codec, framers: dict[int, Callable], mav: mavlink2.MAVLink, msg_id: int, payload: bytes) -> bytes | None:
     """The frame of a hot message's payload its encoder packed already, with the next sequence
     number of ``mav``; None (nothing advanced) when the codec does not frame it or signing is
@@ -370,32 +403,10 @@ class Link:
         return poller
 
     def _parse(self, data: bytes, out: list[MAVLinkMessage]) -> None:
-        mav = self._mav
-        # Whole good hot frames with nothing of a stream's earlier read pending: the fast codec.
         skip = self._unread and self.tap is None  # a tap logs every message's bytes
-        msgs = (self._codec.parse(data, True) if skip else self._codec.parse(data)) if len(mav.buf) == mav.buf_index else None
-        peer = self.peer
-        if msgs is not None:  # the codec's: no bad data, no unknown message, only the source to check
-            counters = self.counters
-            if skip and self._codec.skipped:  # counted as the messages they are, handed to nobody
-                for source in self._codec.skipped:
-                    if peer is None or source == peer:
-                        counters.received += 1
-                    else:
-                        counters.unexpected_source += 1
-            if peer is None:
-                out.extend(msgs)
-                counters.received += len(msgs)
-                return
-            system, component = peer
-            for msg in msgs:
-                header = msg._header
-                if header.srcSystem == system and header.srcComponent == component:
-                    counters.received += 1
-                    out.append(msg)
-                else:
-                    counters.unexpected_source += 1
+        if parse_fast(self._codec, self._mav, data, self.peer, self.counters, out, skip):
             return
+        peer = self.peer
         msgs = self._parse_pymavlink(data)
         for msg in msgs:
             if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):

@@ -250,18 +250,11 @@ def run_replay(
         for times, datas in batches:
             if rx is not None:
                 rx.extend(zip(times, datas))
-            if clock is not None:
-                if t0_ns is None and times:
-                    t0_ns = times[0]
-                for t_ns, data in zip(times, datas):
+            if t0_ns is None and times:
+                t0_ns = times[0]
+            for t_ns, data in zip(times, datas):
+                if clock is not None:
                     clock.sleep_until_ns(t_ns - t0_ns)
-                    steps = counters.steps
-                    for msg in feed(data):
-                        handle(msg)
-                    if counters.steps != steps:
-                        take()
-                continue
-            for data in datas:  # as fast as possible: the loop the replay's speed is
                 steps = counters.steps
                 for msg in feed(data):
                     handle(msg)

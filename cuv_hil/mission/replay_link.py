@@ -15,7 +15,7 @@ import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink's dialect
 from pymavlink.dialects.v20 import common as mavlink2
 
 from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, TUPLE_MESSAGE_IDS, FrameCodec
-from cuv_hil.mavlink.connection import LinkCounters, LinkTap, OneMessage, pack_frames, packed_frame
+from cuv_hil.mavlink.connection import LinkCounters, LinkTap, OneMessage, pack_frames, packed_frame, parse_fast
 
 
 class ReplayLink:
@@ -98,24 +98,8 @@ class ReplayLink:
         out: list = []
         counters = self.counters
         mav = self._mav
-        # whole good frames of the HIL messages, nothing pending (as Link); None: pymavlink parses
-        skip = self._unread and self.tap is None  # a tap logs every message's bytes
-        msgs = (self._codec.parse(data, True) if skip else self._codec.parse(data)) if len(mav.buf) == mav.buf_index else None
-        if msgs is not None:  # the codec's: no bad data, no unknown message, only the source to check
-            system, component = self.peer
-            if skip and self._codec.skipped:  # counted as the messages they are, handed to nobody
-                for source in self._codec.skipped:
-                    if source == self.peer:
-                        counters.received += 1
-                    else:
-                        counters.unexpected_source += 1
-            for msg in msgs:
-                header = msg._header
-                if header.srcSystem == system and header.srcComponent == component:
-                    out.append(msg)
-                else:
-                    counters.unexpected_source += 1
-            counters.received += len(out)
+        # whole good frames of the HIL messages, nothing pending (as Link); else pymavlink parses
+        if parse_fast(self._codec, mav, data, self.peer, counters, out, self._unread and self.tap is None):
             if self.tap is not None:
                 self.tap.received(data, out)
             return out
