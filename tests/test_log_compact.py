@@ -130,3 +130,82 @@ def test_compact_and_json_channels_on_one_topic_are_refused(tmp_path):
             rec.link_channel("/j", protocol="can", link="esc", direction="tx", payload="can")
         with pytest.raises(LogSchemaError):
             rec.link_channel("/k", protocol="can", link="esc", direction="up", payload="can")
+
+
+class _TapWithoutWhole:
+    """A tap that knows only ``received``: it must be given every counted message."""
+
+    def __init__(self) -> None:
+        self.reads: list[tuple[bytes, list[str]]] = []
+
+    def sent(self, data, msgs) -> None:
+        pass
+
+    def received(self, data, msgs) -> None:
+        self.reads.append((data, [m.get_type() for m in msgs]))
+
+
+def test_a_tapped_link_leaves_its_unread_messages_unmade_yet_logs_and_counts_them(tmp_path):
+    # GIVEN a link that does not read the truth (set_unread), tapped by a recorder
+    from cuv_hil.mavlink import hil
+
+    port = _free_port()
+    link = Link(f"udpin:127.0.0.1:{port}", name="hil", source_system=2, source_component=1, peer=(1, 1))
+    link.set_unread([hil.ID_HIL_STATE_QUATERNION])
+    clock = SimClock()
+    rec = Recorder(tmp_path / "f.mcap", metadata={}, clock=clock)
+    link.tap = MavlinkTap(rec, "/a/link/hil", "hil", clock.now_ns)
+    truth = hil.hil_state_quaternion(4000, euler_rad=(0.1, 0.2, 0.3), rates_rads=(0, 0, 0), lat_deg=-43.5,
+                                     lon_deg=172.5, alt_m=-1.0, vel_ned_mps=(0, 0, 0), accel_body_mps2=(0, 0, 0))
+    sensor = hil.hil_sensor(4000, accel_mps2=(0.0, 0.0, -9.8))
+    datagrams = [
+        _frame(truth, 1) + _frame(sensor, 1),  # healthy: taken whole, the truth not made
+        _frame(truth, 9) + _frame(sensor, 1),  # a stranger's truth: parsed as before, one counted
+        _frame(truth, 1) + _frame(sensor, 1)[:-3],  # cut short: pymavlink's, the truth handed on
+    ]
+    handed = []
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+            for i, datagram in enumerate(datagrams):
+                clock.set(i * 4_000_000)
+                peer.sendto(datagram, ("127.0.0.1", port))
+                assert link.wait(5.0)
+                handed.append([m.get_type() for m in link.receive()])
+    finally:
+        link.close()
+    # WHEN the recorder closes
+    stats = rec.close()
+    # THEN the healthy read handed on only the sensor, yet counted and logged both messages;
+    # the others logged exactly what the link counted
+    assert handed == [["HIL_SENSOR"], ["HIL_SENSOR"], ["HIL_STATE_QUATERNION"]]
+    assert link.counters.received == 4 and link.counters.unexpected_source == 1 and link.counters.bad >= 1
+    counts = official_counts(tmp_path / "f.mcap")
+    assert counts == {"/a/link/hil": 3, "/a/link/hil/rx/HIL_STATE_QUATERNION": 2, "/a/link/hil/rx/HIL_SENSOR": 2}
+    assert stats.written == counts
+    log = open_log(tmp_path / "f.mcap")
+    assert [base64.b64decode(m.data["data"]) for m in log.messages("/a/link/hil")] == datagrams
+    assert [m.t_ns for m in log.messages("/a/link/hil")] == [0, 4_000_000, 8_000_000]
+
+
+def test_a_tap_without_received_whole_gets_every_counted_message_made(tmp_path):
+    # GIVEN a link with unread truth and a tap that reads each message's bytes
+    from cuv_hil.mavlink import hil
+
+    port = _free_port()
+    link = Link(f"udpin:127.0.0.1:{port}", name="hil", source_system=2, source_component=1, peer=(1, 1))
+    link.set_unread([hil.ID_HIL_STATE_QUATERNION])
+    link.tap = tap = _TapWithoutWhole()
+    truth = hil.hil_state_quaternion(4000, euler_rad=(0.0, 0.0, 0.0), rates_rads=(0, 0, 0), lat_deg=0.0,
+                                     lon_deg=0.0, alt_m=0.0, vel_ned_mps=(0, 0, 0), accel_body_mps2=(0, 0, 0))
+    datagram = _frame(truth, 1) + _frame(hil.hil_sensor(4000), 1)
+    # WHEN a healthy datagram arrives
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+            peer.sendto(datagram, ("127.0.0.1", port))
+            assert link.wait(5.0)
+            handed = [m.get_type() for m in link.receive()]
+    finally:
+        link.close()
+    # THEN the tap had both messages (their bytes), and the reader them too, as before
+    assert tap.reads == [(datagram, ["HIL_STATE_QUATERNION", "HIL_SENSOR"])]
+    assert handed == ["HIL_STATE_QUATERNION", "HIL_SENSOR"] and link.counters.received == 2

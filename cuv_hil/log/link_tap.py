@@ -12,7 +12,9 @@ known exactly, cheaply: a write's bytes are its messages' frames (``Link.send_ma
 joins them); a read is the datagram alone when the counted messages' own bytes
 (``_msgbuf``, set by pymavlink's parser and the link's codec) joined are the datagram --
 a healthy peer -- and otherwise (garbage, another sender, a stream read that splits a
-packet) the counted packets follow the datagram in the record. Each record also carries
+packet) the counted packets follow the datagram in the record. A link whose fast parser
+took the whole read as its peer's good frames says so (``received_whole``): then no message
+is looked at but for the time, and the unread ones are not even made. Each record also carries
 how many messages were counted (its MCAP sequence field), which the expansion checks.
 Read messages without their bytes (another parser) are logged decoded at once, as before.
 
@@ -120,6 +122,13 @@ class MavlinkTap:
         # garbage, another sender's messages or a split stream packet in the read: the
         # counted messages' own bytes follow the datagram
         self._append(self._channel("rx", "mavlink-listed"), t_ns, _U32.pack(len(data)) + data + packets, len(msgs))
+
+    def received_whole(self, data: bytes, count: int, msgs: Sequence) -> None:
+        """A read the link parsed as ``count`` whole good frames from its peer and nothing else
+        (``Link`` calls this instead of :meth:`received`): the datagram alone, no join to check;
+        ``msgs`` (the frames made into messages) only give the time."""
+        t_ns = self._rx_time(msgs) if self._rx_time is not None else None
+        self._append(self._rx, self._now() if t_ns is None else t_ns, data, count)
 
     def _log_decoded(self, direction: str, t_ns: int, msgs: Sequence) -> None:
         rec = self._rec

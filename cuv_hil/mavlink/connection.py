@@ -59,7 +59,11 @@ class LinkCounters:
 
 class LinkTap(Protocol):
     """Sees what a link moved (a flight recorder): the bytes of one write or one read, and the
-    messages counted in ``sent``/``received`` for it, so a log can match the counters exactly."""
+    messages counted in ``sent``/``received`` for it, so a log can match the counters exactly.
+
+    A tap may also have ``received_whole(data, count, msgs)``: the read was ``count`` whole, good
+    frames and nothing else, all from the peer and all counted as received; ``msgs`` are those
+    handed on (the link's unread messages are counted but not made, see ``Link.set_unread``)."""
 
     def sent(self, data: bytes, msgs: Sequence) -> None: ...
     def received(self, data: bytes, msgs: Sequence) -> None: ...
@@ -106,6 +110,35 @@ def parse_fast(codec, mav: mavlink2.MAVLink, data: bytes, peer: tuple[int, int] 
         else:
             counters.unexpected_source += 1
     return True
+
+
+def parse_whole(codec, mav: mavlink2.MAVLink, data: bytes, peer: tuple[int, int] | None, counters: "LinkCounters",
+                out: list, skip: bool) -> int:
+    """:func:`parse_fast` for a tapped link: the number of frames of a datagram that is all whole,
+    good hot frames from ``peer`` (all when None), counted and those not skipped appended to
+    ``out``; -1, with nothing done, for any other datagram (the caller parses it as before). A
+    tap told this needs no message's bytes: the datagram is exactly the counted frames."""
+    if len(mav.buf) != mav.buf_index:
+        return -1
+    msgs = codec.parse(data, True) if skip else codec.parse(data)
+    if msgs is None:
+        return -1
+    count = len(msgs)
+    if skip:
+        skipped = codec.skipped
+        if skipped:
+            if peer is not None and any(source != peer for source in skipped):
+                return -1
+            count += len(skipped)
+    if peer is not None:
+        system, component = peer
+        for msg in msgs:
+            header = msg._header
+            if header.srcSystem != system or header.srcComponent != component:
+                return -1
+    counters.received += count
+    out.extend(msgs)
+    return count
 
 
 def packed_frame(codec, framers: dict[int, Callable], mav: mavlink2.MAVLink, msg_id: int, payload: bytes) -> bytes | None:
@@ -207,9 +240,10 @@ class Link:
         return self._conn.port.getsockname()[1] if self._datagrams else None
 
     def set_unread(self, msg_ids: Sequence[int]) -> None:
-        """Messages the reader ignores (the autopilot's truth when it steers by its sensors): while
-        no tap logs the link, their frames are checked and counted as received, but not made into
-        messages nor handed on by ``receive``."""
+        """Messages the reader ignores (the autopilot's truth when it steers by its sensors): their
+        frames are checked and counted as received, but not made into messages nor handed on by
+        ``receive`` -- unless a tap that cannot take a whole datagram (``received_whole``) needs
+        their bytes, or the datagram holds anything but the peer's good frames."""
         self._codec.set_unread(msg_ids)
         self._unread = bool(msg_ids)
 
@@ -309,10 +343,19 @@ class Link:
         return out
 
     def _received(self, data: bytes, out: list[MAVLinkMessage]) -> None:
+        tap = self.tap
+        if tap is None:
+            self._parse(data, out, self._unread)
+            return
         first = len(out)
-        self._parse(data, out)
-        if self.tap is not None:
-            self.tap.received(data, out[first:])
+        whole = getattr(tap, "received_whole", None)
+        if whole is not None:  # a healthy peer's datagram: the tap needs no message's bytes, unread ones are not made
+            count = parse_whole(self._codec, self._mav, data, self.peer, self.counters, out, self._unread)
+            if count >= 0:
+                whole(data, count, out[first:])
+                return
+        self._parse(data, out, False)  # a tap without received_whole reads every message's bytes
+        tap.received(data, out[first:])
 
     def wait(self, timeout_s: float, spin_s: float = 0.0, *, also: Sequence["Link"] = ()) -> bool:
         """Block until bytes are readable or ``timeout_s`` (wall time: this is I/O) has passed.
@@ -402,8 +445,7 @@ class Link:
             self._pollers[fds] = poller
         return poller
 
-    def _parse(self, data: bytes, out: list[MAVLinkMessage]) -> None:
-        skip = self._unread and self.tap is None  # a tap logs every message's bytes
+    def _parse(self, data: bytes, out: list[MAVLinkMessage], skip: bool = False) -> None:
         if parse_fast(self._codec, self._mav, data, self.peer, self.counters, out, skip):
             return
         peer = self.peer
