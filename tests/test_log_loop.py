@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import re
 import subprocess
 import sys
@@ -104,13 +105,18 @@ def test_bench_log_rows_on_the_real_loop():
 
     parser = argparse.ArgumentParser()
     bench.add_arguments(parser)
-    args = parser.parse_args(["--minutes", "0.02", "--loop-seconds", "0.5", "--replay-minutes", "0.02"])
+    args = parser.parse_args(["--minutes", "0.02", "--loop-seconds", "0.5", "--replay-minutes", "0.02", "--pairs", "1"])
     rows = {row.name: row for row in bench.run(args, lambda _: None)}
-    for name in ("logging overhead on the loop", "real flight log per flight-minute", "replay of a 0.02-minute flight"):
+    for name in ("logging overhead on the one-process loop", "real flight log per flight-minute", "replay of a 0.02-minute flight",
+                 "default loop (two processes), no log", "default loop (two processes), with --log"):
         assert name in rows and rows[name].value > 0
+    # the default loop's overhead: two real `cuv-hil run` processes each way (its sign is the host's on so short a run)
+    default = rows["logging overhead on the default loop"]
+    assert math.isfinite(default.value) and default.ok is (default.value <= 10) and "1 interleaved pairs" in default.note
     assert "outputs and estimates identical" in rows["replay of a 0.02-minute flight"].note
-    with pytest.raises(SystemExit):
-        parser.parse_args(["--loop-seconds", "0"])
+    for bad in (["--loop-seconds", "0"], ["--pairs", "0"], ["--pairs", "two"]):
+        with pytest.raises(SystemExit):
+            parser.parse_args(bad)
 
 
 def test_a_tapped_message_with_bytes_fields_is_logged_as_integers(tmp_path):

@@ -6,6 +6,8 @@ import argparse
 import io
 import json
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -34,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds of each lockstep run for the logging overhead (with and without --log)")
     parser.add_argument("--replay-minutes", type=_positive, default=10.0,
                         help="simulated minutes of the real flight that is logged, then replayed")
+    parser.add_argument("--pairs", type=_count, default=5,
+                        help="interleaved runs with and without the log, each, for the default "
+                             "(two-process) loop's overhead")
 
 
 def _positive(text: str) -> float:
@@ -41,6 +46,53 @@ def _positive(text: str) -> float:
     if not value > 0:
         raise argparse.ArgumentTypeError(f"{text}: must be > 0")
     return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text}: not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text}: must be >= 1")
+    return value
+
+
+def _default_loop_wall_s(loop_s: float, log_path: Path | None) -> float:
+    """Wall seconds of the loop of ``cuv-hil run --lockstep`` as a user starts it (plant and
+    autopilot as two processes, the GCS link on): start-up and the log's merge excluded."""
+    args = [sys.executable, "-m", "cuv_hil", "run", "--lockstep", "--duration", f"{loop_s:g}", "--json"]
+    args += ["--no-log"] if log_path is None else ["--log", str(log_path)]
+    try:
+        out = subprocess.run(args, capture_output=True, text=True, timeout=120 + 20 * loop_s)
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(f"benchmark run timed out: {' '.join(args)}") from None
+    if out.returncode != 0:
+        tail = out.stderr.strip().splitlines()[-1:] or ["(no output)"]
+        raise RuntimeError(f"benchmark run failed (exit {out.returncode}): {tail[0]}")
+    return float(json.loads(out.stdout)["plant"]["wall_time_s"])
+
+
+def _default_loop_rows(tmp_path: Path, loop_s: float, pairs: int, progress: Progress) -> list[Row]:
+    """Logging overhead on the default loop: each process logs after its send, while the other
+    computes, so most of the log's work overlaps the peer's; wall time is all that can tell."""
+    plain, logged = [], []
+    for i in range(pairs):  # interleaved: a busy spell of the shared host hits both alike
+        progress(f"default loop (two processes), {loop_s:g} s, pair {i + 1} of {pairs}")
+        plain.append(_default_loop_wall_s(loop_s, None))
+        logged.append(_default_loop_wall_s(loop_s, tmp_path / f"default{i}.mcap"))
+    overhead = statistics.median(logged) / statistics.median(plain) - 1
+    per_pair = sorted(100 * (b / a - 1) for a, b in zip(plain, logged))
+    ticks = round(loop_s * 250)
+    return [
+        Row("default loop (two processes), no log", loop_s / statistics.median(plain), "x real time",
+            note=f"cuv-hil run --lockstep, GCS link on, median of {pairs}"),
+        Row("default loop (two processes), with --log", loop_s / statistics.median(logged), "x real time",
+            note=f"median of {pairs}"),
+        Row("logging overhead on the default loop", overhead * 100, "%", "<= 10 %", overhead <= 0.10,
+            f"medians of {pairs} interleaved pairs, {(statistics.median(logged) - statistics.median(plain)) / ticks * 1e6:.0f} us "
+            f"a tick; pairs alone {per_pair[0]:+.0f} .. {per_pair[-1]:+.0f} % (wall time: read with the load)"),
+    ]
 
 
 def _lockstep_wall_s(config, log_path: Path | None) -> float:
@@ -83,11 +135,12 @@ def _loop_rows(tmp_path: Path, loop_s: float, replay_min: float, progress: Progr
     finish_s = sorted(after)[1]
     finished = open_log(tmp_path / "loop0.mcap").message_count
     rows = [
-        Row("lockstep loop, no log", loop_s / min(plain), "x real time", note="single process, best of 3"),
-        Row("lockstep loop, with --log", loop_s / min(logged), "x real time", note="every topic of docs/logging.md"),
-        Row("logging overhead on the loop", overhead * 100, "%", "<= 10 %", overhead <= 0.10,
-            "same config, same run, medians of 3 interleaved pairs (wall time: read with the load)"),
-        Row("logging cost per tick", (statistics.median(logged) - statistics.median(plain)) / ticks * 1e6, "us",
+        Row("one-process loop, no log", loop_s / min(plain), "x real time", note="--single-process, best of 3"),
+        Row("one-process loop, with --log", loop_s / min(logged), "x real time", note="every topic of docs/logging.md"),
+        Row("logging overhead on the one-process loop", overhead * 100, "%",
+            note="both sides' logging in turn with their steps, nothing overlaps: same config, same run, "
+                 "medians of 3 interleaved pairs (wall time: read with the load)"),
+        Row("logging cost per tick, one process", (statistics.median(logged) - statistics.median(plain)) / ticks * 1e6, "us",
             note="both sides, medians of 3 each (wall time: read with the load)"),
         Row("finishing the log after the loop", finish_s / (loop_s / 60), "s per flight-minute",
             note=f"close expands the segment: {finished / finish_s:.0f} msg/s out (median of 3)"),
@@ -288,5 +341,7 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
             Row("merge throughput", seg_msgs / merge_s, "msg/s", note=f"{seg_msgs} messages, two segments"),
             Row("index + decode throughput", read / read_s, "msg/s", note="open_log + messages()"),
         ]
-        rows += _loop_rows(tmp_path, getattr(args, "loop_seconds", 20.0), getattr(args, "replay_minutes", 10.0), progress)
+        loop_s = getattr(args, "loop_seconds", 20.0)
+        rows += _default_loop_rows(tmp_path, loop_s, getattr(args, "pairs", 5), progress)
+        rows += _loop_rows(tmp_path, loop_s, getattr(args, "replay_minutes", 10.0), progress)
     return rows
