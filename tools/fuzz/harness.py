@@ -117,3 +117,31 @@ def check_fast_codec(datagram: bytes) -> None:
 
     if [attributes(m) for m in fast] != [attributes(m) for m in expected]:
         raise AssertionError(f"fast codec and pymavlink disagree on {datagram.hex()}")
+    check_link_codec(datagram, expected)
+
+
+def check_link_codec(datagram: bytes, expected: list) -> None:
+    """The same property for the codec as a link sets it up (``Link``: lazy messages whose fields
+    are decoded at their first read, HIL_SENSOR as its wire tuple), every field read; and with the
+    truth unread (``set_unread``, the autopilot's), the other messages, the truth only counted."""
+    from pymavlink.dialects.v20 import common as mavlink2
+    from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, TUPLE_MESSAGE_IDS, FrameCodec
+
+    def read(msg) -> tuple:  # what a reader of the message can see, every field through its attribute
+        fields = [(name, getattr(msg, name)) for name in msg.get_fieldnames()]
+        return type(msg), msg.get_type(), vars(msg._header), bytes(msg.get_msgbuf()), repr(fields)
+
+    def link_codec() -> FrameCodec:
+        return FrameCodec(mavlink2.MAVLink(None), lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
+
+    lazy = link_codec().parse(datagram)
+    if lazy is None or [read(m) for m in lazy] != [read(m) for m in expected]:
+        raise AssertionError(f"the link's lazy codec and pymavlink disagree on {datagram.hex()}")
+    skipping = link_codec()
+    truth = mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
+    skipping.set_unread([truth])
+    kept = skipping.parse(datagram, True)
+    others = [m for m in expected if m.get_msgId() != truth]
+    if kept is None or [read(m) for m in kept] != [read(m) for m in others] \
+            or len(skipping.skipped) != len(expected) - len(others):
+        raise AssertionError(f"the link's codec with the truth unread and pymavlink disagree on {datagram.hex()}")
