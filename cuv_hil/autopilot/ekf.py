@@ -1,5 +1,7 @@
 """The paper's extended Kalman filter (§3) on filterpy, fed by every sensor at its own rate.
 
+(filterpy's class is the base, its module imported at the first call into it: ``filterpy_base``.)
+
 State x = [ψ, ψ̇, x, y, u, u̇] (rad, rad/s, m north, m east, m/s, m/s²), process model
 eq. (25) (kinematic, no sway), measurement rows of eq. (26), R of eq. (27), Q of eq. (28),
 x̂₀ and P₀ of §3 — all from ``EkfParams``.
@@ -38,9 +40,9 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from cuv_hil.autopilot.estimate import Health, NavEstimate, new_estimate, new_health
+from cuv_hil.autopilot.filterpy_base import FilterpyEkf
 from cuv_hil.autopilot.measurements import (
     DepthMeasurement,
     HeadingMeasurement,
@@ -301,7 +303,7 @@ def _prediction_buffers(F: np.ndarray) -> tuple:
     return F, F.T, memoryview(F).cast("B").cast("d"), np.empty((6, 6)), np.empty((6, 6)), product, product.reshape(36)
 
 
-class SurgeYawEkf(ExtendedKalmanFilter):
+class SurgeYawEkf(FilterpyEkf):
     """filterpy's EKF with eq. (25) as a nonlinear predict and scalar (and 2-D) gated updates.
 
     ``propagate(dt_s)`` is filterpy's ``predict()`` with f(x) of eq. (25) for filterpy's linear
