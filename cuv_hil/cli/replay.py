@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import yaml
-
 from cuv_hil.cli._output import print_json, print_table
 from cuv_hil.cli._progress import progress_bar
 from cuv_hil.errors import UserError
@@ -31,6 +29,8 @@ def register(subparsers) -> None:
 
 
 def parse_params(items: list[str]) -> dict:
+    import yaml  # here: a replay without --param starts sooner
+
     out = {}
     for item in items:
         name, sep, value = item.partition("=")

@@ -33,11 +33,11 @@ from typing import Any, Callable
 import numpy as np
 
 from cuv_hil.clock import MonotonicClock
-from cuv_hil.config import from_mapping, with_overrides
 from cuv_hil.errors import ConfigError, UserError
 from cuv_hil.log import FlightLog, open_log
 from cuv_hil.log.recorder import Recorder, run_metadata
-from cuv_hil.mission.replay_link import ReplayLink
+# the config (pydantic), the link (pymavlink) and the autopilot are imported where they are used:
+# ``replay`` forks its log reader first, and imports them while the child indexes the log
 from cuv_hil.mission.replay_read import (  # noqa: F401  (HIL_TOPIC, REPLAY_TOPICS: this module's names too)
     HIL_TOPIC,
     REPLAY_TOPICS,
@@ -142,6 +142,7 @@ def replay_config(flight: Flight, *, config=None, overrides: dict[str, Any] | No
     config model would fill silently with a default of its own (``guidance.speed_limit_mps``);
     a logged config that is wrong otherwise is an error, as before.
     """
+    from cuv_hil.config import from_mapping, with_overrides
     from cuv_hil.system import RunConfig, load_run_config
 
     if config is None:
@@ -197,6 +198,7 @@ def build_replay_autopilot(config, *, recorder=None) -> tuple:
     The GCS link's input is not replayed (and a live ground station would see the replay).
     """
     from cuv_hil.autopilot.process import AutopilotProcess
+    from cuv_hil.mission.replay_link import ReplayLink
     from cuv_hil.system import build_navigator, build_reference
 
     a = config.autopilot
@@ -227,6 +229,7 @@ def run_replay(
     ``batches``: the input as it is read, ``(times, datagrams)`` at a time (appended to
     ``flight.rx`` as they come; ``progress`` is then the caller's); without, ``flight.rx``.
     """
+    from cuv_hil.config import with_overrides
     from cuv_hil.launch import FollowClock
 
     config = with_overrides(config, {"autopilot.gcs": None})
@@ -478,9 +481,13 @@ def replay(
 
 
 def _import_autopilot() -> None:
-    """What building the autopilot imports (~1 s of a 6 s replay), while the child reads the log."""
+    """What the config and building the autopilot import (~0.7 s), while the child indexes the log."""
+    import cuv_hil.autopilot.ekf  # noqa: F401
+    import cuv_hil.autopilot.navigation  # noqa: F401
     import cuv_hil.autopilot.process  # noqa: F401
+    import cuv_hil.config  # noqa: F401
     import cuv_hil.launch  # noqa: F401
+    import cuv_hil.mission.replay_link  # noqa: F401
     import cuv_hil.system  # noqa: F401
 
 
