@@ -444,3 +444,73 @@ class _NullTap:
 
     def received(self, data, msgs) -> None:
         self.last = (data, list(msgs))
+
+
+def test_a_lone_sensor_datagram_goes_to_the_process_as_its_wire_tuple_with_the_same_effects():
+    # GIVEN ticks as the plant sends them (sensor with truth, alone, with a DVL reading) and datagrams
+    # the short path must leave to feed: a stranger's, a cut one, a bad CRC, two sensors, truth alone
+    from cuv_hil.mission.replay import build_replay_autopilot
+
+    plant, stranger = mavlink2.MAVLink(None, 1, 51), mavlink2.MAVLink(None, 7, 9)
+
+    def frames(mav, *msgs) -> bytes:
+        out = b""
+        for m in msgs:
+            out += bytes(m.pack(mav))
+            mav.seq = (mav.seq + 1) & 0xFF
+        return out
+
+    def truth(t_us):
+        return hil.hil_state_quaternion(t_us, euler_rad=(0.0, 0.0, 0.3), rates_rads=(0.0, 0.0, 0.0), lat_deg=-43.6,
+                                        lon_deg=172.7, alt_m=0.0, vel_ned_mps=(0.0, 0.0, 0.0),
+                                        accel_body_mps2=(0.0, 0.0, -9.81))
+
+    def sensor(t_us):
+        return hil.hil_sensor(t_us, accel_mps2=(0.1, 0.0, -9.81), gyro_rads=(0.0, 0.0, 0.01), mag_gauss=(0.2, 0.05, 0.4),
+                              abs_pressure_hpa=1013.25 + t_us * 1e-6)
+
+    datagrams, short = [], []
+    for k in range(1, 60):
+        t_us = 4000 * k
+        kind = k % 8
+        if kind == 0:
+            d, ok = frames(plant, truth(t_us), sensor(t_us)), True
+        elif kind == 1:
+            d, ok = frames(plant, sensor(t_us)), True
+        elif kind == 2:
+            d, ok = frames(plant, hil.vision_speed_estimate(t_us, (0.3, 0.0, 0.0), 0.01), truth(t_us), sensor(t_us)), False
+        elif kind == 3:
+            d, ok = frames(stranger, sensor(t_us)) + frames(plant, sensor(t_us)), False
+        elif kind == 4:
+            d, ok = frames(plant, truth(t_us), sensor(t_us))[:-3], False
+        elif kind == 5:
+            good = bytearray(frames(plant, sensor(t_us)))
+            good[-1] ^= 0x55
+            d, ok = bytes(good), False
+        elif kind == 6:
+            d, ok = frames(plant, sensor(t_us), sensor(t_us + 1)), False
+        else:
+            d, ok = frames(plant, truth(t_us)), False
+        datagrams.append(d)
+        short.append(ok)
+    config = with_overrides(load_run_config(), {"autopilot.gcs": None})
+    (fused, fused_link), (plain, plain_link) = build_replay_autopilot(config), build_replay_autopilot(config)
+    for data, ok in zip(datagrams, short):
+        # WHEN one process gets each datagram through the short path where it applies, the other through feed
+        fields = fused_link.sensor_fields(data)
+        assert (fields is not None) == ok
+        if fields is not None:
+            fused.on_sensor_fields(fields)
+        else:
+            for msg in fused_link.feed(data):
+                fused.handle(msg)
+        for msg in plain_link.feed(data):
+            plain.handle(msg)
+        # THEN the same counts, answers, thrusts and estimate after every datagram
+        assert fused_link.counters == plain_link.counters and fused.counters == plain.counters
+        assert fused_link.sent == plain_link.sent and fused.thrust_n == plain.thrust_n
+        assert fused.navigator.estimator.pose() == plain.navigator.estimator.pose()
+    assert plain_link.counters.bad == 14 and plain_link.counters.unexpected_source == 8  # the short path was tried on each
+    # AND with a tap on the link, the short path is not taken (the tap sees every message)
+    fused_link.tap = _NullTap()
+    assert fused_link.sensor_fields(datagrams[0]) is None

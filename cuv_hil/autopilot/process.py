@@ -197,7 +197,12 @@ class AutopilotProcess:
     # -------------------------------------------------------------- messages
 
     def _on_sensor(self, msg) -> None:
-        time_usec = msg.time_usec
+        self.on_sensor_fields(msg.__dict__.get("_cuv_fields"), msg)  # the link's wire tuple, if it set one
+
+    def on_sensor_fields(self, fields: tuple | None, msg=None) -> None:
+        """A HIL_SENSOR handled from its unpacked payload (``fields``, wire order) or, without, from ``msg``
+        (a replay hands its datagrams' tuples here without a message object)."""
+        time_usec = fields[0] if fields is not None else msg.time_usec
         last_usec = self._last_sensor_usec
         if time_usec <= last_usec:
             if time_usec < last_usec:
@@ -215,7 +220,6 @@ class AutopilotProcess:
         self.t_ns = t_ns = time_usec * 1000  # hil.usec_to_t_ns (a call less per tick)
         params = self.params  # read per tick: a PARAM_SET may replace it
         if not params.perfect_sensors:  # with perfect sensors, HIL_STATE_QUATERNION fed them
-            fields = msg.__dict__.get("_cuv_fields")  # the link's wire tuple (sensor_sample's own test, a call less)
             decoder = self.decoder
             sample = decoder.sensor_sample_fields(fields) if fields is not None else decoder.sensor_sample(msg)
             update_sample = getattr(self.navigator, "update_sample", None)

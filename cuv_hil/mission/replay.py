@@ -21,6 +21,7 @@ in the effort, on exactly the inputs of the flight.
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
@@ -249,25 +250,46 @@ def run_replay(
             batches, rx = _batches(flight.rx, progress), None
         else:
             rx = flight.rx
-        t0_ns = None
-        for times, datas in batches:
-            if rx is not None:
-                rx.extend(zip(times, datas))
-            if t0_ns is None and times:
-                t0_ns = times[0]
-            for t_ns, data in zip(times, datas):
-                if clock is not None:
-                    clock.sleep_until_ns(t_ns - t0_ns)
-                steps = counters.steps
-                for msg in feed(data):
-                    handle(msg)
-                if counters.steps != steps:
-                    take()
+        # the loop makes no reference cycles (messages, frames, rows): without a recorder, the collector
+        # is off while it runs (its walks of the growing heap cost ~0.15 s of a 10-minute flight)
+        collecting = recorder is None and gc.isenabled()
+        if collecting:
+            gc.disable()
+        try:
+            _loop(batches, rx, clock, counters, handle, feed, take, link.sensor_fields, process.on_sensor_fields)
+        finally:
+            if collecting:
+                gc.enable()
         wall_s = wall.now_ns() / 1e9
     finally:
         if recorder is not None:
             recorder.close()
     return link.sent, taker.replayed(), wall_s
+
+
+def _loop(batches, rx, clock, counters, handle, feed, take, sensor_fields, on_sensor_fields) -> None:
+    """Each datagram parsed, its messages handled, the step taken when the process stepped.
+
+    A datagram that is one HIL_SENSOR (and unread frames) goes from its wire tuple to the process
+    without a message object (``ReplayLink.sensor_fields``); any other through ``feed`` and ``handle``."""
+    t0_ns = None
+    for times, datas in batches:
+        if rx is not None:
+            rx.extend(zip(times, datas))
+        if t0_ns is None and times:
+            t0_ns = times[0]
+        for t_ns, data in zip(times, datas):
+            if clock is not None:
+                clock.sleep_until_ns(t_ns - t0_ns)
+            steps = counters.steps
+            fields = sensor_fields(data)
+            if fields is not None:
+                on_sensor_fields(fields)
+            else:
+                for msg in feed(data):
+                    handle(msg)
+            if counters.steps != steps:
+                take()
 
 
 def _batches(rx: list[tuple[int, bytes]], progress: Callable[[int, int], None] | None):

@@ -14,8 +14,13 @@ from typing import Callable, Sequence
 import cuv_hil.mavlink  # noqa: F401  (sets MAVLINK20 before pymavlink's dialects are used)
 from pymavlink.dialects.v20 import common as mavlink2
 
-from cuv_hil.mavlink.codec import LAZY_MESSAGE_IDS, TUPLE_MESSAGE_IDS, FrameCodec
+from fastcrc.crc16 import mcrf4xx
+
+from cuv_hil.mavlink import hil
+from cuv_hil.mavlink.codec import FRAME_OVERHEAD, LAZY_MESSAGE_IDS, MAGIC_V2, TUPLE_MESSAGE_IDS, FrameCodec, spec_for
 from cuv_hil.mavlink.connection import LinkCounters, LinkTap, OneMessage, pack_frames, packed_frame, parse_fast
+
+_HIL_SENSOR = hil.ID_HIL_SENSOR
 
 
 class ReplayLink:
@@ -39,6 +44,10 @@ class ReplayLink:
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
         self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
+        sensor = spec_for(hil.ID_HIL_SENSOR)
+        self._sensor = (sensor.size, sensor.crc_extra, sensor.cls.unpacker.unpack_from, sensor.unpack, sensor.pad)
+        self._unread_frames: dict[int, tuple[int, bytes]] = {}  # set_unread's ids: (size, CRC_EXTRA)
+        self._sensor_unread = False
 
     @property
     def mav(self) -> mavlink2.MAVLink:
@@ -48,6 +57,8 @@ class ReplayLink:
         """As ``Link.set_unread``: messages the process ignores are counted but not made while no tap logs."""
         self._codec.set_unread(msg_ids)
         self._unread = bool(msg_ids)
+        self._unread_frames = {i: (spec_for(i).size, spec_for(i).crc_extra) for i in msg_ids}
+        self._sensor_unread = _HIL_SENSOR in self._unread_frames  # then feed's, which skips it
 
     @property
     def local_port(self) -> None:
@@ -124,6 +135,52 @@ class ReplayLink:
         if self.tap is not None:
             self.tap.received(data, out)
         return out
+
+    def sensor_fields(self, data: bytes) -> tuple | None:
+        """HIL_SENSOR's unpacked payload (wire order) when ``data`` is one HIL_SENSOR frame from the peer
+        and, around it, only frames of the unread messages (``set_unread``) from the peer, all whole,
+        good, unsigned MAVLink 2 frames, and no tap: counted as ``feed`` counts them (every frame
+        received). None, with nothing done, for any other datagram: ``feed`` then parses it.
+
+        A replay's usual datagram (the tick's sensors and its truth): its message object, which
+        only the process would read, is not made (``AutopilotProcess.on_sensor_fields``)."""
+        mav = self._mav
+        if (self.tap is not None or self._sensor_unread or type(data) is not bytes or len(mav.buf) != mav.buf_index
+                or mav.signing.secret_key is not None or mavlink2.MAVLINK_IGNORE_CRC):
+            return None
+        size, extra, unpack_from, unpack, pad = self._sensor
+        unread = self._unread_frames
+        system, component = self.peer
+        fields = None
+        frames = pos = 0
+        n = len(data)
+        while pos < n:  # FrameCodec.parse's checks of each frame, in its order
+            if n - pos < FRAME_OVERHEAD or data[pos] != MAGIC_V2 or data[pos + 2]:
+                return None
+            mlen = data[pos + 1]
+            end = pos + FRAME_OVERHEAD + mlen
+            msg_id = data[pos + 7] | data[pos + 8] << 8 | data[pos + 9] << 16
+            if end > n or data[pos + 5] != system or data[pos + 6] != component:
+                return None
+            if msg_id == _HIL_SENSOR:
+                if fields is not None or mlen > size:
+                    return None
+                crc_extra = extra
+            else:
+                entry = unread.get(msg_id)
+                if entry is None or mlen > entry[0]:
+                    return None
+                crc_extra = entry[1]
+            if mcrf4xx(crc_extra, mcrf4xx(data[pos + 1:end - 2])) != data[end - 2] | data[end - 1] << 8:
+                return None
+            if msg_id == _HIL_SENSOR:
+                fields = unpack_from(data, pos + 10) if mlen == size else unpack(data[pos + 10:end - 2] + pad[mlen:])
+            frames += 1
+            pos = end
+        if fields is None:
+            return None
+        self.counters.received += frames
+        return fields
 
     def _reset_parser(self) -> None:
         p = self._mav
