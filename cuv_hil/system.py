@@ -30,20 +30,16 @@ from cuv_hil.config import Model, load, with_overrides
 from cuv_hil.esc.params import EscParams
 from cuv_hil.geo import GeoOrigin
 from cuv_hil.mavlink.connection import Link
-from cuv_hil.plant.bridge import PlantBridge
 from cuv_hil.plant.bridge_params import BridgeParams
-from cuv_hil.plant.environment import Environment
 from cuv_hil.plant.params import EnvironmentParams, VehicleParams
 from cuv_hil.plant.sensor_params import SensorParams
-from cuv_hil.plant.sensors import SensorSuite
-from cuv_hil.plant.thrusters import duty_to_thrust_n
-from cuv_hil.plant.vehicle import Vehicle
 
-if TYPE_CHECKING:  # the autopilot's modules are imported where it is built: the EKF pulls in
-    # filterpy and scipy (~2 s), which the plant process never needs
+if TYPE_CHECKING:  # each side's modules are imported where it is built: the autopilot's never
+    # need the plant's (a replay builds only the autopilot), nor the plant's the autopilot's
     from cuv_hil.autopilot.guidance import EllipseTrajectory, PointTarget, WaypointMission
     from cuv_hil.autopilot.navigation import Navigator
     from cuv_hil.autopilot.process import AutopilotProcess
+    from cuv_hil.plant.bridge import PlantBridge
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 
@@ -87,6 +83,11 @@ def build_plant(config: RunConfig, *, recorder=None) -> tuple[PlantBridge, list]
     from cuv_hil.esc.bus import open_bus
     from cuv_hil.esc.emulator import EscBank
     from cuv_hil.esc.gateway import EscGateway
+    from cuv_hil.plant.bridge import PlantBridge
+    from cuv_hil.plant.environment import Environment
+    from cuv_hil.plant.sensors import SensorSuite
+    from cuv_hil.plant.thrusters import duty_to_thrust_n
+    from cuv_hil.plant.vehicle import Vehicle
 
     sensor_seed, environment_seed = np.random.SeedSequence(config.seed).spawn(2)
     vehicle = Vehicle(

@@ -231,17 +231,19 @@ def run_replay(
     ``flight.rx`` as they come; ``progress`` is then the caller's); without, ``flight.rx``.
     """
     from cuv_hil.config import with_overrides
-    from cuv_hil.launch import FollowClock
 
     config = with_overrides(config, {"autopilot.gcs": None})
-    recorder = None
-    log_clock = FollowClock()
+    recorder = log_clock = None
     if out is not None:
+        from cuv_hil.launch import FollowClock  # (launch imports the plant's side: only for a new log)
+
+        log_clock = FollowClock()
         meta = run_metadata(config=config, seed=config.seed, argv=argv, segment="replay")
         recorder = Recorder(out, metadata=meta, clock=log_clock)
     try:
         process, link = build_replay_autopilot(config, recorder=recorder)
-        log_clock.source = lambda: process.t_ns
+        if log_clock is not None:
+            log_clock.source = lambda: process.t_ns
         taker = _Taker(process)
         clock = MonotonicClock(speed) if speed else None
         wall = MonotonicClock()
@@ -508,7 +510,6 @@ def _import_autopilot() -> None:
     import cuv_hil.autopilot.navigation  # noqa: F401
     import cuv_hil.autopilot.process  # noqa: F401
     import cuv_hil.config  # noqa: F401
-    import cuv_hil.launch  # noqa: F401
     import cuv_hil.mission.replay_link  # noqa: F401
     import cuv_hil.system  # noqa: F401
 
