@@ -2,10 +2,10 @@
 
 The hot path is an append to a list: every ``stage``/``append``/``append_many``/``write``
 puts its record in the *pending* list, and every ``_GROUP_RECORDS`` records (a few ticks'
-worth) the list is packed into the open chunk at once (:meth:`SegmentWriter.add_records`:
-one ``struct.pack`` for all the headers, one ``join``, no Python statement per record), so
-the flush only packs the last few ticks, compresses and writes -- the packing is spread
-over the ticks in small groups instead of bursting on the flush tick.
+worth) the list is packed into the open chunk at once (:meth:`SegmentWriter.add_unindexed_many`:
+one loop, one precompiled ``struct.pack`` of each record's header, the group's fixed costs
+paid once), so the flush only packs the last few ticks, compresses and writes -- the packing
+is spread over the ticks in small groups instead of bursting on the flush tick.
 JSON channels hold what the caller wrote (orjson); the link taps write *compact* channels
 instead (a datagram's bytes as they crossed the link, a CAN frame's identifier and bytes),
 and the components' per-tick telemetry *packed* channels (:mod:`cuv_hil.log.packed`: one
