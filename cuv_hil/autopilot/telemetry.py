@@ -75,15 +75,15 @@ SNAPSHOT_SCHEMA = {
 
 _UNSERVED = (Mode.DISARMED, Mode.MANUAL)  # modes the navigator does not steer: no snapshot
 _ID_HIL_SENSOR = hil.ID_HIL_SENSOR
-_usec_to_t_ns = hil.usec_to_t_ns
 
 
 def hil_sensor_time_ns(msgs: Sequence) -> int | None:
     """The simulated time a datagram brings: that of its (last) HIL_SENSOR."""
     # from the end: the plant sends a tick's measurements first and its HIL_SENSOR last
+    # (the header's id, and usec_to_t_ns inlined: this runs on every received datagram)
     for msg in reversed(msgs):
-        if msg.get_msgId() == _ID_HIL_SENSOR:
-            return _usec_to_t_ns(msg.time_usec)
+        if msg._header.msgId == _ID_HIL_SENSOR:
+            return msg.time_usec * 1000
     return None
 
 

@@ -127,7 +127,7 @@ def parse_whole(codec, mav: mavlink2.MAVLink, data: bytes, peer: tuple[int, int]
     if skip:
         skipped = codec.skipped
         if skipped:
-            if peer is not None and any(source != peer for source in skipped):
+            if peer is not None and skipped.count(peer) != len(skipped):  # a stranger's frame among them
                 return -1
             count += len(skipped)
     if peer is not None:
