@@ -63,10 +63,12 @@ class Flight:
     config: dict | None = None
     damage: str | None = None
     defaults_filled: list[str] = field(default_factory=list)  # parameters the log predates: today's defaults
+    logged_figures: tuple | None = None  # the comparison's logged side, if the reader computed it (logged_figures)
 
     def take(self, columns: Columns) -> None:
         self.tx, self.estimates, self.thrusts, self.truth = columns.tx, columns.estimates, columns.thrusts, columns.truth
         self.damage = columns.damage
+        self.logged_figures = columns.logged_figures
 
 
 def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = None) -> Flight:
@@ -382,6 +384,17 @@ def _effort_arrays(thrusts: Track) -> float:
     return sum((per_step * np.diff(thrusts.t_ns).astype(np.float64) * 1e-9).tolist())
 
 
+def logged_figures(columns: Columns) -> tuple | None:
+    """The comparison's figures of the log's own tracks on the array path (the logged estimate's errors
+    against the truth, the logged effort), or None when its tracks are not regular: the reader child
+    computes them after its last datagram is sent, while the loop runs on."""
+    tracks = (columns.estimates, columns.thrusts, columns.truth)
+    if not all(t.regular() for t in tracks) or not all(len(t) == 0 or t.rows.shape[1] == 3
+                                                       for t in (columns.estimates, columns.truth)):
+        return None
+    return _position_errors_arrays(columns.estimates, columns.truth), _effort_arrays(columns.thrusts)
+
+
 def _arrays_apply(flight: Flight, replayed: Replayed) -> bool:
     """Whether the array path gives the dict path's figures: every track regular, rows of the widths read."""
     tracks = (flight.estimates, flight.thrusts, flight.truth, replayed.estimates, replayed.thrusts)
@@ -408,8 +421,10 @@ def _compare_tracks(flight: Flight, replayed: Replayed) -> tuple[bool, float, di
         bool(flight.damage) or len(est) == len(r_est))
     i, j = _matched(flight.thrusts, replayed.thrusts)
     diff = float(np.abs(flight.thrusts.rows[i] - replayed.thrusts.rows[j]).max()) if len(i) else 0.0
-    return (identical, diff, _position_errors_arrays(est, flight.truth), _position_errors_arrays(r_est, flight.truth),
-            (_effort_arrays(flight.thrusts), _effort_arrays(replayed.thrusts)))
+    logged_errors, logged_effort = flight.logged_figures or (_position_errors_arrays(est, flight.truth),
+                                                             _effort_arrays(flight.thrusts))
+    return (identical, diff, logged_errors, _position_errors_arrays(r_est, flight.truth),
+            (logged_effort, _effort_arrays(replayed.thrusts)))
 
 
 def compare(flight: Flight, answers: list[bytes], replayed: Replayed) -> dict:

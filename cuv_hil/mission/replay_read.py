@@ -106,6 +106,7 @@ class Columns:
     truth: Track = field(default_factory=Track)  # north, east, heading
     damage: str | None = None
     decoded: int = 0  # messages of the four topics
+    logged_figures: tuple | None = None  # the comparison's logged side (``replay.logged_figures``), from the child
 
 
 def check_replayable(log: FlightLog) -> list[str]:
@@ -352,4 +353,11 @@ def _child(path: str | os.PathLike, pipe) -> None:
         return
     if pending_t:
         send(("rx", pending_t, pending_d, columns.decoded, rx[0] + len(columns.tx)))
+    # the loop has every datagram now: the comparison's logged side is done here, while it runs on
+    from cuv_hil.mission.replay import logged_figures  # (loaded already: replay forked this child)
+
+    try:
+        columns.logged_figures = logged_figures(columns)
+    except Exception:  # noqa: BLE001 - the parent computes them itself
+        columns.logged_figures = None
     send(("done", columns))
