@@ -297,3 +297,75 @@ def test_log_params_load_from_the_shipped_config_and_drive_the_recorder(tmp_path
         assert rec.stats().chunks_flushed == 9  # every 0.1 s over 0.99 s
     with pytest.raises(ConfigError):
         from_mapping({"flush_period_s": 0}, LogParams, source="test")
+
+
+def _mixed_segment(path, zstd_level) -> None:
+    """5.4 s of compact, packed and JSON records, left compact (finalize=False): six chunks."""
+    clock = SimClock()
+    rec = Recorder(path, metadata={"segment": "plant"}, clock=clock, finalize=False, zstd_level=zstd_level)
+    link = rec.link_channel("/plant/link/hil", protocol="mavlink", link="hil", direction="tx", payload="mavlink")
+    packed, layout = rec.packed_channel_like("/plant/truth", {"i": 0, "depth_m": 0.0, "q": [1.0, 0.0, 0.0, 0.0]})
+    import cuv_hil.mavlink  # noqa: F401  (MAVLINK20 before pymavlink)
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    frame = bytes(mavlink2.MAVLink_heartbeat_message(12, 0, 0, 0, 3, 3).pack(mavlink2.MAVLink(None, 1, 1)))
+    for i in range(250 * 5 + 100):
+        t_ns = i * STEP_NS
+        clock.set(t_ns)
+        rec.stage(link, t_ns, frame, 1)
+        rec.append(packed, t_ns, layout.struct.pack(i, 0.01 * i, 1.0, 0.0, 0.0, 0.0))
+        if i % 25 == 0:
+            rec.write("/plant/status", t_ns, {"mode": "HOLD", "i": i})
+    rec.close()
+
+
+def test_a_segment_stored_uncompressed_finishes_to_the_same_flight_log(tmp_path):
+    # GIVEN the same records in a zstd segment and in an uncompressed one
+    from mcap.reader import make_reader
+
+    from cuv_hil.log.merge import merge
+
+    for name, level in (("zstd", -2), ("raw", None)):
+        _mixed_segment(tmp_path / f"{name}.mcap", level)
+    # THEN the uncompressed segment's chunks are stored as they are, CRC'd, and the official
+    # reader (validating CRCs) and ours read every record of it
+    with open(tmp_path / "raw.mcap", "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        chunks = reader.get_summary().chunk_indexes
+        assert len(chunks) >= 5 and {c.compression for c in chunks} == {""}
+        assert all(c.compressed_size == c.uncompressed_size for c in chunks)
+        assert sum(1 for _ in reader.iter_messages()) == 2 * 1350 + 54  # link, packed, status
+    assert open_log(tmp_path / "raw.mcap").message_count == open_log(tmp_path / "zstd.mcap").message_count
+    # WHEN each is finished (expanded and merged)
+    for name in ("zstd", "raw"):
+        merge([tmp_path / f"{name}.mcap"], tmp_path / f"{name}-log.mcap")
+    # THEN both flight logs hold the same messages, compressed, and the uncompressed segment was ~3-4 x larger
+    zstd_log, raw_log = ([(m.topic, m.t_ns, m.data) for m in open_log(tmp_path / f"{name}-log.mcap").messages()]
+                         for name in ("zstd", "raw"))
+    assert raw_log == zstd_log and len(raw_log) == 2 * 1350 + 1350 + 54  # the link's bytes and decoded HEARTBEATs
+    assert official_counts(tmp_path / "raw-log.mcap") == official_counts(tmp_path / "zstd-log.mcap")
+    assert (tmp_path / "raw.mcap").stat().st_size > 2 * (tmp_path / "zstd.mcap").stat().st_size
+
+
+def test_an_uncompressed_segment_cut_mid_flight_keeps_its_flushed_chunks_and_finds_a_flipped_byte(tmp_path):
+    # GIVEN an uncompressed segment still being written (what a SIGKILL would leave)
+    clock = SimClock()
+    path = tmp_path / "f.mcap"
+    rec = Recorder(path, metadata={}, clock=clock, zstd_level=None)
+    for i in range(250 * 5 + 100):
+        clock.set(i * STEP_NS)
+        rec.write("/plant/truth", i * STEP_NS, {"i": i})
+    data = bytearray(path.read_bytes())
+    rec.close()
+    (tmp_path / "cut.mcap").write_bytes(data)
+    # THEN every flushed second reads, gap-free, losing at most the last second
+    seen = [m.data["i"] for m in open_log(tmp_path / "cut.mcap").messages(allow_damaged=True)]
+    assert seen == list(range(len(seen))) and (1349 - seen[-1]) * STEP_NS <= 1_000_000_000
+    # WHEN one byte of the first chunk's records flips
+    at = bytes(data).index(b'{"i":100}')
+    data[at + 5] ^= 0x01
+    (tmp_path / "flipped.mcap").write_bytes(data)
+    # THEN the chunk's CRC gives it away: reported as damage, never read as good data
+    log = open_log(tmp_path / "flipped.mcap")
+    assert log.damage and any("crc" in d.reason.lower() for d in log.damage)
+    assert 100 not in [m.data["i"] for m in log.messages(allow_damaged=True)]

@@ -179,6 +179,9 @@ class Recorder:
     flight log (``cuv_hil.LinkBytes`` and the decoded MAVLink messages); :meth:`close`
     does that in place (``finalize``), and ``merge``/``recover`` do it for a segment whose
     process was killed. After :meth:`close`, ``stats().written`` counts the finished file.
+    ``zstd_level=None`` stores the segment's chunks uncompressed (CRC-checked all the same):
+    no compression on the loop's thread, ~4 x the bytes on disk until the finishing step
+    writes the flight log, which is always compressed.
 
     Usable as a context manager; :meth:`close` is idempotent. A lock makes every method
     safe to call from several threads (it costs ~0.1 us uncontended).
@@ -194,7 +197,7 @@ class Recorder:
         flush_period_ns: int = 1_000_000_000,
         chunk_size: int = 1 << 20,
         overwrite: bool = False,
-        zstd_level: int = SEGMENT_ZSTD_LEVEL,
+        zstd_level: int | None = SEGMENT_ZSTD_LEVEL,
         finalize: bool = True,
     ) -> None:
         if flush_period_ns <= 0:

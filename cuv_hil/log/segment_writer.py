@@ -83,11 +83,15 @@ class SegmentWriter:
     """``feed_bytes`` > 0: compress the open chunk as it grows, that many bytes at a time
     (a zstd stream, the CRC kept up alongside), so a flush only ends the stream and writes
     -- a recorder in a real-time loop then pays for compression evenly, in small steps,
-    instead of all at once on the flush tick. 0: compress the whole chunk at the flush."""
+    instead of all at once on the flush tick. 0: compress the whole chunk at the flush.
 
-    def __init__(self, stream: _Stream, *, zstd_level: int = 3, feed_bytes: int = 0) -> None:
+    ``zstd_level=None``: chunks are stored uncompressed (MCAP's compression ``""``), with
+    their CRC; the steps then only keep the CRC up."""
+
+    def __init__(self, stream: _Stream, *, zstd_level: int | None = 3, feed_bytes: int = 0) -> None:
         self._stream = stream
-        self._compressor = zstandard.ZstdCompressor(level=zstd_level)
+        self._compressor = zstandard.ZstdCompressor(level=zstd_level) if zstd_level is not None else None
+        self._compression = "zstd" if zstd_level is not None else ""
         self._feed_bytes = int(feed_bytes) if feed_bytes > 0 else 1 << 62
         self._fed = 0  # bytes of the open chunk already given to the stream compressor
         self._feed_at = self._feed_bytes  # open chunk size at which to compress the next piece
@@ -96,7 +100,7 @@ class SegmentWriter:
         self.open_counts: list[int] = [0]
         self._crc = 0
         self._compressed: list[bytes] = []
-        self._stream_compressor = self._compressor.compressobj() if feed_bytes > 0 else None
+        self._stream_compressor = self._compressor.compressobj() if feed_bytes > 0 and self._compressor is not None else None
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._chunk = bytearray()
@@ -219,16 +223,23 @@ class SegmentWriter:
         # a view, not a copy; released before the chunk grows again (zstd copies what it keeps)
         with memoryview(self._chunk) as chunk, chunk[self._fed :] as piece:
             self._crc = zlib.crc32(piece, self._crc)
-            out = stream.compress(piece)
-        if out:
-            self._compressed.append(out)
-        # end the block now: zstd would otherwise buffer up to 128 kB and compress it in one go
-        self._compressed.append(stream.flush(zstandard.COMPRESSOBJ_FLUSH_BLOCK))
+            out = stream.compress(piece) if stream is not None else None
+        if stream is not None:
+            if out:
+                self._compressed.append(out)
+            # end the block now: zstd would otherwise buffer up to 128 kB and compress it in one go
+            self._compressed.append(stream.flush(zstandard.COMPRESSOBJ_FLUSH_BLOCK))
         self._fed = len(self._chunk)
         self._feed_at = self._fed + self._feed_bytes
 
     def _compress_chunk(self) -> tuple[bytes, int, int]:
         """(compressed data, uncompressed size, CRC of the uncompressed data) of the open chunk."""
+        if self._compressor is None:  # stored as it is; the CRC kept up by the steps, if any
+            if self._fed < len(self._chunk):
+                self._feed()
+            result = bytes(self._chunk), self._fed, self._crc
+            self._fed, self._crc, self._feed_at = 0, 0, self._feed_bytes
+            return result
         if self._stream_compressor is None:
             data = bytes(self._chunk)
             return self._compressor.compress(data), len(data), zlib.crc32(data)
@@ -267,7 +278,7 @@ class SegmentWriter:
             message_end_time=self._chunk_end_ns,
             uncompressed_size=size,
             uncompressed_crc=crc,
-            compression="zstd",
+            compression=self._compression,
             data=compressed,
         )
         chunk_bytes = _encode(chunk)
@@ -287,7 +298,7 @@ class SegmentWriter:
                 chunk_length=len(chunk_bytes),
                 message_index_offsets=offsets,
                 message_index_length=len(index_bytes),
-                compression="zstd",
+                compression=self._compression,
                 compressed_size=len(compressed),
                 uncompressed_size=size,
             )
