@@ -11,6 +11,7 @@ vehicle: vehicle/canterbury.yaml
 environment: environment/still_water.yaml   # the paper's runs have no current
 sensors: sensors/default.yaml
 # esc: the defaults of cuv_hil.esc.params (virtual CAN bus, python ESC nodes)
+log: log.yaml                  # the flight log's flushes and segments (cuv_hil.log.log_params)
 
 bridge:
   link: udpout:127.0.0.1:14560 # PX4's simulator port (FIELD_NOTES); the plant sends first, the autopilot listens

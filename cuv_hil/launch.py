@@ -92,14 +92,16 @@ def open_recorder(path: str | None, config: RunConfig, segment: str, clock: Foll
         return None
     from cuv_hil.log.recorder import Recorder, run_metadata
 
-    flush = {"flush_period_ns": _REALTIME_FLUSH_NS} if config.timing == "realtime" else {}
+    options = config.log.recorder_options(config.timing)
+    if config.timing == "realtime":
+        options["flush_period_ns"] = min(options["flush_period_ns"], _REALTIME_FLUSH_NS)
     return Recorder(
         path,
         metadata=run_metadata(config=config, seed=config.seed, argv=sys.argv, segment=segment),
         clock=clock,
         overwrite=True,
         finalize=finalize,
-        **flush,
+        **options,
     )
 
 

@@ -29,6 +29,7 @@ from cuv_hil.autopilot.process_params import (
 from cuv_hil.config import Model, load, with_overrides
 from cuv_hil.esc.params import EscParams
 from cuv_hil.geo import GeoOrigin
+from cuv_hil.log.log_params import LogParams
 from cuv_hil.mavlink.connection import Link
 from cuv_hil.plant.bridge_params import BridgeParams
 from cuv_hil.plant.params import EnvironmentParams, VehicleParams
@@ -56,6 +57,7 @@ class RunConfig(Model):
     esc: EscParams = EscParams()
     bridge: BridgeParams = BridgeParams()
     autopilot: AutopilotProcessParams
+    log: LogParams = LogParams()
 
     @property
     def duration_ns(self) -> int:

@@ -287,7 +287,14 @@ def test_log_params_load_from_the_shipped_config_and_drive_the_recorder(tmp_path
     from cuv_hil.log.log_params import LogParams
 
     params = load(Path(__file__).parent.parent / "configs" / "log.yaml", LogParams)
-    assert params.recorder_options() == {"flush_period_ns": 1_000_000_000, "chunk_size": 1 << 20}
+    # a lockstep run's segment uncompressed, a real-time run's at the recorder's own zstd level
+    assert params.recorder_options("lockstep") == {"flush_period_ns": 1_000_000_000, "chunk_size": 1 << 20, "zstd_level": None}
+    assert params.recorder_options("realtime") == {"flush_period_ns": 1_000_000_000, "chunk_size": 1 << 20}
+    for chosen, timing, level in (("zstd", "lockstep", False), ("none", "realtime", True)):
+        options = from_mapping({"segment_compression": chosen}, LogParams, source="test").recorder_options(timing)
+        assert ("zstd_level" in options) is level and options.get("zstd_level") is None
+    with pytest.raises(ConfigError):
+        from_mapping({"segment_compression": "lz4"}, LogParams, source="test")
     clock = SimClock()
     fast = from_mapping({"flush_period_s": 0.1}, LogParams, source="test")
     with Recorder(tmp_path / "f.mcap", metadata={}, clock=clock, **fast.recorder_options()) as rec:

@@ -4,6 +4,7 @@ plant process that does not import the autopilot's estimator stack, and the soak
 from __future__ import annotations
 
 import gc
+import io
 import json
 import subprocess
 import sys
@@ -128,7 +129,7 @@ def test_a_real_time_run_writes_its_log_in_49_tick_chunks(tmp_path):
     from cuv_hil.launch import FollowClock, open_recorder
     from cuv_hil.system import load_run_config
 
-    flushed = {}
+    flushed, compression = {}, {}
     flush_ticks = []
     for timing in ("realtime", "lockstep"):
         config = with_overrides(load_run_config(), {"timing": timing})
@@ -143,11 +144,28 @@ def test_a_real_time_run_writes_its_log_in_49_tick_chunks(tmp_path):
             if timing == "realtime" and recorder.stats().chunks_flushed > before:
                 flush_ticks.append(tick)
         flushed[timing] = recorder.stats().chunks_flushed
+        compression[timing] = _chunk_compressions((tmp_path / f"{timing}.mcap").read_bytes())  # the segment as it flies
         recorder.close()
     # THEN real time flushed a chunk every 49 ticks, ~0.2 s (a 1 s chunk's flush overran a tick;
     # every 50 ticks, it fell on each tick where the sensors refill their noise), lockstep once
     assert flushed["realtime"] == 5 and flush_ticks == [49, 98, 147, 196, 245]
     assert flushed["lockstep"] == 1
+    # AND (configs/log.yaml's segment_compression: auto) real time compressed its chunks, lockstep did not
+    assert compression == {"realtime": {"zstd"}, "lockstep": {""}}
+
+
+def _chunk_compressions(data: bytes) -> set[str]:
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    found = set()
+    try:
+        for record in StreamReader(io.BytesIO(data), emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                found.add(record.compression)
+    except Exception:  # the open segment's end: no footer yet
+        pass
+    return found
 
 
 def test_the_autopilot_serves_with_its_start_up_heap_frozen():
