@@ -192,6 +192,12 @@ def test_a_log_older_than_a_parameter_replays_with_todays_default_and_says_so():
     # WHEN its replay config is built THEN that parameter is today's default, and named
     assert replay_config(flight).model_dump(mode="json") == config
     assert flight.defaults_filled == [f"autopilot.navigation.control.{newest}"]
+    # AND a log older than the flight log's own settings (log:) is filled with them, unnamed:
+    # they cannot change what the replay computes
+    del old["log"]
+    flight = Flight(config=old)
+    assert replay_config(flight).model_dump(mode="json") == config
+    assert flight.defaults_filled == [f"autopilot.navigation.control.{newest}"]
     # AND a logged config that is wrong (not merely older) is still an error
     old["autopilot"]["navigation"]["control"]["surge"] = "fast"
     with pytest.raises(ConfigError):

@@ -71,6 +71,9 @@ class Flight:
         self.logged_figures = columns.logged_figures
 
 
+_REPLAY_NEUTRAL = frozenset({"log"})  # config sections a replay's outputs do not depend on
+
+
 def read_flight(log: FlightLog, progress: Callable[[int, int], None] | None = None) -> Flight:
     """The replay's view of a log, in this process; a damaged log gives what is readable (and says so).
 
@@ -158,7 +161,8 @@ def replay_config(flight: Flight, *, config=None, overrides: dict[str, Any] | No
             if filled:  # the logged config's own error, not one the filled defaults made
                 from_mapping(flight.config, RunConfig, source="the log's metadata")
             raise
-        flight.defaults_filled = filled
+        # the flight log's own settings (``log:``, newer than some logs) cannot change a replay's outputs
+        flight.defaults_filled = [name for name in filled if name.split(".")[0] not in _REPLAY_NEUTRAL]
     return with_overrides(config, overrides) if overrides else config
 
 
