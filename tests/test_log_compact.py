@@ -30,6 +30,22 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _receive_each(link: Link, port: int, clock: SimClock, datagrams: list[bytes]) -> list[list[str]]:
+    """Send each datagram to ``link`` from a real socket, 4 ms of ``clock`` apart; the names of the
+    messages each read handed on. The link is closed after."""
+    handed = []
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+            for i, datagram in enumerate(datagrams):
+                clock.set(i * 4_000_000)
+                peer.sendto(datagram, ("127.0.0.1", port))
+                assert link.wait(5.0)
+                handed.append([m.get_type() for m in link.receive()])
+    finally:
+        link.close()
+    return handed
+
+
 def test_a_read_with_garbage_and_a_stranger_logs_exactly_the_counted_messages(tmp_path):
     # GIVEN a real link that accepts only system 1, tapped by a recorder
     port = _free_port()
@@ -44,16 +60,7 @@ def test_a_read_with_garbage_and_a_stranger_logs_exactly_the_counted_messages(tm
         _frame(ours, 1) + _frame(heartbeat, 1),  # healthy: the datagram is its counted messages
         _frame(ours, 1) + b"\x00garbage\x01" + _frame(stranger, 9) + _frame(heartbeat, 1),
     ]
-    counted = []
-    try:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
-            for i, datagram in enumerate(datagrams):
-                clock.set(i * 4_000_000)
-                peer.sendto(datagram, ("127.0.0.1", port))
-                assert link.wait(5.0)
-                counted += [m.get_type() for m in link.receive()]
-    finally:
-        link.close()
+    counted = [name for names in _receive_each(link, port, clock, datagrams) for name in names]
     assert counted == ["SERVO_OUTPUT_RAW", "HEARTBEAT"] * 2
     assert link.counters.received == 4 and link.counters.unexpected_source == 1 and link.counters.bad >= 1
     # WHEN the recorder closes (the compact records are expanded in place)
@@ -163,16 +170,7 @@ def test_a_tapped_link_leaves_its_unread_messages_unmade_yet_logs_and_counts_the
         _frame(truth, 9) + _frame(sensor, 1),  # a stranger's truth: parsed as before, one counted
         _frame(truth, 1) + _frame(sensor, 1)[:-3],  # cut short: pymavlink's, the truth handed on
     ]
-    handed = []
-    try:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
-            for i, datagram in enumerate(datagrams):
-                clock.set(i * 4_000_000)
-                peer.sendto(datagram, ("127.0.0.1", port))
-                assert link.wait(5.0)
-                handed.append([m.get_type() for m in link.receive()])
-    finally:
-        link.close()
+    handed = _receive_each(link, port, clock, datagrams)
     # WHEN the recorder closes
     stats = rec.close()
     # THEN the healthy read handed on only the sensor, yet counted and logged both messages;

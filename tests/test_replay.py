@@ -111,27 +111,29 @@ def test_missing_file(tmp_path):
 # --------------------------------------------------------------------------- the replay's link
 
 
+def _frames(mav, *msgs) -> bytes:
+    """The messages' frames back to back, each with the next sequence number of ``mav``."""
+    out = b""
+    for m in msgs:
+        out += bytes(m.pack(mav))
+        mav.seq = (mav.seq + 1) & 0xFF
+    return out
+
+
 def _datagrams() -> list[bytes]:
     """What a plant (1, 51) and others may put on the HIL link: a tick, garbage, a cut frame, a stranger, a HEARTBEAT."""
     plant = mavlink2.MAVLink(None, 1, 51)
     stranger = mavlink2.MAVLink(None, 7, 9)
 
-    def frames(mav, *msgs) -> bytes:
-        out = b""
-        for m in msgs:
-            out += bytes(m.pack(mav))
-            mav.seq = (mav.seq + 1) & 0xFF
-        return out
-
-    tick = frames(plant, hil.vision_speed_estimate(4000, (0.5, 0.0, 0.0), 0.01),
+    tick = _frames(plant, hil.vision_speed_estimate(4000, (0.5, 0.0, 0.0), 0.01),
                   hil.hil_sensor(4000, accel_mps2=(0.1, 0.0, -9.81), gyro_rads=(0.0, 0.0, 0.02), mag_gauss=(0.2, 0.0, 0.4)))
-    sensor = frames(plant, hil.hil_sensor(8000, accel_mps2=(0.1, 0.0, -9.81)))
+    sensor = _frames(plant, hil.hil_sensor(8000, accel_mps2=(0.1, 0.0, -9.81)))
     return [
         tick,
         b"\x00garbage" * 3,
         sensor[:-5],  # cut short
-        frames(stranger, hil.hil_sensor(8000, accel_mps2=(0.0, 0.0, -9.81))),
-        frames(plant, mavlink2.MAVLink_heartbeat_message(12, 0, 0, 0, 4, 3)),  # not a hot message: pymavlink's path
+        _frames(stranger, hil.hil_sensor(8000, accel_mps2=(0.0, 0.0, -9.81))),
+        _frames(plant, mavlink2.MAVLink_heartbeat_message(12, 0, 0, 0, 4, 3)),  # not a hot message: pymavlink's path
         sensor[:7] + bytes([sensor[7] ^ 0xFF]) + sensor[8:],  # a bad CRC
         sensor,
     ]
@@ -399,18 +401,11 @@ def test_a_message_the_process_ignores_is_counted_but_not_made_unless_a_tap_logs
     # GIVEN ticks with the plant's truth (and a stranger's), on links told the truth goes unread, and on one not told
     plant, stranger = mavlink2.MAVLink(None, 1, 51), mavlink2.MAVLink(None, 7, 9)
 
-    def frames(mav, *msgs) -> bytes:
-        out = b""
-        for m in msgs:
-            out += bytes(m.pack(mav))
-            mav.seq = (mav.seq + 1) & 0xFF
-        return out
-
     truth = hil.hil_state_quaternion(4000, euler_rad=(0.0, 0.0, 0.3), rates_rads=(0.0, 0.0, 0.0), lat_deg=-43.6, lon_deg=172.7,
                                      alt_m=0.0, vel_ned_mps=(0.0, 0.0, 0.0), accel_body_mps2=(0.0, 0.0, -9.81))
     sensor = hil.hil_sensor(4000, accel_mps2=(0.1, 0.0, -9.81))
-    datagrams = [frames(plant, truth, sensor), frames(stranger, truth), frames(plant, truth),
-                 frames(plant, truth, sensor)[:-3], frames(plant, sensor)] * 3
+    datagrams = [_frames(plant, truth, sensor), _frames(stranger, truth), _frames(plant, truth),
+                 _frames(plant, truth, sensor)[:-3], _frames(plant, sensor)] * 3
     port = free_udp_port()
     udp = Link(f"udpin:127.0.0.1:{port}", name="ap", source_system=1, source_component=1, peer=(1, 51))
     told, plain = (ReplayLink(name="ap", source_system=1, source_component=1, peer=(1, 51)) for _ in range(2))
@@ -459,13 +454,6 @@ def test_a_lone_sensor_datagram_goes_to_the_process_as_its_wire_tuple_with_the_s
 
     plant, stranger = mavlink2.MAVLink(None, 1, 51), mavlink2.MAVLink(None, 7, 9)
 
-    def frames(mav, *msgs) -> bytes:
-        out = b""
-        for m in msgs:
-            out += bytes(m.pack(mav))
-            mav.seq = (mav.seq + 1) & 0xFF
-        return out
-
     def truth(t_us):
         return hil.hil_state_quaternion(t_us, euler_rad=(0.0, 0.0, 0.3), rates_rads=(0.0, 0.0, 0.0), lat_deg=-43.6,
                                         lon_deg=172.7, alt_m=0.0, vel_ned_mps=(0.0, 0.0, 0.0),
@@ -480,23 +468,23 @@ def test_a_lone_sensor_datagram_goes_to_the_process_as_its_wire_tuple_with_the_s
         t_us = 4000 * k
         kind = k % 8
         if kind == 0:
-            d, ok = frames(plant, truth(t_us), sensor(t_us)), True
+            d, ok = _frames(plant, truth(t_us), sensor(t_us)), True
         elif kind == 1:
-            d, ok = frames(plant, sensor(t_us)), True
+            d, ok = _frames(plant, sensor(t_us)), True
         elif kind == 2:
-            d, ok = frames(plant, hil.vision_speed_estimate(t_us, (0.3, 0.0, 0.0), 0.01), truth(t_us), sensor(t_us)), False
+            d, ok = _frames(plant, hil.vision_speed_estimate(t_us, (0.3, 0.0, 0.0), 0.01), truth(t_us), sensor(t_us)), False
         elif kind == 3:
-            d, ok = frames(stranger, sensor(t_us)) + frames(plant, sensor(t_us)), False
+            d, ok = _frames(stranger, sensor(t_us)) + _frames(plant, sensor(t_us)), False
         elif kind == 4:
-            d, ok = frames(plant, truth(t_us), sensor(t_us))[:-3], False
+            d, ok = _frames(plant, truth(t_us), sensor(t_us))[:-3], False
         elif kind == 5:
-            good = bytearray(frames(plant, sensor(t_us)))
+            good = bytearray(_frames(plant, sensor(t_us)))
             good[-1] ^= 0x55
             d, ok = bytes(good), False
         elif kind == 6:
-            d, ok = frames(plant, sensor(t_us), sensor(t_us + 1)), False
+            d, ok = _frames(plant, sensor(t_us), sensor(t_us + 1)), False
         else:
-            d, ok = frames(plant, truth(t_us)), False
+            d, ok = _frames(plant, truth(t_us)), False
         datagrams.append(d)
         short.append(ok)
     config = with_overrides(load_run_config(), {"autopilot.gcs": None})
