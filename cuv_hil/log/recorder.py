@@ -180,7 +180,7 @@ class Recorder:
     does that in place (``finalize``), and ``merge``/``recover`` do it for a segment whose
     process was killed. After :meth:`close`, ``stats().written`` counts the finished file.
     ``zstd_level=None`` stores the segment's chunks uncompressed (CRC-checked all the same):
-    no compression on the loop's thread, ~4 x the bytes on disk until the finishing step
+    no compression on the loop's thread, ~3.5 x the bytes on disk until the finishing step
     writes the flight log, which is always compressed.
 
     Usable as a context manager; :meth:`close` is idempotent. A lock makes every method
