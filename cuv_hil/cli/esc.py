@@ -14,13 +14,10 @@ import time
 from pathlib import Path
 
 from cuv_hil.clock import MonotonicClock
-from cuv_hil.config import load, with_overrides
 from cuv_hil.errors import UserError
 from cuv_hil.cli._output import print_json, print_table
-
-ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_ESC_CONFIG = ROOT / "configs" / "esc" / "default.yaml"
-DEFAULT_VEHICLE = ROOT / "configs" / "vehicle" / "canterbury.yaml"
+from cuv_hil.paths import DEFAULT_ESC as DEFAULT_ESC_CONFIG
+from cuv_hil.paths import DEFAULT_VEHICLE
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -55,6 +52,7 @@ def _bus_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _params(args: argparse.Namespace):
+    from cuv_hil.config import load, with_overrides  # here: building the parser loads no config model
     from cuv_hil.esc.params import EscParams
 
     params = load(args.config, EscParams)
@@ -73,6 +71,7 @@ def _positive(value: float | None, name: str) -> None:
 
 
 def _run_esc(args: argparse.Namespace) -> int:
+    from cuv_hil.config import load
     from cuv_hil.esc.bus import open_bus
     from cuv_hil.esc.emulator import EscBank
     from cuv_hil.plant.params import VehicleParams

@@ -11,13 +11,15 @@ import contextlib
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import orjson
 
 from cuv_hil.cli._output import print_json, print_table
 from cuv_hil.errors import UserError
-from cuv_hil.log.errors import ForeignLogError
-from cuv_hil.log.scan import Progress
+
+if TYPE_CHECKING:  # the log package is imported by the handlers: building the parser loads none of it
+    from cuv_hil.log.scan import Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -107,6 +109,8 @@ def _info(args: argparse.Namespace) -> int:
     if error is not None:
         raise error
     if summary.foreign:
+        from cuv_hil.log.errors import ForeignLogError
+
         raise ForeignLogError(f"{summary.path} is not a plain cuv-hil flight log: {'; '.join(summary.foreign)}")
     return 0
 

@@ -7,7 +7,7 @@ import math
 
 from cuv_hil.cli._output import print_json, print_table
 from cuv_hil.errors import UserError
-from cuv_hil.plant.params import DEFAULT_VEHICLE, VehicleParams, load_vehicle
+from cuv_hil.paths import DEFAULT_VEHICLE
 
 MAX_DURATION_S = 3600.0
 
@@ -46,7 +46,9 @@ def _need_subcommand(parser: argparse.ArgumentParser) -> int:
     raise UserError("model: choose one of stability, step, thrusters, compare (see 'cuv-hil model --help')")
 
 
-def _params(args: argparse.Namespace) -> VehicleParams:
+def _params(args: argparse.Namespace):
+    from cuv_hil.plant.params import load_vehicle  # here: building the parser loads no config model
+
     return load_vehicle(args.config)
 
 

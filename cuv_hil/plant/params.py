@@ -9,8 +9,8 @@ physical; the loader refuses couplings that would make M or D_lin indefinite
 (a vehicle that creates energy).
 
 The shipped configs live at the repository root in ``configs/``; they are found
-relative to this package (``Path(__file__).resolve().parents[2] / "configs"``), so
-an editable install or a checkout finds them without any environment variable.
+relative to this package (``cuv_hil.paths.CONFIG_DIR``), so an editable install or a
+checkout finds them without any environment variable.
 """
 
 from __future__ import annotations
@@ -22,10 +22,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from cuv_hil.config import Model, load
+from cuv_hil.paths import CONFIG_DIR, DEFAULT_VEHICLE  # noqa: F401  (this module's names too)
 from cuv_hil.plant.state import THRUSTER_NAMES
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
-DEFAULT_VEHICLE = CONFIG_DIR / "vehicle" / "canterbury.yaml"
 DEFAULT_ENVIRONMENT = CONFIG_DIR / "environment" / "still_water.yaml"
 
 Vec3 = tuple[float, float, float]
