@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import atexit
+import gc
 import sys
 from pathlib import Path
 
@@ -64,6 +66,10 @@ def _replay(args: argparse.Namespace) -> int:
         print_json(result)
     else:
         _print(result)
+    # the replay's ~10^6 objects (datagrams, answers, tracks) are done with and its files closed:
+    # frozen at exit, the interpreter's last collection skips them (~0.15 s of a 10-minute replay);
+    # at exit only, so a caller in the same process (a test) keeps its collector as it was
+    atexit.register(gc.freeze)
     return 0
 
 
