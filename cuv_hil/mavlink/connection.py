@@ -182,7 +182,72 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-class Link:
+class Receiving:
+    """How a link takes one read: its messages counted and handed on, the tap told (``Link`` and
+    the replay's ``ReplayLink``, one mechanism). The class using it has ``_codec``, ``_mav``,
+    ``peer``, ``counters``, ``tap``, ``_unread`` (``set_unread`` was given ids) and ``_datagrams``
+    (a read is a whole datagram: a frame cut short at its end is dropped, never kept)."""
+
+    _unread = False
+
+    def set_unread(self, msg_ids: Sequence[int]) -> None:
+        """Messages the reader ignores (the autopilot's truth when it steers by its sensors): their
+        frames are checked and counted as received, but not made into messages nor handed on by
+        ``receive`` -- unless a tap that cannot take a whole datagram (``received_whole``) needs
+        their bytes, or the datagram holds anything but the peer's good frames."""
+        self._codec.set_unread(msg_ids)
+        self._unread = bool(msg_ids)
+
+    def _received(self, data: bytes, out: list[MAVLinkMessage]) -> None:
+        tap = self.tap
+        if tap is None:
+            self._parse(data, out, self._unread)
+            return
+        first = len(out)
+        whole = getattr(tap, "received_whole", None)
+        if whole is not None:  # a healthy peer's datagram: the tap needs no message's bytes, unread ones are not made
+            count = parse_whole(self._codec, self._mav, data, self.peer, self.counters, out, self._unread)
+            if count >= 0:
+                whole(data, count, out[first:])
+                return
+        self._parse(data, out, False)  # a tap without received_whole reads every message's bytes
+        tap.received(data, out[first:])
+
+    def _parse(self, data: bytes, out: list[MAVLinkMessage], skip: bool = False) -> None:
+        if parse_fast(self._codec, self._mav, data, self.peer, self.counters, out, skip):
+            return
+        peer = self.peer
+        msgs = self._parse_pymavlink(data)
+        for msg in msgs:
+            if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
+                self.counters.bad += 1
+            elif peer is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != peer:
+                self.counters.unexpected_source += 1
+            else:
+                self.counters.received += 1
+                out.append(msg)
+
+    def _parse_pymavlink(self, data: bytes) -> Sequence[MAVLinkMessage]:
+        try:
+            msgs = self._mav.parse_buffer(data) or ()
+        except Exception:  # pymavlink raises on some malformed headers even when robust
+            msgs = ()
+            self.counters.bad += 1
+            self._reset_parser()
+        if self._datagrams and self._mav.buf_len() > 0:
+            # A datagram is complete or lost: a frame cut short never gets its tail,
+            # and keeping it would corrupt the next datagram's first frame.
+            self.counters.bad += 1
+            self._reset_parser()
+        return msgs
+
+    def _reset_parser(self) -> None:
+        self._mav.buf = bytearray()
+        self._mav.buf_index = 0
+        self._mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+
+
+class Link(Receiving):
     """One MAVLink 2 connection: ``send``/``send_many``, non-blocking ``receive``, ``wait``.
 
     ``peer`` is the (system id, component id) whose messages are accepted; ``None``
@@ -223,7 +288,6 @@ class Link:
         self._mav.robust_parsing = True
         self._codec = FrameCodec(self._mav, lazy_ids=LAZY_MESSAGE_IDS, lazy_rest=True, tuple_ids=TUPLE_MESSAGE_IDS)
         self._pollers: dict[tuple[int, ...], select.poll] = {}
-        self._unread = False
         self._framers: dict[int, Callable] = {}  # send_packed's, by message id
         self._spin_pause = 0  # waits left that do not spin (after a spin that ran out)
         self._spin_backoff = 1  # the pause after the next spin that runs out (doubles while they do)
@@ -238,14 +302,6 @@ class Link:
     def local_port(self) -> int | None:
         """The local UDP port (a ``udpout:`` link's port is chosen by the OS); None otherwise."""
         return self._conn.port.getsockname()[1] if self._datagrams else None
-
-    def set_unread(self, msg_ids: Sequence[int]) -> None:
-        """Messages the reader ignores (the autopilot's truth when it steers by its sensors): their
-        frames are checked and counted as received, but not made into messages nor handed on by
-        ``receive`` -- unless a tap that cannot take a whole datagram (``received_whole``) needs
-        their bytes, or the datagram holds anything but the peer's good frames."""
-        self._codec.set_unread(msg_ids)
-        self._unread = bool(msg_ids)
 
     # ------------------------------------------------------------------ sending
 
@@ -342,21 +398,6 @@ class Link:
             self._received(data, out)
         return out
 
-    def _received(self, data: bytes, out: list[MAVLinkMessage]) -> None:
-        tap = self.tap
-        if tap is None:
-            self._parse(data, out, self._unread)
-            return
-        first = len(out)
-        whole = getattr(tap, "received_whole", None)
-        if whole is not None:  # a healthy peer's datagram: the tap needs no message's bytes, unread ones are not made
-            count = parse_whole(self._codec, self._mav, data, self.peer, self.counters, out, self._unread)
-            if count >= 0:
-                whole(data, count, out[first:])
-                return
-        self._parse(data, out, False)  # a tap without received_whole reads every message's bytes
-        tap.received(data, out[first:])
-
     def wait(self, timeout_s: float, spin_s: float = 0.0, *, also: Sequence["Link"] = ()) -> bool:
         """Block until bytes are readable or ``timeout_s`` (wall time: this is I/O) has passed.
 
@@ -444,39 +485,6 @@ class Link:
                 poller.register(fd, select.POLLIN | select.POLLPRI)
             self._pollers[fds] = poller
         return poller
-
-    def _parse(self, data: bytes, out: list[MAVLinkMessage], skip: bool = False) -> None:
-        if parse_fast(self._codec, self._mav, data, self.peer, self.counters, out, skip):
-            return
-        peer = self.peer
-        msgs = self._parse_pymavlink(data)
-        for msg in msgs:
-            if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
-                self.counters.bad += 1
-            elif peer is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != peer:
-                self.counters.unexpected_source += 1
-            else:
-                self.counters.received += 1
-                out.append(msg)
-
-    def _parse_pymavlink(self, data: bytes) -> Sequence[MAVLinkMessage]:
-        try:
-            msgs = self._mav.parse_buffer(data) or ()
-        except Exception:  # pymavlink raises on some malformed headers even when robust
-            msgs = ()
-            self.counters.bad += 1
-            self._reset_parser()
-        if self._datagrams and self._mav.buf_len() > 0:
-            # A datagram is complete or lost: a frame cut short never gets its tail,
-            # and keeping it would corrupt the next datagram's first frame.
-            self.counters.bad += 1
-            self._reset_parser()
-        return msgs
-
-    def _reset_parser(self) -> None:
-        self._mav.buf = bytearray()
-        self._mav.buf_index = 0
-        self._mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
 
     def close(self) -> None:
         try:

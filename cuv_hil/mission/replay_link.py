@@ -18,12 +18,12 @@ from fastcrc.crc16 import mcrf4xx
 
 from cuv_hil.mavlink import hil
 from cuv_hil.mavlink.codec import FRAME_OVERHEAD, LAZY_MESSAGE_IDS, MAGIC_V2, TUPLE_MESSAGE_IDS, FrameCodec, spec_for
-from cuv_hil.mavlink.connection import LinkCounters, LinkTap, OneMessage, pack_frames, packed_frame, parse_fast
+from cuv_hil.mavlink.connection import LinkCounters, LinkTap, OneMessage, Receiving, pack_frames, packed_frame
 
 _HIL_SENSOR = hil.ID_HIL_SENSOR
 
 
-class ReplayLink:
+class ReplayLink(Receiving):
     """A ``Link`` for ``AutopilotProcess`` whose input is fed (``feed``) and whose output is kept (``sent``).
 
     ``feed(datagram)`` parses one logged datagram as ``Link.receive`` parses one it read
@@ -32,6 +32,8 @@ class ReplayLink:
     ``send``/``send_many`` pack as ``Link`` does; each write is appended to ``sent``.
     """
 
+    _datagrams = True  # each fed datagram is a whole read, as on a UDP link
+
     def __init__(self, *, name: str, source_system: int, source_component: int, peer: tuple[int, int]) -> None:
         self.name = name
         self.url = "replay:"
@@ -39,7 +41,6 @@ class ReplayLink:
         self.counters = LinkCounters()
         self.tap: LinkTap | None = None
         self.sent: list[bytes] = []
-        self._unread = False
         self._framers: dict[int, Callable] = {}  # send_packed's, by message id
         self._mav = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._mav.robust_parsing = True
@@ -54,9 +55,8 @@ class ReplayLink:
         return self._mav
 
     def set_unread(self, msg_ids) -> None:
-        """As ``Link.set_unread``: messages the process ignores are counted but not made while no tap logs."""
-        self._codec.set_unread(msg_ids)
-        self._unread = bool(msg_ids)
+        """As ``Link.set_unread``; also the frames ``sensor_fields`` lets pass beside a HIL_SENSOR."""
+        super().set_unread(msg_ids)
         self._unread_frames = {i: (spec_for(i).size, spec_for(i).crc_extra) for i in msg_ids}
         self._sensor_unread = _HIL_SENSOR in self._unread_frames  # then feed's, which skips it
 
@@ -105,35 +105,10 @@ class ReplayLink:
     # ---------------------------------------------------------------- receiving
 
     def feed(self, data: bytes) -> list:
-        """The messages of one received datagram that the process handles, counted as ``Link`` counts them."""
+        """The messages of one received datagram that the process handles, counted as ``Link`` counts
+        them (its own parsing, ``Receiving``: the fast codec, pymavlink's parser, the tap)."""
         out: list = []
-        counters = self.counters
-        mav = self._mav
-        # whole good frames of the HIL messages, nothing pending (as Link); else pymavlink parses
-        if parse_fast(self._codec, mav, data, self.peer, counters, out, self._unread and self.tap is None):
-            if self.tap is not None:
-                self.tap.received(data, out)
-            return out
-        try:
-            msgs = mav.parse_buffer(data) or ()
-        except Exception:  # pymavlink raises on some malformed headers even when robust (as Link)
-            msgs = ()
-            counters.bad += 1
-            self._reset_parser()
-        if mav.buf_len() > 0:  # a datagram is complete or lost: a frame cut short is dropped
-            counters.bad += 1
-            self._reset_parser()
-        peer = self.peer
-        for msg in msgs:
-            if isinstance(msg, (mavlink2.MAVLink_bad_data, mavlink2.MAVLink_unknown)):
-                counters.bad += 1
-            elif (msg.get_srcSystem(), msg.get_srcComponent()) != peer:
-                counters.unexpected_source += 1
-            else:
-                counters.received += 1
-                out.append(msg)
-        if self.tap is not None:
-            self.tap.received(data, out)
+        self._received(data, out)
         return out
 
     def sensor_fields(self, data: bytes) -> tuple | None:
@@ -181,12 +156,6 @@ class ReplayLink:
             return None
         self.counters.received += frames
         return fields
-
-    def _reset_parser(self) -> None:
-        p = self._mav
-        p.buf = bytearray()
-        p.buf_index = 0
-        p.expected_length = mavlink2.HEADER_LEN_V1 + 2
 
     # ------------------------------------------------------------ no transport
 
