@@ -392,20 +392,22 @@ def logged_figures(columns: Columns) -> tuple | None:
     """The comparison's figures of the log's own tracks on the array path (the logged estimate's errors
     against the truth, the logged effort), or None when its tracks are not regular: the reader child
     computes them after its last datagram is sent, while the loop runs on."""
-    tracks = (columns.estimates, columns.thrusts, columns.truth)
-    if not all(t.regular() for t in tracks) or not all(len(t) == 0 or t.rows.shape[1] == 3
-                                                       for t in (columns.estimates, columns.truth)):
+    if not _arrays_fit((columns.estimates, columns.truth), (columns.thrusts,)):
         return None
     return _position_errors_arrays(columns.estimates, columns.truth), _effort_arrays(columns.thrusts)
 
 
 def _arrays_apply(flight: Flight, replayed: Replayed) -> bool:
-    """Whether the array path gives the dict path's figures: every track regular, rows of the widths read."""
-    tracks = (flight.estimates, flight.thrusts, flight.truth, replayed.estimates, replayed.thrusts)
-    if not all(t.regular() for t in tracks):
+    """Whether the array path gives the dict path's figures for this comparison."""
+    return _arrays_fit((flight.estimates, flight.truth, replayed.estimates), (flight.thrusts, replayed.thrusts))
+
+
+def _arrays_fit(poses: tuple[Track, ...], thrusts: tuple[Track, ...]) -> bool:
+    """Every track regular, the poses' rows (north, east, heading) 3 wide, the thrusts' of one width."""
+    if not all(t.regular() for t in poses + thrusts):
         return False
-    three = all(len(t) == 0 or t.rows.shape[1] == 3 for t in (flight.estimates, flight.truth, replayed.estimates))
-    return three and len({t.rows.shape[1] for t in (flight.thrusts, replayed.thrusts) if len(t)}) <= 1
+    three = all(len(t) == 0 or t.rows.shape[1] == 3 for t in poses)
+    return three and len({t.rows.shape[1] for t in thrusts if len(t)}) <= 1
 
 
 def _compare_tracks(flight: Flight, replayed: Replayed) -> tuple[bool, float, dict, dict, tuple]:
