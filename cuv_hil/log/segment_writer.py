@@ -234,21 +234,20 @@ class SegmentWriter:
 
     def _compress_chunk(self) -> tuple[bytes, int, int]:
         """(compressed data, uncompressed size, CRC of the uncompressed data) of the open chunk."""
-        if self._compressor is None:  # stored as it is; the CRC kept up by the steps, if any
-            if self._fed < len(self._chunk):
-                self._feed()
-            result = bytes(self._chunk), self._fed, self._crc
-            self._fed, self._crc, self._feed_at = 0, 0, self._feed_bytes
-            return result
-        if self._stream_compressor is None:
+        if self._compressor is not None and self._stream_compressor is None:  # compressed whole at the flush
             data = bytes(self._chunk)
             return self._compressor.compress(data), len(data), zlib.crc32(data)
         if self._fed < len(self._chunk):
             self._feed()
-        self._compressed.append(self._stream_compressor.flush())
-        result = b"".join(self._compressed), self._fed, self._crc
-        self._stream_compressor = self._compressor.compressobj()
-        self._compressed, self._fed, self._crc = [], 0, 0
+        if self._stream_compressor is None:  # stored as it is, its CRC kept up by the steps
+            data = bytes(self._chunk)
+        else:
+            self._compressed.append(self._stream_compressor.flush())
+            data = b"".join(self._compressed)
+            self._stream_compressor = self._compressor.compressobj()
+            self._compressed = []
+        result = data, self._fed, self._crc
+        self._fed, self._crc = 0, 0
         # after the last _feed: the next chunk is compressed in steps from its start again (set
         # before that _feed, the step was left at the old chunk's size, and every chunk after
         # the first was compressed whole at its flush)
