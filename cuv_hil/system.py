@@ -31,6 +31,7 @@ from cuv_hil.esc.params import EscParams
 from cuv_hil.geo import GeoOrigin
 from cuv_hil.log.log_params import LogParams
 from cuv_hil.mavlink.connection import Link
+from cuv_hil.paths import CONFIG_DIR
 from cuv_hil.plant.bridge_params import BridgeParams
 from cuv_hil.plant.params import EnvironmentParams, VehicleParams
 from cuv_hil.plant.sensor_params import SensorParams
@@ -42,7 +43,7 @@ if TYPE_CHECKING:  # each side's modules are imported where it is built: the aut
     from cuv_hil.autopilot.process import AutopilotProcess
     from cuv_hil.plant.bridge import PlantBridge
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
+DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
 
 
 class RunConfig(Model):

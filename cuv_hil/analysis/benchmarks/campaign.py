@@ -22,9 +22,9 @@ import time
 from pathlib import Path
 
 from cuv_hil.analysis.benchmarks import Progress, Row
+from cuv_hil.paths import CONFIG_DIR
 
 HELP = "campaign throughput: ellipse missions/min with 1 and 2 workers (lockstep), batched open-loop runs/min"
-_ROOT = Path(__file__).resolve().parents[3]
 
 
 def _positive_int(text: str) -> int:
@@ -83,7 +83,7 @@ def run(args: argparse.Namespace, progress: Progress) -> list[Row]:
     own = getattr(args, "own_sessions", False)
     pools = " (each worker its own session)" if own else ""
     base = load_run_config()
-    mission = load_mission(_ROOT / "configs" / "missions" / "ellipse.yaml")
+    mission = load_mission(CONFIG_DIR / "missions" / "ellipse.yaml")
     if duration is not None:  # a cut lap cannot meet the lap's criteria: judged by no failsafe only, like a full lap
         mission = mission.model_copy(update={"duration_s": duration, "criteria": Criteria()})
     closed = Campaign(name="bench", mission=mission, seeds=Seeds(start=1, count=runs))

@@ -40,10 +40,11 @@ from cuv_hil.autopilot.modes import Mode
 from cuv_hil.autopilot.navigation import Navigator
 from cuv_hil.autopilot.params import NavigationParams
 from cuv_hil.config import load
+from cuv_hil.paths import CONFIG_DIR
 
 HELP = "navigation EKF: us per predict and per update beside a bare filterpy EKF (6 states, 4 measurements)"
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "configs" / "autopilot" / "default.yaml"
+DEFAULT_CONFIG = CONFIG_DIR / "autopilot" / "default.yaml"
 _RATIO = 1.5  # target: ours <= 1.5x the bare filter
 _ROUNDS = 3  # bare and ours measured alternately, best of each: a load change hits both
 _NAV_STEP_US = 10.0  # the Navigator's share of a 40 us autopilot step (replay at 100x real time)

@@ -8,17 +8,17 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 from cuv_hil.analysis.benchmarks import Progress, Row, time_per_call_ns
 from cuv_hil.config import load, with_overrides
+from cuv_hil.paths import CONFIG_DIR
 from cuv_hil.plant.sensor_params import SensorParams
 from cuv_hil.plant.sensors import SensorSuite
 from cuv_hil.plant.state import Truth
 
 HELP = "sensor suite: cost of a sample() call with nothing due, per sample of each sensor, per 1 ms step"
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "configs" / "sensors" / "default.yaml"
+DEFAULT_CONFIG = CONFIG_DIR / "sensors" / "default.yaml"
 _NAMES = ("imu", "mag", "pressure", "dvl", "gps")
 _STEP_NS = 1_000_000
 _REPEATS = 5

@@ -18,9 +18,10 @@ from cuv_hil.autopilot.measurements import Measurement
 from cuv_hil.autopilot.params import NavigationParams
 from cuv_hil.config import load, with_overrides
 from cuv_hil.launch import run_single_process
+from cuv_hil.paths import CONFIG_DIR
 from cuv_hil.system import RunConfig
 
-CONFIGS = Path(__file__).resolve().parents[3] / "configs"
+CONFIGS = CONFIG_DIR  # this module's name for it (the paper's runs import it)
 SCENARIOS = CONFIGS / "scenarios"
 TUNED_Q = CONFIGS / "autopilot" / "tuned_q.yaml"
 
